@@ -1,0 +1,1 @@
+//! A differentiable dense QP layer: active-set forward, KKT-adjoint backward, structured ECBF-QP fast path, clarabel adapter.

@@ -1,0 +1,1 @@
+//! Evaluation: Table I, baselines, ablations, figures and reports.
