@@ -7,6 +7,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod qp;
+
 #[derive(Parser)]
 #[command(name = "xtask", about = "Learning differentiable safety-critical control")]
 struct Cli {
@@ -15,7 +17,10 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Solve and differentiate one dense QP given as JSON (DESIGN 5).
+    Qp(qp::QpArgs),
+}
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -29,5 +34,7 @@ fn main() -> ExitCode {
             };
         }
     };
-    match cli.command {}
+    match cli.command {
+        Command::Qp(args) => qp::run(&args),
+    }
 }

@@ -1,1 +1,77 @@
-//! A differentiable dense QP layer: active-set forward, KKT-adjoint backward, structured ECBF-QP fast path, clarabel adapter.
+//! A differentiable dense QP layer: exact active-set forward, KKT-adjoint backward, a
+//! structured fast path for the ECBF-QP safety filter, and a clarabel adapter (DESIGN 2.5,
+//! 4, 5).
+//!
+//! # Problem
+//!
+//! ```text
+//! min_z  1/2 z^T P z + q^T z     s.t.   G z <= h,   A z = b        (P symmetric PD)
+//! ```
+//!
+//! Lagrangian `1/2 z^T P z + q^T z + lambda^T (G z - h) + nu^T (A z - b)`, `lambda >= 0`.
+//! The forward ([`DenseSolver::solve`]) is the Goldfarb-Idnani dual active-set method:
+//! exact (no interior-point tolerance), warm-startable from the previous active set, and
+//! it returns `z`, `lambda`, `nu`, the active set and a [`Status`]. The backward
+//! ([`DenseSolver::backward`]) is the KKT adjoint on the active set with the corrected
+//! OptNet gradient `dG = d_lam z^T + lambda d_z^T`; see [`dense`] for the formulas, the
+//! combined active-set test and the one-sided conventions at degenerate points.
+//!
+//! The ECBF-QP of the paper (`min |u - u_perf|^2 + zeta |delta|^2` s.t.
+//! `a_j . u + b_j + delta_j >= 0`, or without slack at test time) has a diagonal Hessian;
+//! [`EcbfQp`] solves and differentiates it in stack buffers (closed form for one row),
+//! with results equal to the generic path's ([`ecbf`]).
+//!
+//! [`solve_clarabel`] solves the same dense QP by clarabel's interior-point method: the
+//! independent oracle of the tests, and the solver for problems the active-set path should
+//! not take.
+//!
+//! ```
+//! use diffqp::{DenseGrads, DenseQp, DenseSolution, DenseSolver, Settings};
+//! // min 1/2 |z|^2 + q^T z  s.t.  z_0 + z_1 <= 1,  z_0 >= 0
+//! let (p, q) = ([1.0, 0.0, 0.0, 1.0], [-2.0, 0.0]);
+//! let (g, h) = ([1.0, 1.0, -1.0, 0.0], [1.0, 0.0]);
+//! let qp = DenseQp::new(&p, &q, &g, &h)?;
+//! let mut solver = DenseSolver::new(Settings::default())?;
+//! let mut sol = DenseSolution::new();
+//! solver.solve(&qp, None, &mut sol)?;
+//! assert_eq!(sol.active(), &[0]);
+//! let mut grads = DenseGrads::new();
+//! solver.backward(&qp, &sol, &[1.0, 0.0], &mut grads)?; // l = z_0
+//! # Ok::<(), diffqp::QpError>(())
+//! ```
+//!
+//! # Errors
+//! Every failure is a [`QpError`]: mismatched dimensions, NaN or infinite entries, `P` not
+//! symmetric or not positive definite, an infeasible QP (hard ECBF mode: the caller falls
+//! back to slack mode), invalid parameters. Nothing panics on user data.
+//!
+//! # Performance
+//! Criterion medians on the 2-core development machine
+//! (`cargo bench -p diffqp -- --warm-up-time 1 --measurement-time 3`):
+//!
+//! | benchmark | what | median |
+//! |---|---|---|
+//! | `ecbf_qp/fwd_bwd/m1` | slack ECBF-QP, `d = 2`, 1 row, forward + backward | BENCH_M1 |
+//! | `ecbf_qp/fwd_bwd/m2` | same, 2 rows | BENCH_M2 |
+//! | `ecbf_qp/fwd_bwd/m8` | same, 8 rows | BENCH_M8 |
+//! | `dense_qp/fwd_bwd/n3_m3` | generic path, forward + backward | BENCH_N3 |
+//! | `dense_qp/fwd_bwd/n9_m11` | generic path, forward + backward | BENCH_N9 |
+//! | `clarabel/fwd/n3_m3` | clarabel forward only (incl. setup) | BENCH_CL |
+//!
+//! For comparison (DESIGN 6): cvxpylayers 2.5-9 ms, proxsuite's QPLayer about 39 us per
+//! forward + backward of this QP.
+
+mod adjoint;
+pub mod dense;
+pub mod ecbf;
+mod error;
+mod gi;
+mod linalg;
+mod oracle;
+mod settings;
+
+pub use dense::{DenseGrads, DenseQp, DenseSolution, DenseSolver, Status};
+pub use ecbf::{ActiveSet, D_MAX, EcbfQp, EcbfSolution, M_MAX, Mode};
+pub use error::{Infeasibility, QpError, Result};
+pub use oracle::{CLARABEL_TOL, solve_clarabel};
+pub use settings::Settings;

@@ -1,1 +1,61 @@
-//! Training: configs, environment samplers, the rollout with its tape, back-propagation through time, Algorithm 1, checkpoints.
+//! Training: configs, environment samplers, the rollout with its tape, back-propagation
+//! through time, Algorithm 1, checkpoints.
+//!
+//! The pipeline of DESIGN 2.7: `config -> sampler -> alpha-net -> rollout (LQR -> ECBF rows
+//! -> QP -> exact step) -> loss -> adjoint sweep back -> Adam -> checkpoint`.
+
+pub mod config;
+pub mod gradcheck;
+pub mod rollout;
+pub mod sampler;
+pub mod train;
+
+pub use config::{Config, RawConfig};
+
+/// Errors of the trainer crate. Every variant names what is wrong and the value.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A configuration field has an invalid value.
+    #[error("config field `{field}` = {value}: {reason}")]
+    Config {
+        /// Dotted path of the field, e.g. `task.dt`.
+        field: String,
+        /// The offending value.
+        value: String,
+        /// What the value must satisfy.
+        reason: String,
+    },
+    /// The TOML document could not be parsed (unknown key, wrong type, syntax).
+    #[error("config parse error: {0}")]
+    Toml(String),
+    /// Arguments of mismatched shapes reached the rollout or the trainer.
+    #[error("shape mismatch: {0}")]
+    Shape(String),
+    /// A loss or gradient came out NaN or infinite.
+    #[error("non-finite value: {0}")]
+    NonFinite(String),
+    /// The system or the LQR design failed.
+    #[error(transparent)]
+    Dynamics(#[from] dynamics::Error),
+    /// A barrier, bound or row could not be evaluated (for example a start inside an obstacle).
+    #[error(transparent)]
+    Ecbf(#[from] ecbf::Error),
+    /// The QP failed.
+    #[error(transparent)]
+    Qp(#[from] diffqp::QpError),
+    /// The alpha-net failed.
+    #[error(transparent)]
+    Net(#[from] alphanet::AlphaNetError),
+    /// A file could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating system's message.
+        message: String,
+    },
+}
+
+/// Result alias of the trainer crate.
+pub type Result<T> = std::result::Result<T, Error>;

@@ -1,0 +1,214 @@
+//! The bounded head of the alpha-net (DESIGN 2.4): network outputs `o` to valid poles `p`.
+//!
+//! ```text
+//! p_i = max(o_i, b_i(x_0, p_1..p_{i-1})) = ReLU(o_i - b_i) + b_i,   i = 1..r,
+//! ```
+//!
+//! applied **sequentially**: `b_i` is computed from the final `p_1..p_{i-1}`. The bounds are
+//! those of DESIGN 2.3, `b_i = max(-v_{i-1}'(x_0) / v_{i-1}(x_0), 0) + eps` for `i < r` and
+//! `b_r = eps`, evaluated by [`ecbf::validity_bound`] from `eta0 = [h, h', ..., h^(r-1)]`
+//! at `x_0`. Every `p` it returns therefore has `p_i >= b_i > 0` and
+//! `v_i(x_0) >= eps v_{i-1}(x_0) > 0` for `i < r`, so `K_alpha(p)` is a valid ECBF gain.
+//!
+//! Backward (reverse over `i = r..1`, `p̄` accumulated as it goes):
+//!
+//! ```text
+//! o_i > b_i  (network branch):  ō_i += p̄_i
+//! o_i <= b_i (bound branch):    (η̄_0, p̄_1..p̄_{i-1}) += p̄_i * ∂b_i/∂(η_0, p_1..p_{i-1})
+//! ```
+//!
+//! so `dp_i/dp_j` for `j < i` flows through `b_i` whenever the bound is the branch taken.
+//! Convention at the tie `o_i == b_i`: the bound branch, i.e. `ReLU'(0) = 0` in
+//! `ReLU(o_i - b_i) + b_i` (PyTorch's convention, the derivative from the side `o_i < b_i`).
+//!
+//! The same head clamps any candidate poles to the validity bounds: passing scaled poles
+//! `c p` as `o` returns `max(c p_i, b_i)`, with [`HeadTape::bound_active`] telling which
+//! entries were clamped (DESIGN 2.8, ablation 2).
+
+use crate::error::{AlphaNetError, Result, check_finite, check_len};
+
+/// What [`head_backward`] needs from one [`head_forward`], plus its scratch buffers. Build
+/// once per system order with [`HeadTape::new`] and reuse (no allocation per call).
+#[derive(Clone, Debug)]
+pub struct HeadTape {
+    eps: f64,
+    eta0: Vec<f64>,
+    p: Vec<f64>,
+    b: Vec<f64>,
+    bound_active: Vec<bool>,
+    /// `p̄`, accumulated during the reverse sweep.
+    p_bar: Vec<f64>,
+    /// `η̄_0` of the bound VJPs, before it is added to the caller's slice.
+    eta0_bar: Vec<f64>,
+    filled: bool,
+}
+
+impl HeadTape {
+    /// A tape for system order `r` (number of poles).
+    ///
+    /// # Errors
+    /// [`AlphaNetError::ZeroDimension`] if `r == 0`.
+    ///
+    /// # Example
+    /// ```
+    /// use alphanet::{HeadTape, head_forward};
+    /// let mut tape = HeadTape::new(2)?;
+    /// let mut p = [0.0; 2];
+    /// // h(x0) = 1, h'(x0) = -2: b_1 = max(2 / 1, 0) + 0.1 = 2.1; b_2 = eps = 0.1.
+    /// head_forward(&[1.0, 3.0], &[1.0, -2.0], 0.1, &mut p, &mut tape)?;
+    /// assert!((p[0] - 2.1).abs() < 1e-12 && p[1] == 3.0);
+    /// assert_eq!(tape.bound_active(), &[true, false]);
+    /// # Ok::<(), alphanet::AlphaNetError>(())
+    /// ```
+    pub fn new(r: usize) -> Result<Self> {
+        if r == 0 {
+            return Err(AlphaNetError::ZeroDimension {
+                what: "system order r".into(),
+            });
+        }
+        Ok(Self::alloc(r))
+    }
+
+    /// A tape for order `r >= 1` (the caller guarantees it).
+    pub(crate) fn alloc(r: usize) -> Self {
+        Self {
+            eps: 0.0,
+            eta0: vec![0.0; r],
+            p: vec![0.0; r],
+            b: vec![0.0; r],
+            bound_active: vec![false; r],
+            p_bar: vec![0.0; r],
+            eta0_bar: vec![0.0; r],
+            filled: false,
+        }
+    }
+
+    /// System order `r` this tape is for.
+    #[must_use]
+    pub fn order(&self) -> usize {
+        self.p.len()
+    }
+
+    /// Bounds `b_1..b_r` of the last forward.
+    #[must_use]
+    pub fn bounds(&self) -> &[f64] {
+        &self.b
+    }
+
+    /// Poles `p_1..p_r` of the last forward.
+    #[must_use]
+    pub fn poles(&self) -> &[f64] {
+        &self.p
+    }
+
+    /// For each `i`, whether the bound branch was taken (`o_i <= b_i`, so `p_i = b_i`).
+    #[must_use]
+    pub fn bound_active(&self) -> &[bool] {
+        &self.bound_active
+    }
+
+    /// Whether the tape holds a forward pass.
+    #[must_use]
+    pub fn has_forward(&self) -> bool {
+        self.filled
+    }
+}
+
+/// Forward of the head: writes `p_i = max(o_i, b_i(eta0, p_1..p_{i-1}))` to `p_out` and
+/// records the branches in `tape`. Allocation-free. On error the tape holds no forward.
+///
+/// `o`, `eta0` (`[h, h', ..., h^(r-1)]` at `x_0`) and `p_out` all have length `r`; `eps`
+/// is the margin of DESIGN 2.3.
+///
+/// # Errors
+/// [`AlphaNetError::LengthMismatch`], [`AlphaNetError::NonFinite`] (`o`, `eta0`),
+/// [`AlphaNetError::InvalidEps`], and [`AlphaNetError::Bound`] when a bound cannot be
+/// evaluated (for example `h(x_0) <= 0`: a start inside or on the obstacle).
+pub fn head_forward(
+    o: &[f64],
+    eta0: &[f64],
+    eps: f64,
+    p_out: &mut [f64],
+    tape: &mut HeadTape,
+) -> Result<()> {
+    tape.filled = false;
+    let r = tape.order();
+    check_len("o", r, o.len())?;
+    check_len("eta0", r, eta0.len())?;
+    check_len("p_out", r, p_out.len())?;
+    check_finite("o", o)?;
+    check_finite("eta0", eta0)?;
+    if !(eps.is_finite() && eps > 0.0) {
+        return Err(AlphaNetError::InvalidEps(eps));
+    }
+    tape.eps = eps;
+    tape.eta0.copy_from_slice(eta0);
+    for i in 1..=r {
+        let b = ecbf::validity_bound(i, eta0, &tape.p[..i - 1], eps)
+            .map_err(|source| AlphaNetError::Bound { i, source })?;
+        let k = i - 1;
+        // Tie -> bound branch: ReLU'(0) = 0 in ReLU(o - b) + b.
+        let bound = o[k] <= b;
+        tape.b[k] = b;
+        tape.bound_active[k] = bound;
+        tape.p[k] = if bound { b } else { o[k] };
+    }
+    p_out.copy_from_slice(&tape.p);
+    tape.filled = true;
+    Ok(())
+}
+
+/// Backward of the last [`head_forward`] in `tape`: given `p_bar = dL/dp`, **adds**
+/// `dL/do` to `o_bar` and, if given, `dL/deta0` (through the bounds) to `eta0_bar`.
+/// Allocation-free; the tape keeps its forward, so the backward may be repeated.
+///
+/// # Errors
+/// [`AlphaNetError::BackwardBeforeForward`], [`AlphaNetError::LengthMismatch`],
+/// [`AlphaNetError::NonFinite`] (`p_bar`), [`AlphaNetError::Bound`] if a bound's VJP
+/// fails. Nothing is written to `o_bar` / `eta0_bar` on error.
+pub fn head_backward(
+    tape: &mut HeadTape,
+    p_bar: &[f64],
+    o_bar: &mut [f64],
+    eta0_bar: Option<&mut [f64]>,
+) -> Result<()> {
+    if !tape.filled {
+        return Err(AlphaNetError::BackwardBeforeForward("head tape"));
+    }
+    let r = tape.order();
+    check_len("p_bar", r, p_bar.len())?;
+    check_finite("p_bar", p_bar)?;
+    check_len("o_bar", r, o_bar.len())?;
+    if let Some(e) = &eta0_bar {
+        check_len("eta0_bar", r, e.len())?;
+    }
+    tape.p_bar.copy_from_slice(p_bar);
+    tape.eta0_bar.fill(0.0);
+    for i in (1..=r).rev() {
+        let k = i - 1;
+        let g = tape.p_bar[k];
+        if tape.bound_active[k] && g != 0.0 {
+            ecbf::validity_bound_vjp(
+                i,
+                &tape.eta0,
+                &tape.p[..k],
+                tape.eps,
+                g,
+                &mut tape.eta0_bar,
+                &mut tape.p_bar[..k],
+            )
+            .map_err(|source| AlphaNetError::Bound { i, source })?;
+        }
+    }
+    for ((ob, pb), &bound) in o_bar.iter_mut().zip(&tape.p_bar).zip(&tape.bound_active) {
+        if !bound {
+            *ob += pb;
+        }
+    }
+    if let Some(e) = eta0_bar {
+        for (x, &d) in e.iter_mut().zip(&tape.eta0_bar) {
+            *x += d;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,503 @@
+//! A multilayer perceptron with ReLU hidden layers, a linear output layer and a
+//! hand-written backward pass (DESIGN 2.4: the alpha-net's body; two hidden layers of 100
+//! by default).
+//!
+//! With layer sizes `s_0 (input), s_1, ..., s_L (output)` and `a_0 = input`,
+//!
+//! ```text
+//! z_l = W_l a_{l-1} + b_l,   a_l = ReLU(z_l) for l < L,   o = a_L = z_L,
+//! ```
+//!
+//! `W_l` is `s_l x s_{l-1}`. All parameters live in **one flat `Vec<f64>`**, layer after
+//! layer, each layer's `W_l` row-major (`W_l[j][k]` at `offset_l + j * s_{l-1} + k`) then
+//! its `b_l`. Gradients use the same layout, so an optimiser, a finite-difference check
+//! along a random direction or a file format only ever see one slice.
+//!
+//! Backward (reverse mode, `δ_L = dL/do`):
+//!
+//! ```text
+//! dL/dW_l += δ_l a_{l-1}^T,   dL/db_l += δ_l,   δ_{l-1} = (W_l^T δ_l) ⊙ 1[z_{l-1} > 0].
+//! ```
+//!
+//! Convention at the ReLU kink: `ReLU'(0) = 0` (PyTorch's choice, so the paper's training
+//! sees the same one-sided derivative). Since `a = max(z, 0)`, `z > 0` exactly when
+//! `a > 0`, so the backward reads the mask from the stored activations.
+//!
+//! Forward and backward never allocate: they work in a caller-owned [`MlpWorkspace`],
+//! allocated once per architecture and reused. The backward *accumulates* into the
+//! caller's gradient slice, so a trainer can sum episodes in a fixed order.
+//!
+//! Initialisation (the paper's choice, DESIGN 3): every weight and bias uniform in
+//! `(0, init_scale)` (open interval), drawn in flat-layout order from a
+//! `Xoshiro256PlusPlus` seeded with `seed_from_u64(seed)`, so a seed fixes the network on
+//! every platform.
+
+use std::ops::Range;
+
+use rand::SeedableRng;
+use rand::distr::Open01;
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{AlphaNetError, Result, check_finite, check_len};
+use crate::persist::MlpRecord;
+
+/// Default hidden layer sizes (the paper's two layers of 100).
+pub const DEFAULT_HIDDEN: [usize; 2] = [100, 100];
+/// Default initialisation scale: parameters uniform in `(0, 0.04)` (DESIGN 3).
+pub const DEFAULT_INIT_SCALE: f64 = 0.04;
+
+/// Architecture and initialisation choices of an [`Mlp`] (input and output dimensions are
+/// fixed by the problem and passed separately).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MlpConfig {
+    /// Sizes of the hidden layers, input side first; each must be at least 1. May be
+    /// empty (a single affine layer).
+    pub hidden: Vec<usize>,
+    /// Weights and biases are drawn uniform in `(0, init_scale)`; must be finite and
+    /// positive.
+    pub init_scale: f64,
+}
+
+impl Default for MlpConfig {
+    fn default() -> Self {
+        Self {
+            hidden: DEFAULT_HIDDEN.to_vec(),
+            init_scale: DEFAULT_INIT_SCALE,
+        }
+    }
+}
+
+/// A ReLU MLP with a linear output layer and all parameters in one flat vector (layout in
+/// the [module docs](self)).
+///
+/// Serde (de)serialises it as the same self-describing record that [`Mlp::save_json`]
+/// writes (with `format` and `format_version`), validated on the way in, so it can be
+/// embedded in a checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "MlpRecord", into = "MlpRecord")]
+pub struct Mlp {
+    /// `[s_0, s_1, ..., s_L]`; always at least two entries, all non-zero (checked by the
+    /// constructors), which the indexing below relies on.
+    sizes: Vec<usize>,
+    /// `offsets[l]` is where layer `l`'s block (`W` then `b`) starts; `offsets[L]` is the
+    /// total parameter count.
+    offsets: Vec<usize>,
+    params: Vec<f64>,
+}
+
+impl Mlp {
+    /// A network `input_dim -> config.hidden... -> output_dim` with parameters drawn
+    /// uniform in `(0, config.init_scale)` from `Xoshiro256PlusPlus::seed_from_u64(seed)`.
+    ///
+    /// # Errors
+    /// [`AlphaNetError::ZeroDimension`] if any layer size is 0,
+    /// [`AlphaNetError::InvalidInitScale`] if the scale is not finite and positive.
+    ///
+    /// # Example
+    /// ```
+    /// use alphanet::{Mlp, MlpConfig};
+    /// let net = Mlp::new(9, 2, &MlpConfig::default(), 7)?;
+    /// assert_eq!(net.layer_sizes(), &[9, 100, 100, 2]);
+    /// assert_eq!(net.num_params(), (9 * 100 + 100) + (100 * 100 + 100) + (100 * 2 + 2));
+    /// assert!(net.params().iter().all(|&w| w > 0.0 && w < 0.04));
+    /// # Ok::<(), alphanet::AlphaNetError>(())
+    /// ```
+    pub fn new(input_dim: usize, output_dim: usize, config: &MlpConfig, seed: u64) -> Result<Self> {
+        let scale = config.init_scale;
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(AlphaNetError::InvalidInitScale(scale));
+        }
+        let sizes = layer_sizes(input_dim, &config.hidden, output_dim)?;
+        let offsets = layer_offsets(&sizes);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let params = (0..offsets[offsets.len() - 1])
+            .map(|_| scale * uniform_open01(&mut rng))
+            .collect();
+        Ok(Self {
+            sizes,
+            offsets,
+            params,
+        })
+    }
+
+    /// A network with the given architecture and flat parameter vector (layout in the
+    /// [module docs](self)).
+    ///
+    /// # Errors
+    /// [`AlphaNetError::ZeroDimension`] if a layer size is 0,
+    /// [`AlphaNetError::LengthMismatch`] if `params` does not have
+    /// the architecture's length, [`AlphaNetError::NonFinite`] if an entry is NaN/infinite.
+    ///
+    /// # Example
+    /// ```
+    /// use alphanet::Mlp;
+    /// // 2 -> 1: o = 3 x_0 - x_1 + 0.5
+    /// let net = Mlp::from_params(2, &[], 1, vec![3.0, -1.0, 0.5])?;
+    /// let mut ws = net.workspace();
+    /// assert_eq!(net.forward(&[1.0, 2.0], &mut ws)?, &[1.5]);
+    /// # Ok::<(), alphanet::AlphaNetError>(())
+    /// ```
+    pub fn from_params(
+        input_dim: usize,
+        hidden: &[usize],
+        output_dim: usize,
+        params: Vec<f64>,
+    ) -> Result<Self> {
+        let sizes = layer_sizes(input_dim, hidden, output_dim)?;
+        let offsets = layer_offsets(&sizes);
+        check_len("params", offsets[offsets.len() - 1], params.len())?;
+        check_finite("params", &params)?;
+        Ok(Self {
+            sizes,
+            offsets,
+            params,
+        })
+    }
+
+    /// A workspace sized for this architecture, to pass to [`Mlp::forward`] and
+    /// [`Mlp::backward`]. Allocate once and reuse.
+    #[must_use]
+    pub fn workspace(&self) -> MlpWorkspace {
+        MlpWorkspace::new(self)
+    }
+
+    /// Input dimension `s_0`.
+    #[must_use]
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+
+    /// Output dimension `s_L`.
+    #[must_use]
+    pub fn output_dim(&self) -> usize {
+        self.sizes[self.sizes.len() - 1]
+    }
+
+    /// Hidden layer sizes `s_1..s_{L-1}`.
+    #[must_use]
+    pub fn hidden_sizes(&self) -> &[usize] {
+        &self.sizes[1..self.sizes.len() - 1]
+    }
+
+    /// All layer sizes `[s_0, ..., s_L]`.
+    #[must_use]
+    pub fn layer_sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+
+    /// Number of affine layers `L` (hidden layers + 1).
+    #[must_use]
+    pub fn num_layers(&self) -> usize {
+        self.sizes.len() - 1
+    }
+
+    /// Total number of parameters.
+    #[must_use]
+    pub fn num_params(&self) -> usize {
+        self.params.len()
+    }
+
+    /// The flat parameter vector.
+    #[must_use]
+    pub fn params(&self) -> &[f64] {
+        &self.params
+    }
+
+    /// The flat parameter vector, mutably (for an optimiser step). Non-finite values
+    /// written here make the next forward fail with [`AlphaNetError::NonFinite`] on the
+    /// output, and [`Mlp::save_json`] refuse to save.
+    pub fn params_mut(&mut self) -> &mut [f64] {
+        &mut self.params
+    }
+
+    /// Range of `W_layer` (0-based layer index) in the flat vector, or `None` if
+    /// `layer >= num_layers()`.
+    #[must_use]
+    pub fn weight_range(&self, layer: usize) -> Option<Range<usize>> {
+        let start = *self.offsets.get(layer)?;
+        let len = self.sizes.get(layer + 1)? * self.sizes[layer];
+        Some(start..start + len)
+    }
+
+    /// Range of `b_layer` (0-based layer index) in the flat vector, or `None` if
+    /// `layer >= num_layers()`.
+    #[must_use]
+    pub fn bias_range(&self, layer: usize) -> Option<Range<usize>> {
+        let w = self.weight_range(layer)?;
+        Some(w.end..self.offsets[layer + 1])
+    }
+
+    /// Forward pass: fills `ws` with every layer's activation and returns the output `o`.
+    /// Allocation-free.
+    ///
+    /// # Errors
+    /// [`AlphaNetError::WorkspaceMismatch`] if `ws` was built for another architecture,
+    /// [`AlphaNetError::LengthMismatch`] / [`AlphaNetError::NonFinite`] for a bad `input`,
+    /// [`AlphaNetError::NonFinite`] (`what = "output"`) if the output overflows or the
+    /// parameters are not finite. After an error (other than a workspace mismatch) the
+    /// workspace holds no forward pass.
+    pub fn forward<'w>(&self, input: &[f64], ws: &'w mut MlpWorkspace) -> Result<&'w [f64]> {
+        self.check_workspace(ws)?;
+        ws.filled = false;
+        check_len("input", self.input_dim(), input.len())?;
+        check_finite("input", input)?;
+        let n_layers = self.num_layers();
+        ws.acts[..input.len()].copy_from_slice(input);
+        for l in 0..n_layers {
+            let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w, b) = self.layer_params(l);
+            let (before, after) = ws.acts.split_at_mut(ws.act_offsets[l + 1]);
+            let a_in = &before[ws.act_offsets[l]..];
+            let a_out = &mut after[..n_out];
+            let hidden = l + 1 < n_layers;
+            for ((row, &b_j), a_j) in w.chunks_exact(n_in).zip(b).zip(a_out.iter_mut()) {
+                let z = b_j + dot(row, a_in);
+                *a_j = if hidden { relu(z) } else { z };
+            }
+        }
+        check_finite("output", ws.output())?;
+        ws.filled = true;
+        Ok(ws.output())
+    }
+
+    /// Backward pass of the last [`Mlp::forward`] held in `ws`: given `o_bar = dL/do`,
+    /// **adds** `dL/dparams` to `grad` (flat layout, length [`Mlp::num_params`]) and, if
+    /// given, **adds** `dL/dinput` to `input_bar`. Allocation-free; `ws` keeps its forward
+    /// pass, so the backward may be repeated.
+    ///
+    /// # Errors
+    /// [`AlphaNetError::WorkspaceMismatch`], [`AlphaNetError::BackwardBeforeForward`],
+    /// [`AlphaNetError::LengthMismatch`] for `o_bar`, `grad` or `input_bar`,
+    /// [`AlphaNetError::NonFinite`] for `o_bar`. Nothing is written on error.
+    pub fn backward(
+        &self,
+        ws: &mut MlpWorkspace,
+        o_bar: &[f64],
+        grad: &mut [f64],
+        input_bar: Option<&mut [f64]>,
+    ) -> Result<()> {
+        self.check_workspace(ws)?;
+        if !ws.filled {
+            return Err(AlphaNetError::BackwardBeforeForward("MLP workspace"));
+        }
+        check_len("o_bar", self.output_dim(), o_bar.len())?;
+        check_finite("o_bar", o_bar)?;
+        check_len("grad", self.num_params(), grad.len())?;
+        if let Some(ib) = &input_bar {
+            check_len("input_bar", self.input_dim(), ib.len())?;
+        }
+        let want_input = input_bar.is_some();
+        ws.delta[..o_bar.len()].copy_from_slice(o_bar);
+        for l in (0..self.num_layers()).rev() {
+            let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w, _) = self.layer_params(l);
+            let a_in = &ws.acts[ws.act_offsets[l]..ws.act_offsets[l + 1]];
+            let (g_w, g_b) = grad[self.offsets[l]..self.offsets[l + 1]].split_at_mut(n_in * n_out);
+            let delta = &ws.delta[..n_out];
+            for ((g_row, g_bj), &d) in g_w.chunks_exact_mut(n_in).zip(g_b).zip(delta) {
+                *g_bj += d;
+                // Rows with a zero sensitivity (ReLU off) contribute nothing; skipping
+                // them halves the work of a typical backward.
+                if d != 0.0 {
+                    axpy(g_row, d, a_in);
+                }
+            }
+            if l == 0 && !want_input {
+                break;
+            }
+            let prev = &mut ws.delta_prev[..n_in];
+            prev.fill(0.0);
+            for (row, &d) in w.chunks_exact(n_in).zip(delta) {
+                if d != 0.0 {
+                    axpy(prev, d, row);
+                }
+            }
+            if l > 0 {
+                for (p, &a) in prev.iter_mut().zip(a_in) {
+                    if a <= 0.0 {
+                        *p = 0.0;
+                    }
+                }
+            }
+            std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
+        }
+        if let Some(ib) = input_bar {
+            for (x, &d) in ib.iter_mut().zip(&ws.delta[..self.input_dim()]) {
+                *x += d;
+            }
+        }
+        Ok(())
+    }
+
+    /// `(W_l, b_l)` of layer `l`.
+    fn layer_params(&self, l: usize) -> (&[f64], &[f64]) {
+        let block = &self.params[self.offsets[l]..self.offsets[l + 1]];
+        block.split_at(self.sizes[l] * self.sizes[l + 1])
+    }
+
+    fn check_workspace(&self, ws: &MlpWorkspace) -> Result<()> {
+        if ws.sizes == self.sizes {
+            Ok(())
+        } else {
+            Err(AlphaNetError::WorkspaceMismatch {
+                workspace: ws.sizes.clone(),
+                network: self.sizes.clone(),
+            })
+        }
+    }
+
+    /// Parts for serialisation: `(sizes, params)`.
+    pub(crate) fn into_parts(self) -> (Vec<usize>, Vec<f64>) {
+        (self.sizes, self.params)
+    }
+}
+
+/// Caller-owned buffers for one forward/backward of an [`Mlp`]: every layer's activation
+/// and two sensitivity vectors. Build with [`Mlp::workspace`]; reuse across calls.
+#[derive(Clone, Debug)]
+pub struct MlpWorkspace {
+    sizes: Vec<usize>,
+    /// `a_0, a_1, ..., a_L` back to back.
+    acts: Vec<f64>,
+    /// Start of `a_l` in `acts`, plus the total length at the end.
+    act_offsets: Vec<usize>,
+    delta: Vec<f64>,
+    delta_prev: Vec<f64>,
+    filled: bool,
+}
+
+impl MlpWorkspace {
+    /// A workspace for `mlp`'s architecture (same as [`Mlp::workspace`]).
+    ///
+    /// # Example
+    /// ```
+    /// use alphanet::{Mlp, MlpConfig, MlpWorkspace};
+    /// let net = Mlp::new(3, 1, &MlpConfig::default(), 0)?;
+    /// let mut ws = MlpWorkspace::new(&net);
+    /// let o = net.forward(&[0.1, 0.2, 0.3], &mut ws)?[0];
+    /// assert_eq!(ws.output(), &[o]);
+    /// # Ok::<(), alphanet::AlphaNetError>(())
+    /// ```
+    #[must_use]
+    pub fn new(mlp: &Mlp) -> Self {
+        let sizes = mlp.sizes.clone();
+        let mut act_offsets = Vec::with_capacity(sizes.len() + 1);
+        let mut total = 0;
+        for &s in &sizes {
+            act_offsets.push(total);
+            total += s;
+        }
+        act_offsets.push(total);
+        let widest = sizes.iter().copied().max().unwrap_or(0);
+        Self {
+            sizes,
+            acts: vec![0.0; total],
+            act_offsets,
+            delta: vec![0.0; widest],
+            delta_prev: vec![0.0; widest],
+            filled: false,
+        }
+    }
+
+    /// The output `o` of the last successful forward (zeros before the first one).
+    #[must_use]
+    pub fn output(&self) -> &[f64] {
+        let n = self.act_offsets.len();
+        &self.acts[self.act_offsets[n - 2]..self.act_offsets[n - 1]]
+    }
+
+    /// Activation `a_layer` of the last forward: `layer = 0` is the input, `1..L-1` the
+    /// hidden layers after ReLU, `L` the output. `None` if `layer > L`.
+    #[must_use]
+    pub fn activation(&self, layer: usize) -> Option<&[f64]> {
+        let start = *self.act_offsets.get(layer)?;
+        let end = *self.act_offsets.get(layer + 1)?;
+        Some(&self.acts[start..end])
+    }
+
+    /// Layer sizes `[s_0, ..., s_L]` this workspace was built for.
+    #[must_use]
+    pub fn layer_sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+
+    /// Whether the workspace holds a forward pass that a backward can use.
+    #[must_use]
+    pub fn has_forward(&self) -> bool {
+        self.filled
+    }
+}
+
+/// `[input_dim, hidden..., output_dim]`, rejecting zero sizes.
+fn layer_sizes(input_dim: usize, hidden: &[usize], output_dim: usize) -> Result<Vec<usize>> {
+    if input_dim == 0 {
+        return Err(AlphaNetError::ZeroDimension {
+            what: "input_dim".into(),
+        });
+    }
+    if let Some(i) = hidden.iter().position(|&h| h == 0) {
+        return Err(AlphaNetError::ZeroDimension {
+            what: format!("hidden[{i}]"),
+        });
+    }
+    if output_dim == 0 {
+        return Err(AlphaNetError::ZeroDimension {
+            what: "output_dim".into(),
+        });
+    }
+    let mut sizes = Vec::with_capacity(hidden.len() + 2);
+    sizes.push(input_dim);
+    sizes.extend_from_slice(hidden);
+    sizes.push(output_dim);
+    Ok(sizes)
+}
+
+/// Start of each layer's `(W, b)` block, plus the total count.
+fn layer_offsets(sizes: &[usize]) -> Vec<usize> {
+    let mut offsets = Vec::with_capacity(sizes.len());
+    let mut total = 0;
+    offsets.push(0);
+    for pair in sizes.windows(2) {
+        total += pair[0] * pair[1] + pair[1];
+        offsets.push(total);
+    }
+    offsets
+}
+
+fn uniform_open01<R: Rng>(rng: &mut R) -> f64 {
+    rng.sample::<f64, _>(Open01)
+}
+
+#[inline]
+fn relu(z: f64) -> f64 {
+    if z > 0.0 { z } else { 0.0 }
+}
+
+/// `sum_k a_k b_k` with four independent accumulators (fixed order, so deterministic).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    let mut acc = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// `y += alpha x`.
+#[inline]
+fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
+    for (yi, &xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}

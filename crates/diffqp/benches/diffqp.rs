@@ -1,0 +1,136 @@
+//! Criterion benchmarks of the QP layer (ids fixed by issue 3):
+//! `ecbf_qp/fwd_bwd/{m1,m2,m8}` (slack ECBF-QP, `d = 2`, warm-started from the previous
+//! step's active set as along a rollout), `dense_qp/fwd_bwd/{n3_m3,n9_m11}` (generic path,
+//! cold start) and `clarabel/fwd/n3_m3` (clarabel forward only, including its setup).
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use diffqp::{
+    DenseGrads, DenseQp, DenseSolution, DenseSolver, EcbfQp, Mode, Settings, solve_clarabel,
+};
+
+/// Deterministic pseudo-random numbers in `[-1, 1)` (splitmix64), so the data need no RNG
+/// dependency.
+fn data(seed: u64, len: usize) -> Vec<f64> {
+    let mut s = seed;
+    (0..len)
+        .map(|_| {
+            s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = s;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        })
+        .collect()
+}
+
+/// Rows of an ECBF-QP in which the performance input violates every other row.
+fn ecbf_rows(m: usize) -> (Vec<f64>, Vec<f64>) {
+    let a: Vec<f64> = data(7 + m as u64, 2 * m).iter().map(|v| 3.0 * v).collect();
+    let b = (0..m)
+        .map(|j| if j % 2 == 0 { -1.0 - 0.1 * j as f64 } else { 2.0 })
+        .collect();
+    (a, b)
+}
+
+fn bench_ecbf(c: &mut Criterion) {
+    let mut group = c.benchmark_group("ecbf_qp");
+    let u_perf = [0.8, -0.3];
+    for m in [1usize, 2, 8] {
+        let (a, b) = ecbf_rows(m);
+        let qp = EcbfQp::new(2, m).expect("valid dimensions");
+        let warm = qp
+            .solve(&u_perf, &a, &b, Mode::Slack(1e3), None)
+            .expect("slack QPs are always feasible")
+            .active();
+        let mut up_bar = [0.0; 2];
+        let mut a_bar = vec![0.0; 2 * m];
+        let mut b_bar = vec![0.0; m];
+        let delta_bar = vec![0.1; m];
+        group.bench_with_input(BenchmarkId::new("fwd_bwd", format!("m{m}")), &m, |bch, _| {
+            bch.iter(|| {
+                let sol = qp
+                    .solve(
+                        black_box(&u_perf),
+                        black_box(&a),
+                        black_box(&b),
+                        Mode::Slack(1e3),
+                        Some(warm),
+                    )
+                    .expect("feasible");
+                qp.backward(
+                    &sol,
+                    &a,
+                    black_box(&[1.0, -0.5]),
+                    &delta_bar,
+                    &mut up_bar,
+                    &mut a_bar,
+                    &mut b_bar,
+                )
+                .expect("valid lengths");
+                black_box(&b_bar);
+            });
+        });
+    }
+    group.finish();
+}
+
+/// A feasible dense QP with about half of its rows active at the optimum.
+fn dense_problem(n: usize, m: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let bm = data(11 + n as u64, n * n);
+    let mut p = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            p[i * n + j] = (0..n).map(|k| bm[i * n + k] * bm[j * n + k]).sum::<f64>();
+        }
+        p[i * n + i] += 1.0;
+    }
+    let q = data(13 + n as u64, n).iter().map(|v| 3.0 * v).collect();
+    let g = data(17 + m as u64, m * n);
+    let h = data(19 + m as u64, m).iter().map(|v| 0.2 * v.abs()).collect();
+    (p, q, g, h)
+}
+
+fn bench_dense(c: &mut Criterion) {
+    let mut group = c.benchmark_group("dense_qp");
+    for (n, m) in [(3usize, 3usize), (9, 11)] {
+        let (p, q, g, h) = dense_problem(n, m);
+        let qp = DenseQp::new(&p, &q, &g, &h).expect("valid data");
+        let mut solver = DenseSolver::new(Settings::default()).expect("default settings");
+        let mut sol = DenseSolution::new();
+        let mut grads = DenseGrads::new();
+        let z_bar = data(23, n);
+        group.bench_with_input(
+            BenchmarkId::new("fwd_bwd", format!("n{n}_m{m}")),
+            &n,
+            |bch, _| {
+                bch.iter(|| {
+                    solver
+                        .solve(black_box(&qp), None, &mut sol)
+                        .expect("feasible");
+                    solver
+                        .backward(&qp, &sol, black_box(&z_bar), &mut grads)
+                        .expect("valid lengths");
+                    black_box(grads.dh());
+                });
+            },
+        );
+    }
+    group.finish();
+}
+
+fn bench_clarabel(c: &mut Criterion) {
+    let mut group = c.benchmark_group("clarabel");
+    let (p, q, g, h) = dense_problem(3, 3);
+    let qp = DenseQp::new(&p, &q, &g, &h).expect("valid data");
+    let settings = Settings::default();
+    group.bench_with_input(BenchmarkId::new("fwd", "n3_m3"), &3, |bch, _| {
+        bch.iter(|| black_box(solve_clarabel(black_box(&qp), &settings).expect("feasible")));
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_ecbf, bench_dense, bench_clarabel);
+criterion_main!(benches);

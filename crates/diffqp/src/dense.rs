@@ -1,0 +1,675 @@
+//! The generic dense QP layer: exact forward by the Goldfarb-Idnani active-set method,
+//! backward by the KKT adjoint on the active set (DESIGN 2.5, 5).
+//!
+//! Problem (`P` symmetric positive definite, `n >= 1` variables, `m >= 0` inequality and
+//! `n_eq >= 0` equality rows):
+//!
+//! ```text
+//! min_z 1/2 z^T P z + q^T z   s.t.   G z <= h,   A z = b
+//! ```
+//!
+//! with Lagrangian `1/2 z^T P z + q^T z + lambda^T (G z - h) + nu^T (A z - b)`, so
+//! `P z + q + G^T lambda + A^T nu = 0` and `lambda >= 0` at the solution.
+//!
+//! # Active set
+//! Row `i` is *active* iff `lambda_i + (G z - h)_i > active_tol * s_i` (the combined test of
+//! DESIGN 2.5, row scale `s_i` on [`Settings::active_tol`]). Rows with
+//! `|lambda_i + (G z - h)_i| <= active_tol * s_i` are *weakly active*: the constraint holds
+//! with equality but its multiplier is zero, the solution map has a kink there and the
+//! solution reports [`Status::Degenerate`].
+//!
+//! # Backward
+//! Given `z_bar = dl/dz`, with `C = [A; G_S]` the equality rows and the active rows `S`,
+//! solve `[P C^T; C 0] [d_z; d_lam] = [-z_bar; 0]` (OptNet's sign convention) and return
+//!
+//! ```text
+//! dq = d_z                      dP = 1/2 (d_z z^T + z d_z^T)
+//! dG_i = d_lam_i z^T + lambda_i d_z^T,   dh_i = -d_lam_i        (i in S; zero otherwise)
+//! dA_k = d_nu_k  z^T + nu_k     d_z^T,   db_k = -d_nu_k
+//! ```
+//!
+//! `dG` is the corrected OptNet formula (the paper's print squares `lambda`); `dP` treats
+//! the entries of `P` as independent in `1/2 sum P_ij z_i z_j` and is therefore symmetric
+//! (DESIGN 5).
+//!
+//! **One-sided convention at weakly active rows**: they are treated as *inactive* (zero
+//! `dG_i`, `dh_i`). The result is the derivative of the branch of the solution map on which
+//! those rows stay slack, i.e. the one-sided directional derivative for every perturbation
+//! under which they become strictly inactive (for `h_i`: the derivative from the right,
+//! loosening the row).
+//!
+//! **Rank-deficient active set** (parallel rows, more active rows than variables, possible
+//! when the solution comes from another solver through
+//! [`DenseSolution::from_primal_dual`]; the Goldfarb-Idnani working set itself is always
+//! independent): rows are processed equalities first, then active inequalities by
+//! decreasing `lambda` (ties by index); a row dependent on the rows kept before it (see
+//! [`Settings::dependence_tol`]) is dropped and its multiplier is moved exactly onto the
+//! rows it is a combination of. The gradient is then that of the QP without the dropped
+//! rows: always finite, and the one-sided derivative for perturbations that loosen the
+//! dropped rows whenever the transferred multipliers stay non-negative.
+
+use crate::adjoint::{Adjoint, kkt_adjoint};
+use crate::error::{QpError, Result, check_finite, check_len, check_slice};
+use crate::gi;
+use crate::linalg::cholesky;
+use crate::settings::Settings;
+
+/// Relative symmetry tolerance for `P` (of `max |P_ij|`).
+const SYMMETRY_TOL: f64 = 1e-10;
+
+/// Why the solution is reported the way it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Status {
+    /// Optimal and strictly complementary: every row is clearly active or clearly
+    /// inactive, so the backward is the true derivative.
+    Optimal,
+    /// Optimal, but at least one row is weakly active (`lambda_i ~ 0` and
+    /// `(G z - h)_i ~ 0`): the backward is the documented one-sided derivative.
+    Degenerate,
+}
+
+/// A borrowed, validated dense QP (all matrices row-major).
+///
+/// Construction checks the lengths, finiteness and the symmetry of `P`; positive
+/// definiteness is checked by the solvers' Cholesky factorisation.
+#[derive(Debug, Clone, Copy)]
+pub struct DenseQp<'a> {
+    n: usize,
+    m: usize,
+    n_eq: usize,
+    p: &'a [f64],
+    q: &'a [f64],
+    g: &'a [f64],
+    h: &'a [f64],
+    a: &'a [f64],
+    b: &'a [f64],
+}
+
+impl<'a> DenseQp<'a> {
+    /// `min 1/2 z^T P z + q^T z s.t. G z <= h` with `n = q.len()`, `m = h.len()`;
+    /// `p` is `n x n` and `g` is `m x n`, both row-major.
+    ///
+    /// # Errors
+    /// [`QpError::InvalidParameter`] if `n = 0`, [`QpError::Dimension`] for wrong lengths,
+    /// [`QpError::NonFinite`] for NaN or infinite entries, [`QpError::NotSymmetric`].
+    ///
+    /// # Example
+    /// ```
+    /// use diffqp::DenseQp;
+    /// // min 1/2 |z|^2 - z_0  s.t.  z_0 <= 0.5
+    /// let qp = DenseQp::new(&[1.0, 0.0, 0.0, 1.0], &[-1.0, 0.0], &[1.0, 0.0], &[0.5])?;
+    /// assert_eq!((qp.n(), qp.m(), qp.n_eq()), (2, 1, 0));
+    /// # Ok::<(), diffqp::QpError>(())
+    /// ```
+    pub fn new(p: &'a [f64], q: &'a [f64], g: &'a [f64], h: &'a [f64]) -> Result<Self> {
+        let n = q.len();
+        let m = h.len();
+        if n == 0 {
+            return Err(QpError::InvalidParameter {
+                name: "n",
+                value: 0.0,
+                reason: "the QP needs at least one variable (q is empty)",
+            });
+        }
+        check_slice("P", p, n * n)?;
+        check_finite("q", q)?;
+        check_slice("G", g, m * n)?;
+        check_finite("h", h)?;
+        let scale = p.iter().fold(0.0_f64, |s, v| s.max(v.abs()));
+        for i in 0..n {
+            for j in i + 1..n {
+                let (upper, lower) = (p[i * n + j], p[j * n + i]);
+                if (upper - lower).abs() > SYMMETRY_TOL * scale {
+                    return Err(QpError::NotSymmetric {
+                        row: i,
+                        col: j,
+                        upper,
+                        lower,
+                    });
+                }
+            }
+        }
+        Ok(Self {
+            n,
+            m,
+            n_eq: 0,
+            p,
+            q,
+            g,
+            h,
+            a: &[],
+            b: &[],
+        })
+    }
+
+    /// Add equality rows `A z = b` (`a` is `n_eq x n` row-major, `n_eq = b.len()`).
+    ///
+    /// # Errors
+    /// [`QpError::Dimension`], [`QpError::NonFinite`].
+    ///
+    /// # Example
+    /// ```
+    /// use diffqp::DenseQp;
+    /// let qp = DenseQp::new(&[1.0, 0.0, 0.0, 1.0], &[0.0, 0.0], &[], &[])?
+    ///     .with_equalities(&[1.0, 1.0], &[1.0])?;
+    /// assert_eq!(qp.n_eq(), 1);
+    /// # Ok::<(), diffqp::QpError>(())
+    /// ```
+    pub fn with_equalities(self, a: &'a [f64], b: &'a [f64]) -> Result<Self> {
+        check_slice("A", a, b.len() * self.n)?;
+        check_finite("b", b)?;
+        Ok(Self {
+            n_eq: b.len(),
+            a,
+            b,
+            ..self
+        })
+    }
+
+    /// Number of variables.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// Number of inequality rows.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+    /// Number of equality rows.
+    pub fn n_eq(&self) -> usize {
+        self.n_eq
+    }
+    /// `P`, row-major `n x n`.
+    pub fn p(&self) -> &'a [f64] {
+        self.p
+    }
+    /// `q`.
+    pub fn q(&self) -> &'a [f64] {
+        self.q
+    }
+    /// `G`, row-major `m x n`.
+    pub fn g(&self) -> &'a [f64] {
+        self.g
+    }
+    /// `h`.
+    pub fn h(&self) -> &'a [f64] {
+        self.h
+    }
+    /// `A`, row-major `n_eq x n`.
+    pub fn a(&self) -> &'a [f64] {
+        self.a
+    }
+    /// `b`.
+    pub fn b(&self) -> &'a [f64] {
+        self.b
+    }
+
+    /// Objective `1/2 z^T P z + q^T z` (no length check beyond `z.len() >= n`).
+    pub fn objective(&self, z: &[f64]) -> f64 {
+        let n = self.n;
+        (0..n)
+            .map(|i| {
+                let pz: f64 = (0..n).map(|j| self.p[i * n + j] * z[j]).sum();
+                z[i] * (0.5 * pz + self.q[i])
+            })
+            .sum()
+    }
+
+    /// Residual `(G z - h)_i` and the row scale `1 + |h_i| + sum_j |G_ij z_j|`.
+    pub(crate) fn row_residual(&self, i: usize, z: &[f64]) -> (f64, f64) {
+        let n = self.n;
+        let mut gz = 0.0;
+        let mut scale = 1.0 + self.h[i].abs();
+        for (gij, zj) in self.g[i * n..(i + 1) * n].iter().zip(z) {
+            gz += gij * zj;
+            scale += (gij * zj).abs();
+        }
+        (gz - self.h[i], scale)
+    }
+}
+
+/// Primal-dual solution of a [`DenseQp`], reusable across calls (buffers keep their
+/// capacity, so a solve into an already sized solution does not allocate).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseSolution {
+    z: Vec<f64>,
+    lambda: Vec<f64>,
+    nu: Vec<f64>,
+    active: Vec<usize>,
+    status: Status,
+    iterations: usize,
+}
+
+impl Default for DenseSolution {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl DenseSolution {
+    /// An empty solution to be filled by [`DenseSolver::solve`].
+    ///
+    /// # Example
+    /// ```
+    /// let sol = diffqp::DenseSolution::new();
+    /// assert!(sol.z().is_empty());
+    /// ```
+    pub fn new() -> Self {
+        Self {
+            z: Vec::new(),
+            lambda: Vec::new(),
+            nu: Vec::new(),
+            active: Vec::new(),
+            status: Status::Optimal,
+            iterations: 0,
+        }
+    }
+
+    /// Wrap a primal-dual pair computed elsewhere (e.g. by [`crate::solve_clarabel`]) so that
+    /// [`DenseSolver::backward`] can differentiate it; the active set and status are
+    /// determined by the combined test.
+    ///
+    /// # Errors
+    /// [`QpError::Dimension`], [`QpError::NonFinite`], and [`QpError::InvalidParameter`] if
+    /// some `lambda_i < 0`.
+    ///
+    /// # Example
+    /// ```
+    /// use diffqp::{DenseQp, DenseSolution, Settings, Status};
+    /// let qp = DenseQp::new(&[1.0], &[-1.0], &[1.0], &[0.5])?;
+    /// let sol = DenseSolution::from_primal_dual(&qp, &[0.5], &[0.5], &[], &Settings::default())?;
+    /// assert_eq!((sol.active(), sol.status()), (&[0usize][..], Status::Optimal));
+    /// # Ok::<(), diffqp::QpError>(())
+    /// ```
+    pub fn from_primal_dual(
+        qp: &DenseQp<'_>,
+        z: &[f64],
+        lambda: &[f64],
+        nu: &[f64],
+        settings: &Settings,
+    ) -> Result<Self> {
+        settings.validate()?;
+        check_slice("z", z, qp.n)?;
+        check_slice("lambda", lambda, qp.m)?;
+        check_slice("nu", nu, qp.n_eq)?;
+        if let Some(i) = lambda.iter().position(|&l| l < 0.0) {
+            return Err(QpError::InvalidParameter {
+                name: "lambda",
+                value: lambda[i],
+                reason: "multipliers of G z <= h must be non-negative",
+            });
+        }
+        let mut sol = Self::new();
+        sol.z.extend_from_slice(z);
+        sol.lambda.extend_from_slice(lambda);
+        sol.nu.extend_from_slice(nu);
+        sol.classify(qp, settings);
+        Ok(sol)
+    }
+
+    /// Fill `active` and `status` from `z`, `lambda` by the combined test.
+    fn classify(&mut self, qp: &DenseQp<'_>, settings: &Settings) {
+        let lambda_max = self.lambda.iter().fold(0.0_f64, |a, &l| a.max(l));
+        self.active.clear();
+        self.status = Status::Optimal;
+        for i in 0..qp.m {
+            let (resid, scale) = qp.row_residual(i, &self.z);
+            let (active, weak) = settings.classify(self.lambda[i], resid, scale + lambda_max);
+            if active {
+                self.active.push(i);
+            }
+            if weak {
+                self.status = Status::Degenerate;
+            }
+        }
+    }
+
+    /// The minimiser `z*` (`n`).
+    pub fn z(&self) -> &[f64] {
+        &self.z
+    }
+    /// Multipliers `lambda >= 0` of `G z <= h` (`m`).
+    pub fn lambda(&self) -> &[f64] {
+        &self.lambda
+    }
+    /// Multipliers `nu` of `A z = b` (`n_eq`; zero for redundant rows).
+    pub fn nu(&self) -> &[f64] {
+        &self.nu
+    }
+    /// Indices of the active inequality rows (combined test), increasing; pass them as the
+    /// warm start of the next, similar QP.
+    pub fn active(&self) -> &[usize] {
+        &self.active
+    }
+    /// [`Status::Optimal`] or [`Status::Degenerate`].
+    pub fn status(&self) -> Status {
+        self.status
+    }
+    /// Add/drop steps the active-set method took (0 for [`DenseSolution::from_primal_dual`]).
+    pub fn iterations(&self) -> usize {
+        self.iterations
+    }
+}
+
+/// Gradients of a scalar loss with respect to the QP data, as computed by
+/// [`DenseSolver::backward`] (row-major like the inputs).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DenseGrads {
+    dp: Vec<f64>,
+    dq: Vec<f64>,
+    dg: Vec<f64>,
+    dh: Vec<f64>,
+    da: Vec<f64>,
+    db: Vec<f64>,
+}
+
+impl DenseGrads {
+    /// Empty gradients to be filled by [`DenseSolver::backward`].
+    ///
+    /// # Example
+    /// ```
+    /// let g = diffqp::DenseGrads::new();
+    /// assert!(g.dq().is_empty());
+    /// ```
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// `dl/dP`, symmetric, `n x n`.
+    pub fn dp(&self) -> &[f64] {
+        &self.dp
+    }
+    /// `dl/dq` (`n`).
+    pub fn dq(&self) -> &[f64] {
+        &self.dq
+    }
+    /// `dl/dG` (`m x n`).
+    pub fn dg(&self) -> &[f64] {
+        &self.dg
+    }
+    /// `dl/dh` (`m`).
+    pub fn dh(&self) -> &[f64] {
+        &self.dh
+    }
+    /// `dl/dA` (`n_eq x n`).
+    pub fn da(&self) -> &[f64] {
+        &self.da
+    }
+    /// `dl/db` (`n_eq`).
+    pub fn db(&self) -> &[f64] {
+        &self.db
+    }
+}
+
+/// Growable scratch of the Goldfarb-Idnani loop.
+#[derive(Debug, Clone, Default)]
+struct GiBuffers {
+    l: Vec<f64>,
+    j: Vec<f64>,
+    r: Vec<f64>,
+    z: Vec<f64>,
+    d: Vec<f64>,
+    step: Vec<f64>,
+    rv: Vec<f64>,
+    u: Vec<f64>,
+    np: Vec<f64>,
+    act: Vec<usize>,
+    norms: Vec<f64>,
+    in_act: Vec<bool>,
+}
+
+/// Growable scratch of the backward.
+#[derive(Debug, Clone, Default)]
+struct AdjBuffers {
+    l: Vec<f64>,
+    rows: Vec<f64>,
+    mult: Vec<f64>,
+    order: Vec<usize>,
+    d_z: Vec<f64>,
+    d_lam: Vec<f64>,
+    mult_eff: Vec<f64>,
+    kept: Vec<bool>,
+    qmat: Vec<f64>,
+    rmat: Vec<f64>,
+    coef: Vec<f64>,
+    pos: Vec<usize>,
+    v: Vec<f64>,
+}
+
+/// Resize without shrinking capacity (no allocation once the buffer is large enough).
+fn fit<T: Clone + Default>(v: &mut Vec<T>, len: usize) {
+    v.resize(len, T::default());
+}
+
+/// Reusable workspace of the dense active-set forward and KKT-adjoint backward.
+///
+/// Buffers grow to the largest problem seen and are then reused: after the first call of
+/// a given size, [`DenseSolver::solve`] and [`DenseSolver::backward`] do not allocate.
+#[derive(Debug, Clone)]
+pub struct DenseSolver {
+    settings: Settings,
+    gi: GiBuffers,
+    adj: AdjBuffers,
+}
+
+impl DenseSolver {
+    /// A solver with the given tolerances.
+    ///
+    /// # Errors
+    /// [`QpError::InvalidParameter`] if the settings are invalid ([`Settings::validate`]).
+    ///
+    /// # Example
+    /// ```
+    /// use diffqp::{DenseGrads, DenseQp, DenseSolution, DenseSolver, Settings};
+    /// // min 1/2 |z|^2 - z_0 - z_1  s.t.  z_0 + z_1 <= 1   ->   z = (0.5, 0.5), lambda = 0.5
+    /// let qp = DenseQp::new(&[1.0, 0.0, 0.0, 1.0], &[-1.0, -1.0], &[1.0, 1.0], &[1.0])?;
+    /// let mut solver = DenseSolver::new(Settings::default())?;
+    /// let mut sol = DenseSolution::new();
+    /// solver.solve(&qp, None, &mut sol)?;
+    /// assert!((sol.z()[0] - 0.5).abs() < 1e-12 && (sol.lambda()[0] - 0.5).abs() < 1e-12);
+    /// assert_eq!(sol.active(), &[0]);
+    /// // gradient of l = z_0 with respect to h: z_0 = h / 2
+    /// let mut grads = DenseGrads::new();
+    /// solver.backward(&qp, &sol, &[1.0, 0.0], &mut grads)?;
+    /// assert!((grads.dh()[0] - 0.5).abs() < 1e-12);
+    /// # Ok::<(), diffqp::QpError>(())
+    /// ```
+    pub fn new(settings: Settings) -> Result<Self> {
+        settings.validate()?;
+        Ok(Self {
+            settings,
+            gi: GiBuffers::default(),
+            adj: AdjBuffers::default(),
+        })
+    }
+
+    /// The tolerances in use.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// Solve `qp` into `out`, optionally warm-started from the active set of a previous,
+    /// similar QP (e.g. `prev.active()`; indices must be `< m`).
+    ///
+    /// # Errors
+    /// [`QpError::NotPositiveDefinite`], [`QpError::Infeasible`],
+    /// [`QpError::WarmStartIndex`], and (only for pathological inputs)
+    /// [`QpError::IterationLimit`] or [`QpError::Numerical`]. On error `out` is unspecified.
+    pub fn solve(
+        &mut self,
+        qp: &DenseQp<'_>,
+        warm_start: Option<&[usize]>,
+        out: &mut DenseSolution,
+    ) -> Result<()> {
+        let (n, m, n_eq) = (qp.n, qp.m, qp.n_eq);
+        let b = &mut self.gi;
+        for v in [&mut b.l, &mut b.j, &mut b.r] {
+            fit(v, n * n);
+        }
+        for v in [
+            &mut b.z, &mut b.d, &mut b.step, &mut b.rv, &mut b.u, &mut b.np,
+        ] {
+            fit(v, n);
+        }
+        fit(&mut b.act, n);
+        fit(&mut b.norms, m);
+        fit(&mut b.in_act, m);
+        let pb = gi::Problem {
+            n,
+            m,
+            n_eq,
+            p: qp.p,
+            c: qp.q,
+            g: qp.g,
+            h: qp.h,
+            a: qp.a,
+            b: qp.b,
+        };
+        let mut work = gi::Work {
+            l: &mut b.l,
+            j: &mut b.j,
+            r: &mut b.r,
+            z: &mut b.z,
+            d: &mut b.d,
+            step: &mut b.step,
+            rv: &mut b.rv,
+            u: &mut b.u,
+            np: &mut b.np,
+            act: &mut b.act,
+            norms: &mut b.norms,
+            in_act: &mut b.in_act,
+        };
+        let outcome = gi::solve(&pb, &mut work, warm_start.unwrap_or(&[]), &self.settings)?;
+        out.z.clear();
+        out.z.extend_from_slice(&b.z[..n]);
+        out.lambda.clear();
+        out.lambda.resize(m, 0.0);
+        out.nu.clear();
+        out.nu.resize(n_eq, 0.0);
+        for (&id, &u) in b.act[..outcome.q].iter().zip(&b.u[..outcome.q]) {
+            if id < m {
+                // Rounding can leave a multiplier a few ulps below zero.
+                out.lambda[id] = u.max(0.0);
+            } else {
+                out.nu[id - m] = -u;
+            }
+        }
+        out.iterations = outcome.iterations;
+        out.classify(qp, &self.settings);
+        Ok(())
+    }
+
+    /// Backward of [`DenseSolver::solve`]: gradients of a loss `l(z*)` with respect to all
+    /// QP data, given `z_bar = dl/dz*` (overwrites `grads`). See the module docs for the
+    /// formulas and the conventions at degenerate points.
+    ///
+    /// `sol` must be a solution of `qp` (from [`DenseSolver::solve`] or
+    /// [`DenseSolution::from_primal_dual`]).
+    ///
+    /// # Errors
+    /// [`QpError::Dimension`] if `z_bar` or `sol` do not match `qp`,
+    /// [`QpError::NonFinite`] for a non-finite `z_bar`, [`QpError::NotPositiveDefinite`],
+    /// [`QpError::Numerical`] on overflow.
+    pub fn backward(
+        &mut self,
+        qp: &DenseQp<'_>,
+        sol: &DenseSolution,
+        z_bar: &[f64],
+        grads: &mut DenseGrads,
+    ) -> Result<()> {
+        let (n, m, n_eq) = (qp.n, qp.m, qp.n_eq);
+        check_slice("z_bar", z_bar, n)?;
+        check_len("solution z", sol.z.len(), n)?;
+        check_len("solution lambda", sol.lambda.len(), m)?;
+        check_len("solution nu", sol.nu.len(), n_eq)?;
+        if let Some(&i) = sol.active.iter().find(|&&i| i >= m) {
+            return Err(QpError::WarmStartIndex { index: i, m });
+        }
+        let b = &mut self.adj;
+        fit(&mut b.l, n * n);
+        cholesky(n, qp.p, &mut b.l)?;
+        let k = n_eq + sol.active.len();
+        b.order.clear();
+        b.order.extend_from_slice(&sol.active);
+        let lambda = &sol.lambda;
+        b.order.sort_unstable_by(|&x, &y| lambda[y].total_cmp(&lambda[x]).then(x.cmp(&y)));
+        fit(&mut b.rows, k * n);
+        fit(&mut b.mult, k);
+        for kk in 0..n_eq {
+            b.rows[kk * n..(kk + 1) * n].copy_from_slice(&qp.a[kk * n..(kk + 1) * n]);
+            b.mult[kk] = sol.nu[kk];
+        }
+        for (t, &i) in b.order.iter().enumerate() {
+            let row = n_eq + t;
+            b.rows[row * n..(row + 1) * n].copy_from_slice(&qp.g[i * n..(i + 1) * n]);
+            b.mult[row] = sol.lambda[i];
+        }
+        for v in [&mut b.d_z, &mut b.v] {
+            fit(v, n);
+        }
+        for v in [&mut b.d_lam, &mut b.mult_eff, &mut b.coef] {
+            fit(v, k);
+        }
+        fit(&mut b.kept, k);
+        fit(&mut b.pos, k);
+        fit(&mut b.qmat, k * n);
+        fit(&mut b.rmat, k * k);
+        let mut adj = Adjoint {
+            l: &b.l,
+            rows: &b.rows,
+            mult: &b.mult,
+            z_bar,
+            d_z: &mut b.d_z,
+            d_lam: &mut b.d_lam,
+            mult_eff: &mut b.mult_eff,
+            kept: &mut b.kept,
+            qmat: &mut b.qmat,
+            rmat: &mut b.rmat,
+            coef: &mut b.coef,
+            pos: &mut b.pos,
+            v: &mut b.v,
+        };
+        kkt_adjoint(n, k, self.settings.dependence_tol, &mut adj);
+
+        let (z, d_z) = (&sol.z, &b.d_z);
+        fit(&mut grads.dp, n * n);
+        for i in 0..n {
+            for j in 0..n {
+                grads.dp[i * n + j] = 0.5 * (d_z[i] * z[j] + z[i] * d_z[j]);
+            }
+        }
+        grads.dq.clear();
+        grads.dq.extend_from_slice(&d_z[..n]);
+        grads.dg.clear();
+        grads.dg.resize(m * n, 0.0);
+        grads.dh.clear();
+        grads.dh.resize(m, 0.0);
+        fit(&mut grads.da, n_eq * n);
+        fit(&mut grads.db, n_eq);
+        let outer = |out: &mut [f64], d_lam: f64, mult: f64| {
+            for ((o, zj), dzj) in out.iter_mut().zip(z).zip(d_z) {
+                *o = d_lam * zj + mult * dzj;
+            }
+        };
+        for kk in 0..n_eq {
+            outer(&mut grads.da[kk * n..(kk + 1) * n], b.d_lam[kk], b.mult_eff[kk]);
+            grads.db[kk] = -b.d_lam[kk];
+        }
+        for (t, &i) in b.order.iter().enumerate() {
+            let row = n_eq + t;
+            outer(&mut grads.dg[i * n..(i + 1) * n], b.d_lam[row], b.mult_eff[row]);
+            grads.dh[i] = -b.d_lam[row];
+        }
+        let all_finite = [
+            &grads.dp, &grads.dq, &grads.dg, &grads.dh, &grads.da, &grads.db,
+        ]
+        .iter()
+        .all(|v| v.iter().all(|x| x.is_finite()));
+        if all_finite {
+            Ok(())
+        } else {
+            Err(QpError::Numerical(
+                "the backward overflowed (input magnitudes too large)",
+            ))
+        }
+    }
+}

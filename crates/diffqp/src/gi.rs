@@ -1,0 +1,393 @@
+//! Goldfarb-Idnani dual active-set method for `min 1/2 z^T P z + c^T z` subject to
+//! `G z <= h` and `A z = b`, `P` symmetric positive definite.
+//!
+//! Goldfarb & Idnani (Math. Programming 27, 1983), in the form of quadprog: start from the
+//! unconstrained minimiser `z = -P^{-1} c`, repeatedly pick the most violated row (largest
+//! `(G_i z - h_i) / |G_i|`) and move primal and dual variables so that it becomes active,
+//! dropping active rows whose multiplier would turn negative. The working set is always
+//! linearly independent. It is represented by `J = L^{-T} Q` and the upper triangular `R`
+//! of `L^{-1} N = Q [R; 0]` (`P = L L^T`, `N` the normals of the working rows), updated by
+//! Givens rotations, so every iteration costs `O(n^2)`.
+//!
+//! Internally a row is written in Goldfarb-Idnani's `n_i^T z >= b_i` form with
+//! `n_i = -G_i^T`, `b_i = -h_i` (equalities `A_k z = b_k` keep their sign); the multipliers
+//! `u` then satisfy `P z + c = N u`, so inequality multipliers equal the `lambda` of the
+//! Lagrangian `1/2 z^T P z + c^T z + lambda^T (G z - h)` and equality multipliers are `-nu`.
+//!
+//! Warm start: the given rows are first made active (skipping dependent ones), the
+//! equality-constrained solution is computed and rows with a negative multiplier are
+//! dropped one by one (most negative first). The resulting pair is dual feasible, which is
+//! all the dual method needs; it then continues as from a cold start.
+
+use crate::error::{Infeasibility, QpError, Result};
+use crate::linalg::{cholesky, dot, lower_inverse, norm};
+use crate::settings::Settings;
+
+/// Relative tolerance of the consistency check of linearly dependent equality rows.
+const EQ_CONSISTENCY_TOL: f64 = 1e-9;
+
+/// Problem data, all row-major, `P` `n x n`, `G` `m x n`, `A` `n_eq x n`.
+pub(crate) struct Problem<'a> {
+    pub n: usize,
+    pub m: usize,
+    pub n_eq: usize,
+    pub p: &'a [f64],
+    pub c: &'a [f64],
+    pub g: &'a [f64],
+    pub h: &'a [f64],
+    pub a: &'a [f64],
+    pub b: &'a [f64],
+}
+
+/// Scratch buffers (lengths: `n*n` for `l`, `j`, `r`; `n` for the vectors and `act`; `m`
+/// for `norms`, `in_act`). On return `z` is the solution, `act[..q]` the working rows
+/// (ids `< m` are inequality rows, `m + k` equality row `k`) and `u[..q]` their multipliers.
+pub(crate) struct Work<'w> {
+    pub l: &'w mut [f64],
+    /// Column `k` of `J` is `j[k*n..(k+1)*n]`.
+    pub j: &'w mut [f64],
+    /// Column `k` of `R` is `r[k*n..k*n+k+1]`.
+    pub r: &'w mut [f64],
+    pub z: &'w mut [f64],
+    pub d: &'w mut [f64],
+    pub step: &'w mut [f64],
+    pub rv: &'w mut [f64],
+    pub u: &'w mut [f64],
+    pub np: &'w mut [f64],
+    pub act: &'w mut [usize],
+    pub norms: &'w mut [f64],
+    pub in_act: &'w mut [bool],
+}
+
+/// Result of [`solve`].
+pub(crate) struct Outcome {
+    /// Size of the working set.
+    pub q: usize,
+    /// Number of add/drop steps taken.
+    pub iterations: usize,
+}
+
+/// `sqrt(a^2 + b^2)` without overflow for the magnitudes that matter.
+#[inline]
+fn pythag(a: f64, b: f64) -> f64 {
+    if a.abs() < 1e150 && b.abs() < 1e150 {
+        (a * a + b * b).sqrt()
+    } else {
+        a.hypot(b)
+    }
+}
+
+impl Work<'_> {
+    /// `np <- n_id` (the row's normal in `>=` form).
+    fn set_normal(&mut self, pb: &Problem<'_>, id: usize) {
+        let n = pb.n;
+        if id < pb.m {
+            for (o, gi) in self.np[..n].iter_mut().zip(&pb.g[id * n..(id + 1) * n]) {
+                *o = -gi;
+            }
+        } else {
+            let k = id - pb.m;
+            self.np[..n].copy_from_slice(&pb.a[k * n..(k + 1) * n]);
+        }
+    }
+
+    /// Right-hand side `b_id` in `>=` form.
+    fn rhs(pb: &Problem<'_>, id: usize) -> f64 {
+        if id < pb.m { -pb.h[id] } else { pb.b[id - pb.m] }
+    }
+
+    /// `d <- J^T np`.
+    fn compute_d(&mut self, n: usize) {
+        for k in 0..n {
+            self.d[k] = dot(&self.j[k * n..(k + 1) * n], &self.np[..n]);
+        }
+    }
+
+    /// Whether `np` has a component outside the span of the working rows (in the metric of
+    /// `P^{-1}`) larger than `tol` times its norm.
+    fn independent(&self, n: usize, q: usize, tol: f64) -> bool {
+        let full = norm(&self.d[..n]);
+        full > 0.0 && norm(&self.d[q..n]) > tol * full
+    }
+
+    /// `step <- J_2 d_2` (primal direction), `rv <- R^{-1} d_1` (dual direction).
+    fn step_and_dual(&mut self, n: usize, q: usize, dependent: bool) {
+        self.step[..n].fill(0.0);
+        if !dependent {
+            for k in q..n {
+                let dk = self.d[k];
+                for (s, jk) in self.step[..n].iter_mut().zip(&self.j[k * n..(k + 1) * n]) {
+                    *s += jk * dk;
+                }
+            }
+        }
+        for i in (0..q).rev() {
+            let mut s = self.d[i];
+            for k in i + 1..q {
+                s -= self.r[k * n + i] * self.rv[k];
+            }
+            self.rv[i] = s / self.r[i * n + i];
+        }
+    }
+
+    /// Append row `id` (whose `d = J^T n_id` is current) to the working set.
+    fn add(&mut self, n: usize, q: &mut usize, id: usize, u_new: f64) {
+        for k in (*q + 1..n).rev() {
+            let (a, b) = (self.d[k - 1], self.d[k]);
+            if b == 0.0 {
+                continue;
+            }
+            let h = pythag(a, b);
+            let (c, s) = (a / h, b / h);
+            self.d[k - 1] = h;
+            self.d[k] = 0.0;
+            let (left, right) = self.j.split_at_mut(k * n);
+            for (x, y) in left[(k - 1) * n..].iter_mut().zip(&mut right[..n]) {
+                let (xv, yv) = (*x, *y);
+                *x = c * xv + s * yv;
+                *y = -s * xv + c * yv;
+            }
+        }
+        self.r[*q * n..*q * n + *q + 1].copy_from_slice(&self.d[..=*q]);
+        self.act[*q] = id;
+        self.u[*q] = u_new;
+        *q += 1;
+    }
+
+    /// Remove position `l` from the working set and restore the triangular `R`.
+    fn drop_row(&mut self, n: usize, q: &mut usize, l: usize) {
+        for k in l..*q - 1 {
+            self.act[k] = self.act[k + 1];
+            self.u[k] = self.u[k + 1];
+            self.r.copy_within((k + 1) * n..(k + 1) * n + k + 2, k * n);
+        }
+        for k in l..*q - 1 {
+            let (a, b) = (self.r[k * n + k], self.r[k * n + k + 1]);
+            self.r[k * n + k + 1] = 0.0;
+            if b == 0.0 {
+                continue;
+            }
+            let h = pythag(a, b);
+            let (c, s) = (a / h, b / h);
+            self.r[k * n + k] = h;
+            for col in k + 1..*q - 1 {
+                let (x, y) = (self.r[col * n + k], self.r[col * n + k + 1]);
+                self.r[col * n + k] = c * x + s * y;
+                self.r[col * n + k + 1] = -s * x + c * y;
+            }
+            let (left, right) = self.j.split_at_mut((k + 1) * n);
+            for (x, y) in left[k * n..].iter_mut().zip(&mut right[..n]) {
+                let (xv, yv) = (*x, *y);
+                *x = c * xv + s * yv;
+                *y = -s * xv + c * yv;
+            }
+        }
+        *q -= 1;
+    }
+
+    /// Recompute `z` and `u` of the equality-constrained problem on the working set:
+    /// `z = J_1 R^{-T} b_A - J_2 J_2^T c`, `u = R^{-1} (R^{-T} b_A + J_1^T c)`.
+    fn primal_dual(&mut self, pb: &Problem<'_>, q: usize) {
+        let n = pb.n;
+        for jj in 0..q {
+            let mut s = Self::rhs(pb, self.act[jj]);
+            for i in 0..jj {
+                s -= self.r[jj * n + i] * self.rv[i];
+            }
+            self.rv[jj] = s / self.r[jj * n + jj];
+        }
+        self.z[..n].fill(0.0);
+        for k in 0..n {
+            let col = &self.j[k * n..(k + 1) * n];
+            let coef = if k < q {
+                self.rv[k]
+            } else {
+                -dot(col, &pb.c[..n])
+            };
+            for (zi, jk) in self.z[..n].iter_mut().zip(col) {
+                *zi += jk * coef;
+            }
+        }
+        for jj in 0..q {
+            self.rv[jj] += dot(&self.j[jj * n..(jj + 1) * n], &pb.c[..n]);
+        }
+        for i in (0..q).rev() {
+            let mut s = self.rv[i];
+            for k in i + 1..q {
+                s -= self.r[k * n + i] * self.u[k];
+            }
+            self.u[i] = s / self.r[i * n + i];
+        }
+    }
+
+    /// Residual `G_i z - h_i` and its scale `|h_i| + sum_j |G_ij z_j|`.
+    fn residual(&self, pb: &Problem<'_>, i: usize) -> (f64, f64) {
+        let n = pb.n;
+        let row = &pb.g[i * n..(i + 1) * n];
+        let mut gz = 0.0;
+        let mut scale = pb.h[i].abs();
+        for (gij, zj) in row.iter().zip(&self.z[..n]) {
+            gz += gij * zj;
+            scale += (gij * zj).abs();
+        }
+        (gz - pb.h[i], scale)
+    }
+}
+
+/// Solve the QP; `warm` lists inequality rows to start from (any order, duplicates and
+/// dependent rows are skipped).
+pub(crate) fn solve(
+    pb: &Problem<'_>,
+    w: &mut Work<'_>,
+    warm: &[usize],
+    settings: &Settings,
+) -> Result<Outcome> {
+    let (n, m) = (pb.n, pb.m);
+    let dep_tol = settings.dependence_tol;
+    let cap = settings.iteration_cap(n, m, pb.n_eq);
+    cholesky(n, pb.p, w.l)?;
+    // Row k of L^{-1} is column k of J = L^{-T}.
+    lower_inverse(n, w.l, w.j);
+    for i in 0..m {
+        w.norms[i] = norm(&pb.g[i * n..(i + 1) * n]);
+        w.in_act[i] = false;
+    }
+    let mut q = 0;
+    for k in 0..pb.n_eq {
+        w.set_normal(pb, m + k);
+        w.compute_d(n);
+        if w.independent(n, q, dep_tol) {
+            w.add(n, &mut q, m + k, 0.0);
+        }
+    }
+    if pb.n_eq > 0 {
+        w.primal_dual(pb, q);
+        for k in 0..pb.n_eq {
+            let row = &pb.a[k * n..(k + 1) * n];
+            let res = dot(row, &w.z[..n]) - pb.b[k];
+            let scale = 1.0
+                + pb.b[k].abs()
+                + row
+                    .iter()
+                    .zip(&w.z[..n])
+                    .map(|(a, z)| (a * z).abs())
+                    .sum::<f64>();
+            if !res.is_finite() || res.abs() > EQ_CONSISTENCY_TOL * scale {
+                return Err(QpError::Infeasible(Infeasibility::Equality(k)));
+            }
+        }
+    }
+    let q_eq = q;
+    for &i in warm {
+        if i >= m {
+            return Err(QpError::WarmStartIndex { index: i, m });
+        }
+        if w.in_act[i] {
+            continue;
+        }
+        w.set_normal(pb, i);
+        w.compute_d(n);
+        if w.independent(n, q, dep_tol) {
+            w.add(n, &mut q, i, 0.0);
+            w.in_act[i] = true;
+        }
+    }
+    w.primal_dual(pb, q);
+    let mut iterations = 0;
+    while q > q_eq {
+        let mut worst = None;
+        let mut worst_u = 0.0;
+        for jj in q_eq..q {
+            if w.u[jj] < worst_u {
+                worst_u = w.u[jj];
+                worst = Some(jj);
+            }
+        }
+        let Some(l) = worst else { break };
+        w.in_act[w.act[l]] = false;
+        w.drop_row(n, &mut q, l);
+        w.primal_dual(pb, q);
+        iterations += 1;
+    }
+
+    loop {
+        // Most violated row, by distance to its hyperplane.
+        let mut best = None;
+        let mut best_score = 0.0;
+        for i in 0..m {
+            if w.in_act[i] {
+                continue;
+            }
+            let (resid, scale) = w.residual(pb, i);
+            if resid > settings.feasibility_tol * scale {
+                let score = if w.norms[i] > 0.0 {
+                    resid / w.norms[i]
+                } else {
+                    f64::INFINITY
+                };
+                if score > best_score {
+                    best_score = score;
+                    best = Some(i);
+                }
+            }
+        }
+        let Some(p) = best else { break };
+        let mut u_plus = 0.0;
+        loop {
+            iterations += 1;
+            if iterations > cap {
+                return Err(QpError::IterationLimit(cap));
+            }
+            w.set_normal(pb, p);
+            w.compute_d(n);
+            let dependent = !w.independent(n, q, dep_tol);
+            w.step_and_dual(n, q, dependent);
+            let rv_max = w.rv[..q].iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+            let mut t1 = f64::INFINITY;
+            let mut l = 0;
+            for jj in 0..q {
+                if w.act[jj] < m && w.rv[jj] > dep_tol * rv_max {
+                    let ratio = w.u[jj].max(0.0) / w.rv[jj];
+                    if ratio < t1 {
+                        t1 = ratio;
+                        l = jj;
+                    }
+                }
+            }
+            let t2 = if dependent {
+                f64::INFINITY
+            } else {
+                let (resid, _) = w.residual(pb, p);
+                (resid / dot(&w.step[..n], &w.np[..n])).max(0.0)
+            };
+            if t1 == f64::INFINITY && t2 == f64::INFINITY {
+                return Err(QpError::Infeasible(Infeasibility::Inequality(p)));
+            }
+            let t = t1.min(t2);
+            if t2 < f64::INFINITY {
+                for (zi, si) in w.z[..n].iter_mut().zip(&w.step[..n]) {
+                    *zi += t * si;
+                }
+            }
+            for jj in 0..q {
+                w.u[jj] -= t * w.rv[jj];
+            }
+            u_plus += t;
+            if t2 <= t1 {
+                w.add(n, &mut q, p, u_plus);
+                w.in_act[p] = true;
+                break;
+            }
+            w.u[l] = 0.0;
+            w.in_act[w.act[l]] = false;
+            w.drop_row(n, &mut q, l);
+        }
+    }
+    w.primal_dual(pb, q);
+    if !w.z[..n].iter().chain(&w.u[..q]).all(|v| v.is_finite()) {
+        return Err(QpError::Numerical(
+            "the active-set solution overflowed (input magnitudes too large)",
+        ));
+    }
+    Ok(Outcome { q, iterations })
+}

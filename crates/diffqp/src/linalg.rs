@@ -1,0 +1,124 @@
+//! Small dense kernels on preallocated row-major buffers: Cholesky `P = L L^T`, triangular
+//! solves and the inverse of a triangular factor.
+//!
+//! These replace faer's high-level calls in the per-step path (DESIGN 4: about 0.25 us of
+//! fixed overhead per faer call, more than a whole ECBF-QP here).
+
+use crate::error::{QpError, Result};
+
+/// Relative pivot threshold of [`cholesky`]: a pivot at most `PD_TOL * max_i P_ii` means
+/// "not positive definite".
+pub(crate) const PD_TOL: f64 = 1e-12;
+
+/// Dot product of two equally long slices.
+#[inline]
+pub(crate) fn dot(x: &[f64], y: &[f64]) -> f64 {
+    x.iter().zip(y).map(|(a, b)| a * b).sum()
+}
+
+/// Euclidean norm.
+#[inline]
+pub(crate) fn norm(x: &[f64]) -> f64 {
+    dot(x, x).sqrt()
+}
+
+/// Lower Cholesky factor `L` (row-major `n x n`, upper part zeroed) of the symmetric matrix
+/// `p` (only its lower triangle is read).
+pub(crate) fn cholesky(n: usize, p: &[f64], l: &mut [f64]) -> Result<()> {
+    let max_diag = (0..n).map(|i| p[i * n + i]).fold(0.0_f64, f64::max);
+    let threshold = PD_TOL * max_diag;
+    for i in 0..n {
+        for j in 0..=i {
+            let s = p[i * n + j] - dot(&l[i * n..i * n + j], &l[j * n..j * n + j]);
+            if i == j {
+                if !s.is_finite() || s <= threshold {
+                    return Err(QpError::NotPositiveDefinite { row: i, pivot: s });
+                }
+                l[i * n + i] = s.sqrt();
+            } else {
+                l[i * n + j] = s / l[j * n + j];
+            }
+        }
+        l[i * n + i + 1..(i + 1) * n].fill(0.0);
+    }
+    Ok(())
+}
+
+/// Solve `L y = x` in place (`L` lower triangular, row-major).
+#[inline]
+pub(crate) fn solve_lower(n: usize, l: &[f64], x: &mut [f64]) {
+    for i in 0..n {
+        let s = x[i] - dot(&l[i * n..i * n + i], &x[..i]);
+        x[i] = s / l[i * n + i];
+    }
+}
+
+/// Solve `L^T y = x` in place (`L` lower triangular, row-major).
+#[inline]
+pub(crate) fn solve_lower_t(n: usize, l: &[f64], x: &mut [f64]) {
+    for i in (0..n).rev() {
+        let xi = x[i] / l[i * n + i];
+        x[i] = xi;
+        for (k, xk) in x[..i].iter_mut().enumerate() {
+            *xk -= l[i * n + k] * xi;
+        }
+    }
+}
+
+/// `L^{-1}` (row-major lower triangular, upper part zeroed) of the lower factor `l`.
+pub(crate) fn lower_inverse(n: usize, l: &[f64], inv: &mut [f64]) {
+    inv[..n * n].fill(0.0);
+    for j in 0..n {
+        inv[j * n + j] = 1.0 / l[j * n + j];
+        for i in j + 1..n {
+            let mut s = 0.0;
+            for k in j..i {
+                s += l[i * n + k] * inv[k * n + j];
+            }
+            inv[i * n + j] = -s / l[i * n + i];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_solves_a_hand_checked_system() {
+        // P = [[4, 2], [2, 3]] = L L^T with L = [[2, 0], [1, sqrt 2]].
+        let p = [4.0, 2.0, 2.0, 3.0];
+        let mut l = [0.0; 4];
+        cholesky(2, &p, &mut l).unwrap();
+        assert_eq!(l[0], 2.0);
+        assert_eq!(l[2], 1.0);
+        assert!((l[3] - 2f64.sqrt()).abs() < 1e-15);
+        // P x = [2, 5]  ->  x = [-0.5, 2].
+        let mut x = [2.0, 5.0];
+        solve_lower(2, &l, &mut x);
+        solve_lower_t(2, &l, &mut x);
+        assert!((x[0] + 0.5).abs() < 1e-15 && (x[1] - 2.0).abs() < 1e-15);
+        let mut inv = [0.0; 4];
+        lower_inverse(2, &l, &mut inv);
+        assert!((inv[0] - 0.5).abs() < 1e-15);
+        assert!((inv[2] + 0.5 / 2f64.sqrt()).abs() < 1e-15);
+        assert!((inv[3] - 1.0 / 2f64.sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn cholesky_rejects_indefinite_and_singular_matrices() {
+        let mut l = [0.0; 4];
+        assert!(matches!(
+            cholesky(2, &[1.0, 2.0, 2.0, 1.0], &mut l),
+            Err(QpError::NotPositiveDefinite { row: 1, .. })
+        ));
+        assert!(matches!(
+            cholesky(2, &[1.0, 0.0, 0.0, 0.0], &mut l),
+            Err(QpError::NotPositiveDefinite { row: 1, .. })
+        ));
+        assert!(matches!(
+            cholesky(1, &[f64::NAN], &mut l),
+            Err(QpError::NotPositiveDefinite { row: 0, .. })
+        ));
+    }
+}

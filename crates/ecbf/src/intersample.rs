@@ -1,0 +1,166 @@
+//! The exact minimum of a polynomial over an interval: the primitive of the
+//! continuous-time safety audit (DESIGN 2.8).
+//!
+//! With a zero-order hold the position inside a step is a polynomial of degree `r` in the
+//! time `s` since the step start, so a quadratic barrier is a polynomial `h(s)` of degree
+//! `2r`. Its minimum over `[0, s_max]` is attained at an endpoint or at a real root of
+//! `h'(s)` in `(0, s_max)` where `h'` changes sign.
+//!
+//! Root isolation without a grid (nothing can be missed between grid points): the sign
+//! changes of the `j`-th derivative split `[0, s_max]` into intervals on which the
+//! `(j-1)`-th derivative is monotone, hence has at most one root there, found by bisection
+//! of a sign change. Starting from the linear `(deg-1)`-th derivative and going down to
+//! `h'` gives every sign change of `h'`.
+//!
+//! Tolerance: each root is bisected until its bracket cannot be halved in floating point
+//! (a few ulps of `s`). Since `h' = 0` there, the error this leaves in the minimum value is
+//! `O(h'' ds^2)`, far below the rounding error of evaluating `h` (about
+//! `1e-16 sum_k |c_k| s^k`); the returned value is `h` evaluated at the located point. A
+//! root of even multiplicity of `h'` (no sign change) is not a minimum and is skipped.
+
+use crate::barrier::StepMin;
+use crate::error::check_finite;
+use crate::{Error, MAX_ORDER, Result};
+
+/// Largest supported polynomial degree (`2 MAX_ORDER`, a quadratic barrier on the chain).
+pub const MAX_POLY_DEGREE: usize = 2 * MAX_ORDER;
+
+fn horner(c: &[f64], s: f64) -> f64 {
+    c.iter().rev().fold(0.0, |acc, &ck| acc * s + ck)
+}
+
+/// Bisects the sign change of `c` on `[a, b]` (`fa = c(a)`, `c(b)` of the other sign).
+fn bisect(c: &[f64], mut a: f64, mut b: f64, fa: f64) -> f64 {
+    let positive_at_a = fa > 0.0;
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if m <= a || m >= b {
+            break;
+        }
+        let fm = horner(c, m);
+        if fm == 0.0 {
+            return m;
+        }
+        if (fm > 0.0) == positive_at_a {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// The points in `(lo, hi)` where the polynomial `c` (ascending coefficients, degree
+/// `< MAX_POLY_DEGREE`) changes sign (or vanishes at a separator), ascending, into `out`;
+/// returns how many.
+fn sign_changes(c: &[f64], lo: f64, hi: f64, out: &mut [f64; MAX_POLY_DEGREE]) -> usize {
+    let mut deg = c.len().saturating_sub(1);
+    while deg > 0 && c[deg] == 0.0 {
+        deg -= 1;
+    }
+    if deg == 0 {
+        return 0;
+    }
+    // table[j] = coefficients of the j-th derivative of c (degree deg - j).
+    let mut table = [[0.0; MAX_POLY_DEGREE]; MAX_POLY_DEGREE];
+    table[0][..=deg].copy_from_slice(&c[..=deg]);
+    for j in 1..deg {
+        for k in 0..=(deg - j) {
+            table[j][k] = (k + 1) as f64 * table[j - 1][k + 1];
+        }
+    }
+    // The (deg-1)-th derivative is linear with a non-zero slope.
+    let lin = &table[deg - 1];
+    let root = -lin[0] / lin[1];
+    let mut roots = [0.0; MAX_POLY_DEGREE];
+    let mut n = 0;
+    if root > lo && root < hi {
+        roots[0] = root;
+        n = 1;
+    }
+    for j in (0..deg - 1).rev() {
+        let cj = &table[j][..=(deg - j)];
+        let mut next = [0.0; MAX_POLY_DEGREE];
+        let mut nn = 0;
+        let mut left = lo;
+        let mut f_left = horner(cj, lo);
+        for t in 0..=n {
+            let separator = roots.get(t).copied().filter(|_| t < n);
+            let right = separator.unwrap_or(hi);
+            let f_right = horner(cj, right);
+            if separator.is_some() && f_right == 0.0 {
+                next[nn] = right;
+                nn += 1;
+            } else if f_left * f_right < 0.0 {
+                next[nn] = bisect(cj, left, right, f_left);
+                nn += 1;
+            }
+            left = right;
+            f_left = f_right;
+        }
+        roots = next;
+        n = nn;
+    }
+    *out = roots;
+    n
+}
+
+/// The exact minimum over `s in [0, s_max]` of the polynomial
+/// `p(s) = sum_k coeffs[k] s^k` (degree at most [`MAX_POLY_DEGREE`]) and its location
+/// (module docs give the method and the tolerance). On ties the earliest point is
+/// returned. Allocation-free.
+///
+/// # Errors
+/// [`Error::InvalidInterval`] unless `s_max` is positive and finite,
+/// [`Error::TooShort`] for empty `coeffs`, [`Error::LengthMismatch`] above
+/// `MAX_POLY_DEGREE + 1` coefficients, [`Error::NonFinite`] in `coeffs`.
+///
+/// # Example
+/// ```
+/// // p(s) = (s - 0.3)^2 + 0.1 on [0, 1]: minimum 0.1 at s = 0.3.
+/// let m = ecbf::polynomial_min(&[0.19, -0.6, 1.0], 1.0)?;
+/// assert!((m.s_min - 0.3).abs() < 1e-12 && (m.h_min - 0.1).abs() < 1e-15);
+/// # Ok::<(), ecbf::Error>(())
+/// ```
+pub fn polynomial_min(coeffs: &[f64], s_max: f64) -> Result<StepMin> {
+    if !(s_max.is_finite() && s_max > 0.0) {
+        return Err(Error::InvalidInterval { s_max });
+    }
+    if coeffs.is_empty() {
+        return Err(Error::TooShort {
+            name: "coeffs",
+            min: 1,
+            got: 0,
+        });
+    }
+    if coeffs.len() > MAX_POLY_DEGREE + 1 {
+        return Err(Error::LengthMismatch {
+            name: "coeffs",
+            expected: MAX_POLY_DEGREE + 1,
+            got: coeffs.len(),
+        });
+    }
+    check_finite("coeffs", coeffs)?;
+    let mut best = StepMin {
+        h_min: horner(coeffs, 0.0),
+        s_min: 0.0,
+    };
+    let mut consider = |s: f64| {
+        let v = horner(coeffs, s);
+        if v < best.h_min {
+            best = StepMin { h_min: v, s_min: s };
+        }
+    };
+    let mut deriv = [0.0; MAX_POLY_DEGREE];
+    let d = coeffs.len() - 1;
+    for k in 0..d {
+        deriv[k] = (k + 1) as f64 * coeffs[k + 1];
+    }
+    let mut roots = [0.0; MAX_POLY_DEGREE];
+    let n = sign_changes(&deriv[..d.max(1)], 0.0, s_max, &mut roots);
+    for &s in &roots[..n] {
+        consider(s);
+    }
+    consider(s_max);
+    Ok(best)
+}

@@ -1,0 +1,104 @@
+//! Gradient check of the whole BPTT pipeline: the analytic `dL/dtheta` (alpha-net, head,
+//! rollout, QP adjoint) against central finite differences of the episode loss along
+//! random unit directions in parameter space, on several sampled episodes.
+
+use rand::RngExt;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::Result;
+use crate::config::Config;
+use crate::rollout::{Plant, QpKind};
+use crate::sampler::{Stream, episode_rng, sample_episodes};
+use crate::train::{Scratch, TrainState, episode_loss_grad};
+
+/// Settings of [`gradcheck`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GradcheckOptions {
+    /// Episodes to check.
+    pub episodes: usize,
+    /// Random directions per episode.
+    pub directions: usize,
+    /// Finite-difference step along the unit direction.
+    pub step: f64,
+    /// Seed of the episodes and directions.
+    pub seed: u64,
+    /// Which QP the rollout uses.
+    pub kind: QpKind,
+}
+
+impl Default for GradcheckOptions {
+    fn default() -> Self {
+        Self {
+            episodes: 4,
+            directions: 3,
+            step: 1e-5,
+            seed: 7,
+            kind: QpKind::Slack,
+        }
+    }
+}
+
+/// One checked direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DirectionCheck {
+    /// Episode index.
+    pub episode: usize,
+    /// `dL/dtheta . v` from BPTT.
+    pub analytic: f64,
+    /// `(L(theta + h v) - L(theta - h v)) / 2h`.
+    pub finite_difference: f64,
+    /// `|analytic - fd| / max(|analytic|, |fd|, 1e-8)`.
+    pub relative_error: f64,
+}
+
+/// Checks the BPTT gradient of `state`'s network under `cfg`. Returns every direction's
+/// result; the caller compares the largest relative error with its tolerance.
+pub fn gradcheck(
+    cfg: &Config,
+    state: &TrainState,
+    opts: &GradcheckOptions,
+) -> Result<Vec<DirectionCheck>> {
+    let plant = Plant::new(cfg)?;
+    let episodes = sample_episodes(cfg, opts.seed, Stream::Other(1), opts.episodes)?;
+    let m = cfg.env().obstacles.len();
+    let mut scratch = Scratch::new(&plant, &state.net, m)?;
+    let np = state.net.num_params();
+    let mut rng = episode_rng(opts.seed, Stream::Other(2), 0);
+    let mut out = Vec::new();
+    let mut net = state.net.clone();
+    for (i, ep) in episodes.iter().enumerate() {
+        let mut grad = vec![0.0; np];
+        episode_loss_grad(
+            &plant,
+            &state.net,
+            ep,
+            opts.kind,
+            &mut scratch,
+            Some(&mut grad),
+        )?;
+        for _ in 0..opts.directions {
+            let mut v: Vec<f64> = (0..np).map(|_| StandardNormal.sample(&mut rng)).collect();
+            // Mix in a sparse component so single large-gradient weights are exercised too.
+            let k = rng.random_range(0..np);
+            v[k] += 10.0;
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            v.iter_mut().for_each(|x| *x /= norm);
+            let analytic: f64 = grad.iter().zip(&v).map(|(g, d)| g * d).sum();
+            let mut loss_at = |sign: f64| -> Result<f64> {
+                for ((p, p0), d) in net.params_mut().iter_mut().zip(state.net.params()).zip(&v) {
+                    *p = p0 + sign * opts.step * d;
+                }
+                Ok(episode_loss_grad(&plant, &net, ep, opts.kind, &mut scratch, None)?.loss)
+            };
+            let fd = (loss_at(1.0)? - loss_at(-1.0)?) / (2.0 * opts.step);
+            let rel = (analytic - fd).abs() / analytic.abs().max(fd.abs()).max(1e-8);
+            out.push(DirectionCheck {
+                episode: i,
+                analytic,
+                finite_difference: fd,
+                relative_error: rel,
+            });
+        }
+    }
+    Ok(out)
+}
