@@ -7,10 +7,17 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod gradcheck;
 mod qp;
+mod simulate;
+mod train;
+mod util;
 
 #[derive(Parser)]
-#[command(name = "xtask", about = "Learning differentiable safety-critical control")]
+#[command(
+    name = "xtask",
+    about = "Learning differentiable safety-critical control"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -20,6 +27,12 @@ struct Cli {
 enum Command {
     /// Solve and differentiate one dense QP given as JSON (DESIGN 5).
     Qp(qp::QpArgs),
+    /// Train the alpha-net (Algorithm 1); writes model, checkpoint, log and config.
+    Train(train::TrainArgs),
+    /// Check the BPTT gradient against central finite differences.
+    Gradcheck(gradcheck::GradcheckArgs),
+    /// Simulate one test-time episode to CSV.
+    Simulate(simulate::SimulateArgs),
 }
 
 fn main() -> ExitCode {
@@ -36,5 +49,8 @@ fn main() -> ExitCode {
     };
     match cli.command {
         Command::Qp(args) => qp::run(&args),
+        Command::Train(args) => train::run(&args),
+        Command::Gradcheck(args) => gradcheck::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
     }
 }

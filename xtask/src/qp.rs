@@ -101,7 +101,13 @@ pub fn run(args: &QpArgs) -> ExitCode {
 }
 
 /// Flatten a row-major nested matrix after checking it has `rows x cols` entries.
-fn flatten(name: &str, m: &[Vec<f64>], rows: usize, cols: usize, why: &str) -> Result<Vec<f64>, Failure> {
+fn flatten(
+    name: &str,
+    m: &[Vec<f64>],
+    rows: usize,
+    cols: usize,
+    why: &str,
+) -> Result<Vec<f64>, Failure> {
     if m.len() != rows {
         return Err(Failure::input(format!(
             "{name} has {} rows, expected {rows} ({why})",
@@ -144,9 +150,7 @@ fn solve_file(path: &Path) -> Result<String, Failure> {
         (Some(a), Some(b)) => (flatten("A", a, b.len(), n, "the length of b")?, b.clone()),
         (None, None) => (Vec::new(), Vec::new()),
         _ => {
-            return Err(Failure::input(
-                "A and b must be given together".to_string(),
-            ));
+            return Err(Failure::input("A and b must be given together".to_string()));
         }
     };
     let qp = DenseQp::new(&p, &input.q, &g, &input.h)?.with_equalities(&a, &b)?;

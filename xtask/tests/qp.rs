@@ -19,17 +19,30 @@ fn run_path(path: &std::path::Path) -> Output {
 }
 
 fn field<'a>(v: &'a serde_json::Value, key: &str) -> Vec<&'a serde_json::Value> {
-    v[key].as_array().unwrap_or_else(|| panic!("{key} is an array")).iter().collect()
+    v[key]
+        .as_array()
+        .unwrap_or_else(|| panic!("{key} is an array"))
+        .iter()
+        .collect()
 }
 
 fn floats(v: &serde_json::Value, key: &str) -> Vec<f64> {
-    field(v, key).iter().map(|x| x.as_f64().expect("a number")).collect()
+    field(v, key)
+        .iter()
+        .map(|x| x.as_f64().expect("a number"))
+        .collect()
 }
 
 fn matrix(v: &serde_json::Value, key: &str) -> Vec<Vec<f64>> {
     field(v, key)
         .iter()
-        .map(|r| r.as_array().expect("a row").iter().map(|x| x.as_f64().expect("a number")).collect())
+        .map(|r| {
+            r.as_array()
+                .expect("a row")
+                .iter()
+                .map(|x| x.as_f64().expect("a number"))
+                .collect()
+        })
         .collect()
 }
 
@@ -50,7 +63,11 @@ fn solves_and_differentiates_a_small_qp() {
         "good",
         r#"{"P": [[1, 0], [0, 1]], "q": [-1, -1], "G": [[1, 1], [1, 0]], "h": [1, 5], "g": [1, 0]}"#,
     );
-    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(out.stderr.is_empty());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
     let keys: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
@@ -75,7 +92,11 @@ fn equality_rows_add_nu_and_their_gradients() {
         "equality",
         r#"{"P": [[1, 0], [0, 1]], "q": [0, 0], "G": [], "h": [], "g": [1, 0], "A": [[1, 1]], "b": [2]}"#,
     );
-    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_close(&floats(&v, "z"), &[1.0, 1.0]);
     assert_close(&floats(&v, "nu"), &[-1.0]);
@@ -88,14 +109,25 @@ fn assert_rejected(name: &str, json: &str, needle: &str) {
     let out = run_on(name, json);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{name}: stderr {stderr}");
-    assert!(out.stdout.is_empty(), "{name}: stdout {}", String::from_utf8_lossy(&out.stdout));
-    assert!(stderr.contains(needle), "{name}: stderr {stderr:?} lacks {needle:?}");
+    assert!(
+        out.stdout.is_empty(),
+        "{name}: stdout {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(
+        stderr.contains(needle),
+        "{name}: stderr {stderr:?} lacks {needle:?}"
+    );
 }
 
 #[test]
 fn rejects_bad_input_with_status_2() {
     let ok_tail = r#""G": [[1, 0]], "h": [1], "g": [1, 0]}"#;
-    assert_rejected("truncated", r#"{"P": [[1, 0], [0, 1]], "q": [0,"#, "malformed JSON");
+    assert_rejected(
+        "truncated",
+        r#"{"P": [[1, 0], [0, 1]], "q": [0,"#,
+        "malformed JSON",
+    );
     assert_rejected("not-json", "P = [[1]]", "malformed JSON");
     assert_rejected(
         "null",

@@ -51,7 +51,7 @@
 use crate::adjoint::{Adjoint, kkt_adjoint};
 use crate::error::{QpError, Result, check_finite, check_len, check_slice};
 use crate::gi;
-use crate::linalg::cholesky;
+use crate::linalg::{cholesky, dot};
 use crate::settings::Settings;
 
 /// Relative symmetry tolerance for `P` (of `max |P_ij|`).
@@ -417,6 +417,23 @@ struct GiBuffers {
     in_act: Vec<bool>,
 }
 
+/// What the last successful forward left behind: the factorisation `J`, `R` of its working
+/// set (in [`GiBuffers`]) and copies of the data it depends on, so that a backward of the
+/// same problem can reuse it instead of refactorising.
+#[derive(Debug, Clone, Default)]
+struct Factorisation {
+    valid: bool,
+    n: usize,
+    m: usize,
+    n_eq: usize,
+    /// Working-set size.
+    q: usize,
+    /// Copy of `P`.
+    p: Vec<f64>,
+    /// Copies of the working rows (`G_i` or `A_k`, original sign), in working-set order.
+    rows: Vec<f64>,
+}
+
 /// Growable scratch of the backward.
 #[derive(Debug, Clone, Default)]
 struct AdjBuffers {
@@ -444,10 +461,13 @@ fn fit<T: Clone + Default>(v: &mut Vec<T>, len: usize) {
 ///
 /// Buffers grow to the largest problem seen and are then reused: after the first call of
 /// a given size, [`DenseSolver::solve`] and [`DenseSolver::backward`] do not allocate.
+/// A backward of the problem just solved reuses the forward's factorisation (checked by
+/// comparing the data, so a stale factorisation is never used).
 #[derive(Debug, Clone)]
 pub struct DenseSolver {
     settings: Settings,
     gi: GiBuffers,
+    fact: Factorisation,
     adj: AdjBuffers,
 }
 
@@ -478,6 +498,7 @@ impl DenseSolver {
         Ok(Self {
             settings,
             gi: GiBuffers::default(),
+            fact: Factorisation::default(),
             adj: AdjBuffers::default(),
         })
     }
@@ -501,6 +522,7 @@ impl DenseSolver {
         out: &mut DenseSolution,
     ) -> Result<()> {
         let (n, m, n_eq) = (qp.n, qp.m, qp.n_eq);
+        self.fact.valid = false;
         let b = &mut self.gi;
         for v in [&mut b.l, &mut b.j, &mut b.r] {
             fit(v, n * n);
@@ -539,13 +561,14 @@ impl DenseSolver {
             in_act: &mut b.in_act,
         };
         let outcome = gi::solve(&pb, &mut work, warm_start.unwrap_or(&[]), &self.settings)?;
+        let q = outcome.q;
         out.z.clear();
         out.z.extend_from_slice(&b.z[..n]);
         out.lambda.clear();
         out.lambda.resize(m, 0.0);
         out.nu.clear();
         out.nu.resize(n_eq, 0.0);
-        for (&id, &u) in b.act[..outcome.q].iter().zip(&b.u[..outcome.q]) {
+        for (&id, &u) in b.act[..q].iter().zip(&b.u[..q]) {
             if id < m {
                 // Rounding can leave a multiplier a few ulps below zero.
                 out.lambda[id] = u.max(0.0);
@@ -555,6 +578,15 @@ impl DenseSolver {
         }
         out.iterations = outcome.iterations;
         out.classify(qp, &self.settings);
+
+        let f = &mut self.fact;
+        f.p.clear();
+        f.p.extend_from_slice(qp.p);
+        f.rows.clear();
+        for &id in &b.act[..q] {
+            f.rows.extend_from_slice(qp.row(id));
+        }
+        (f.n, f.m, f.n_eq, f.q, f.valid) = (n, m, n_eq, q, true);
         Ok(())
     }
 
@@ -584,24 +616,116 @@ impl DenseSolver {
         if let Some(&i) = sol.active.iter().find(|&&i| i >= m) {
             return Err(QpError::WarmStartIndex { index: i, m });
         }
+        grads.reset(n, m, n_eq);
+        if self.factorisation_applies(qp, sol) {
+            self.backward_from_factorisation(qp, sol, z_bar, grads);
+        } else {
+            self.backward_general(qp, sol, z_bar, grads)?;
+        }
+        let all_finite = [
+            &grads.dp, &grads.dq, &grads.dg, &grads.dh, &grads.da, &grads.db,
+        ]
+        .iter()
+        .all(|v| v.iter().all(|x| x.is_finite()));
+        if all_finite {
+            Ok(())
+        } else {
+            Err(QpError::Numerical(
+                "the backward overflowed (input magnitudes too large)",
+            ))
+        }
+    }
+
+    /// Whether the last forward's working set is exactly `sol`'s active rows plus all
+    /// equality rows, on the same `P` and rows (compared by value).
+    fn factorisation_applies(&self, qp: &DenseQp<'_>, sol: &DenseSolution) -> bool {
+        let f = &self.fact;
+        let (n, m) = (qp.n, qp.m);
+        if !f.valid || (f.n, f.m, f.n_eq) != (n, m, qp.n_eq) || f.q != qp.n_eq + sol.active.len()
+        {
+            return false;
+        }
+        let act = &self.gi.act[..f.q];
+        let n_eq_in = act.iter().filter(|&&id| id >= m).count();
+        if n_eq_in != qp.n_eq || !sol.active.iter().all(|i| act.contains(i)) {
+            return false;
+        }
+        f.p == qp.p
+            && act
+                .iter()
+                .enumerate()
+                .all(|(t, &id)| f.rows[t * n..(t + 1) * n] == *qp.row(id))
+    }
+
+    /// `d_z = -J_2 J_2^T z_bar`, `d_w = -R^{-1} J_1^T z_bar` from the Goldfarb-Idnani
+    /// factorisation (`d_w` are the adjoint multipliers of the `>=`-form rows, so
+    /// `d_lam = -d_w` for inequalities and `d_nu = d_w` for equalities).
+    fn backward_from_factorisation(
+        &mut self,
+        qp: &DenseQp<'_>,
+        sol: &DenseSolution,
+        z_bar: &[f64],
+        grads: &mut DenseGrads,
+    ) {
+        let (n, m, q) = (qp.n, qp.m, self.fact.q);
+        let (j, r, act) = (&self.gi.j, &self.gi.r, &self.gi.act);
+        let b = &mut self.adj;
+        fit(&mut b.d_z, n);
+        fit(&mut b.d_lam, q);
+        b.d_z.fill(0.0);
+        for k in 0..n {
+            let col = &j[k * n..(k + 1) * n];
+            let c = dot(col, z_bar);
+            if k < q {
+                b.d_lam[k] = c;
+            } else {
+                for (dz, jk) in b.d_z.iter_mut().zip(col) {
+                    *dz -= jk * c;
+                }
+            }
+        }
+        for i in (0..q).rev() {
+            let mut s = b.d_lam[i];
+            for k in i + 1..q {
+                s -= r[k * n + i] * b.d_lam[k];
+            }
+            b.d_lam[i] = s / r[i * n + i];
+        }
+        grads.set_primal(&sol.z, &b.d_z);
+        for (t, &id) in act[..q].iter().enumerate() {
+            let d_w = -b.d_lam[t];
+            if id < m {
+                grads.set_row(id, -d_w, sol.lambda[id], &sol.z, &b.d_z, m);
+            } else {
+                grads.set_row(id, d_w, sol.nu[id - m], &sol.z, &b.d_z, m);
+            }
+        }
+    }
+
+    /// The rank-safe adjoint of [`crate::dense`] from scratch (any valid solution).
+    fn backward_general(
+        &mut self,
+        qp: &DenseQp<'_>,
+        sol: &DenseSolution,
+        z_bar: &[f64],
+        grads: &mut DenseGrads,
+    ) -> Result<()> {
+        let (n, m, n_eq) = (qp.n, qp.m, qp.n_eq);
         let b = &mut self.adj;
         fit(&mut b.l, n * n);
         cholesky(n, qp.p, &mut b.l)?;
         let k = n_eq + sol.active.len();
         b.order.clear();
+        b.order.extend(m..m + n_eq);
         b.order.extend_from_slice(&sol.active);
         let lambda = &sol.lambda;
-        b.order.sort_unstable_by(|&x, &y| lambda[y].total_cmp(&lambda[x]).then(x.cmp(&y)));
+        b.order[n_eq..]
+            .sort_unstable_by(|&x, &y| lambda[y].total_cmp(&lambda[x]).then(x.cmp(&y)));
         fit(&mut b.rows, k * n);
         fit(&mut b.mult, k);
-        for kk in 0..n_eq {
-            b.rows[kk * n..(kk + 1) * n].copy_from_slice(&qp.a[kk * n..(kk + 1) * n]);
-            b.mult[kk] = sol.nu[kk];
-        }
-        for (t, &i) in b.order.iter().enumerate() {
-            let row = n_eq + t;
-            b.rows[row * n..(row + 1) * n].copy_from_slice(&qp.g[i * n..(i + 1) * n]);
-            b.mult[row] = sol.lambda[i];
+        for (t, &id) in b.order.iter().enumerate() {
+            b.rows[t * n..(t + 1) * n].copy_from_slice(qp.row(id));
+            b.mult[t] = if id < m { sol.lambda[id] } else { sol.nu[id - m] };
         }
         for v in [&mut b.d_z, &mut b.v] {
             fit(v, n);
@@ -629,47 +753,66 @@ impl DenseSolver {
             v: &mut b.v,
         };
         kkt_adjoint(n, k, self.settings.dependence_tol, &mut adj);
+        grads.set_primal(&sol.z, &b.d_z);
+        for (t, &id) in b.order.iter().enumerate() {
+            grads.set_row(id, b.d_lam[t], b.mult_eff[t], &sol.z, &b.d_z, m);
+        }
+        Ok(())
+    }
+}
 
-        let (z, d_z) = (&sol.z, &b.d_z);
-        fit(&mut grads.dp, n * n);
+impl DenseQp<'_> {
+    /// Row `id` of `[G; A]` (ids `< m` are inequality rows, `m + k` equality row `k`).
+    fn row(&self, id: usize) -> &[f64] {
+        let n = self.n;
+        if id < self.m {
+            &self.g[id * n..(id + 1) * n]
+        } else {
+            let k = id - self.m;
+            &self.a[k * n..(k + 1) * n]
+        }
+    }
+}
+
+impl DenseGrads {
+    /// Size for `(n, m, n_eq)` and zero the row gradients.
+    fn reset(&mut self, n: usize, m: usize, n_eq: usize) {
+        fit(&mut self.dp, n * n);
+        fit(&mut self.dq, n);
+        for (v, len) in [
+            (&mut self.dg, m * n),
+            (&mut self.dh, m),
+            (&mut self.da, n_eq * n),
+            (&mut self.db, n_eq),
+        ] {
+            v.clear();
+            v.resize(len, 0.0);
+        }
+    }
+
+    /// `dq = d_z`, `dP = 1/2 (d_z z^T + z d_z^T)`.
+    fn set_primal(&mut self, z: &[f64], d_z: &[f64]) {
+        let n = z.len();
         for i in 0..n {
             for j in 0..n {
-                grads.dp[i * n + j] = 0.5 * (d_z[i] * z[j] + z[i] * d_z[j]);
+                self.dp[i * n + j] = 0.5 * (d_z[i] * z[j] + z[i] * d_z[j]);
             }
         }
-        grads.dq.clear();
-        grads.dq.extend_from_slice(&d_z[..n]);
-        grads.dg.clear();
-        grads.dg.resize(m * n, 0.0);
-        grads.dh.clear();
-        grads.dh.resize(m, 0.0);
-        fit(&mut grads.da, n_eq * n);
-        fit(&mut grads.db, n_eq);
-        let outer = |out: &mut [f64], d_lam: f64, mult: f64| {
-            for ((o, zj), dzj) in out.iter_mut().zip(z).zip(d_z) {
-                *o = d_lam * zj + mult * dzj;
-            }
-        };
-        for kk in 0..n_eq {
-            outer(&mut grads.da[kk * n..(kk + 1) * n], b.d_lam[kk], b.mult_eff[kk]);
-            grads.db[kk] = -b.d_lam[kk];
-        }
-        for (t, &i) in b.order.iter().enumerate() {
-            let row = n_eq + t;
-            outer(&mut grads.dg[i * n..(i + 1) * n], b.d_lam[row], b.mult_eff[row]);
-            grads.dh[i] = -b.d_lam[row];
-        }
-        let all_finite = [
-            &grads.dp, &grads.dq, &grads.dg, &grads.dh, &grads.da, &grads.db,
-        ]
-        .iter()
-        .all(|v| v.iter().all(|x| x.is_finite()));
-        if all_finite {
-            Ok(())
+        self.dq.copy_from_slice(&d_z[..n]);
+    }
+
+    /// Gradients of row `id`: `d_lam z^T + mult d_z^T` and `-d_lam`.
+    fn set_row(&mut self, id: usize, d_lam: f64, mult: f64, z: &[f64], d_z: &[f64], m: usize) {
+        let n = z.len();
+        let (row, rhs) = if id < m {
+            (&mut self.dg[id * n..(id + 1) * n], &mut self.dh[id])
         } else {
-            Err(QpError::Numerical(
-                "the backward overflowed (input magnitudes too large)",
-            ))
+            let k = id - m;
+            (&mut self.da[k * n..(k + 1) * n], &mut self.db[k])
+        };
+        for ((o, zj), dzj) in row.iter_mut().zip(z).zip(d_z) {
+            *o = d_lam * zj + mult * dzj;
         }
+        *rhs = -d_lam;
     }
 }

@@ -23,10 +23,10 @@ use crate::settings::Settings;
 /// compare with the exact active-set solution to `1e-7`).
 pub const CLARABEL_TOL: f64 = 1e-10;
 
-/// Solve `qp` with clarabel (verbose off, tolerances [`CLARABEL_TOL`]; if clarabel stalls
-/// at those, a second attempt with its default `1e-8` accepts a reduced-accuracy
-/// solution); the active set and status are then classified by the combined test of
-/// `settings`.
+/// Solve `qp` with clarabel (verbose off, tolerances [`CLARABEL_TOL`]; should clarabel stall,
+/// it is retried without equilibration and then with its default `1e-8` tolerances,
+/// accepting a reduced-accuracy solution); the active set and status are then classified
+/// by the combined test of `settings`.
 ///
 /// # Errors
 /// [`QpError::NotPositiveDefinite`] (checked first, by Cholesky),
@@ -94,16 +94,23 @@ pub fn solve_clarabel(qp: &DenseQp<'_>, settings: &Settings) -> Result<DenseSolu
         cones.push(NonnegativeConeT(m));
     }
 
-    // First with tight tolerances; if clarabel stalls there (it can on degenerate
-    // problems), once more with its defaults, accepting reduced accuracy.
+    // First with tight tolerances. clarabel can stall (iteration limit, insufficient
+    // progress) on degenerate problems, and occasionally because of its equilibration;
+    // then again without equilibration, and finally with its default tolerances,
+    // accepting a reduced-accuracy solution.
     let mut last = SolverStatus::Unsolved;
-    for (tol, accept_almost) in [(CLARABEL_TOL, false), (1e-8, true)] {
+    for (tol, equilibrate, accept_almost) in [
+        (CLARABEL_TOL, true, false),
+        (CLARABEL_TOL, false, false),
+        (1e-8, false, true),
+    ] {
         let clarabel_settings = DefaultSettings {
             verbose: false,
             tol_gap_abs: tol,
             tol_gap_rel: tol,
             tol_feas: tol,
-            max_iter: 500,
+            max_iter: 200,
+            equilibrate_enable: equilibrate,
             ..DefaultSettings::default()
         };
         let mut solver = DefaultSolver::new(&p, qp.q(), &a, &b, &cones, clarabel_settings)

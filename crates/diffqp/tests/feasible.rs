@@ -4,7 +4,9 @@
 mod common;
 
 use common::{Qp, backward, kkt_violation, solve, solve_warm};
-use diffqp::{EcbfQp, Mode, Settings, Status, solve_clarabel};
+use diffqp::{
+    DenseGrads, DenseSolution, DenseSolver, EcbfQp, Mode, Settings, Status, solve_clarabel,
+};
 
 fn assert_close(got: &[f64], want: &[f64], tol: f64) {
     assert_eq!(got.len(), want.len(), "{got:?} vs {want:?}");
@@ -208,4 +210,34 @@ fn ecbf_without_rows_returns_u_perf() {
     qp.backward(&sol, &[], &[1.0, 2.0, 3.0], &[], &mut up_bar, &mut [], &mut [])
         .unwrap();
     assert_eq!(up_bar, [1.0, 2.0, 3.0]);
+}
+
+#[test]
+fn backward_never_reuses_a_stale_factorisation() {
+    // Solve one problem, then differentiate another of the same shape with the same
+    // solver: the result must be the other problem's gradient, not the cached one's.
+    let first = box_projection();
+    let second = Qp::new(
+        &[2.0, 1.0, 1.0, 2.0],
+        &[-2.0, 3.0],
+        &first.g,
+        &[1.0, 1.0, 1.0, 1.0],
+    );
+    let mut solver = DenseSolver::new(Settings::default()).unwrap();
+    let mut sol_first = DenseSolution::new();
+    solver.solve(&first.view(), None, &mut sol_first).unwrap();
+    let sol_second = solve(&second).unwrap();
+    assert_eq!(sol_second.active(), sol_first.active());
+    let z_bar = [0.3, -0.8];
+    let mut grads = DenseGrads::new();
+    solver.backward(&second.view(), &sol_second, &z_bar, &mut grads).unwrap();
+    let scratch = backward(&second, &sol_second, &z_bar).unwrap();
+    assert_eq!(grads, scratch);
+    // And the reused factorisation on the problem it belongs to agrees with the scratch
+    // adjoint.
+    solver.backward(&first.view(), &sol_first, &z_bar, &mut grads).unwrap();
+    let scratch = backward(&first, &sol_first, &z_bar).unwrap();
+    for (a, b) in grads.dg().iter().zip(scratch.dg()) {
+        assert!((a - b).abs() < 1e-14);
+    }
 }

@@ -14,7 +14,7 @@ mod common;
 use std::cell::Cell;
 
 use common::{proptest_config, Qp, backward, complementarity_margin, dot, kkt_violation, max_abs, norm, solve, solve_warm};
-use diffqp::{Settings, Status, solve_clarabel};
+use diffqp::{DenseGrads, DenseSolution, DenseSolver, Settings, Status, solve_clarabel};
 use faer::prelude::*;
 use proptest::collection::vec;
 use proptest::prelude::*;
@@ -284,6 +284,20 @@ fn random_qps() {
         let grads = backward(qp, &sol, &c.z_bar).unwrap();
         let all = [grads.dp(), grads.dq(), grads.dg(), grads.dh(), grads.da(), grads.db()];
         prop_assert!(all.iter().all(|g| g.iter().all(|v| v.is_finite())));
+        // The same solver's backward reuses the forward's factorisation when it can; it
+        // must agree with the from-scratch adjoint above.
+        let mut solver = DenseSolver::new(Settings::default()).unwrap();
+        let mut own = DenseSolution::new();
+        solver.solve(&qp.view(), None, &mut own).unwrap();
+        let mut reused = DenseGrads::new();
+        solver.backward(&qp.view(), &own, &c.z_bar, &mut reused).unwrap();
+        let reused_all = [reused.dp(), reused.dq(), reused.dg(), reused.dh(), reused.da(), reused.db()];
+        let gscale = 1.0 + all.iter().map(|g| max_abs(g)).fold(0.0, f64::max);
+        for (x, y) in all.iter().zip(&reused_all) {
+            for (a, b) in x.iter().zip(y.iter()) {
+                prop_assert!((a - b).abs() < 1e-8 * gscale, "reused factorisation {y:?} vs scratch {x:?}");
+            }
+        }
         // Finite differences of a solution whose rounding error is about 1e-16 kappa are
         // meaningless for very ill-conditioned active sets (nearly dependent rows).
         if !strict || kappa > 1e6 {

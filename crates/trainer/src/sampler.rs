@@ -97,15 +97,10 @@ fn sample_obstacle(
     Ok([cx, cy, l[0], l[1], theta])
 }
 
-/// `h(y) = (y - c)^T Q (y - c) - 1` of an environment vector (DESIGN 2.2).
+/// `h(y) = (y - c)^T Q (y - c) - 1` of an environment vector (DESIGN 2.2); `-inf` for an
+/// invalid one (non-positive or non-finite axes), so that it is always rejected.
 pub fn h_at(e: &[f64; 5], y: [f64; 2]) -> f64 {
-    let (s, c) = e[4].sin_cos();
-    let dx = y[0] - e[0];
-    let dy = y[1] - e[1];
-    // R(theta) (y - c) with R = [[c, -s], [s, c]]; Q = R^T diag(l) R.
-    let r0 = c * dx - s * dy;
-    let r1 = s * dx + c * dy;
-    e[2] * r0 * r0 + e[3] * r1 * r1 - 1.0
+    ecbf::Ellipse::new(*e, 1).map_or(f64::NEG_INFINITY, |el| el.h_at(y))
 }
 
 /// Draws one episode from `P_e x P_0` with rejection.

@@ -1,5 +1,7 @@
 //! Fixture builders and checks shared by the integration tests.
-#![allow(dead_code)]
+// Each test crate uses a different subset of these helpers; index loops mirror the
+// formulas they check.
+#![allow(dead_code, clippy::needless_range_loop)]
 
 use diffqp::{DenseGrads, DenseQp, DenseSolution, DenseSolver, Mode, Result, Settings};
 
@@ -185,12 +187,18 @@ pub fn loss(qp: &Qp, z_bar: &[f64]) -> Option<f64> {
 
 /// Proptest configuration with `cases` cases whose failures are persisted in
 /// `crates/diffqp/<path>` (cargo runs tests from the crate directory; proptest's default
-/// source-parallel lookup does not find it from a workspace-relative `file!()`).
+/// source-parallel lookup does not find it from a workspace-relative `file!()`). The seed
+/// is fixed so that CI runs are reproducible; set `PROPTEST_RNG_SEED` to explore others.
 pub fn proptest_config(cases: u32, path: &'static str) -> proptest::test_runner::Config {
-    proptest::test_runner::Config {
-        failure_persistence: Some(Box::new(
-            proptest::test_runner::FileFailurePersistence::Direct(path),
-        )),
-        ..proptest::test_runner::Config::with_cases(cases)
+    use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
+    let base = Config::with_cases(cases);
+    let rng_seed = match base.rng_seed {
+        RngSeed::Random => RngSeed::Fixed(0x00d1_ff9e),
+        seed => seed,
+    };
+    Config {
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(path))),
+        rng_seed,
+        ..base
     }
 }
