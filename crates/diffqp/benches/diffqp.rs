@@ -1,7 +1,8 @@
 //! Criterion benchmarks of the QP layer (ids fixed by issue 3):
 //! `ecbf_qp/fwd_bwd/{m1,m2,m8}` (slack ECBF-QP, `d = 2`, warm-started from the previous
 //! step's active set as along a rollout), `dense_qp/fwd_bwd/{n3_m3,n9_m11}` (generic path,
-//! cold start) and `clarabel/fwd/n3_m3` (clarabel forward only, including its setup).
+//! cold start) and `clarabel/fwd/{n3_m3,n9_m11}` (clarabel forward only, including its
+//! setup, on the same problems).
 
 use std::hint::black_box;
 
@@ -30,7 +31,13 @@ fn data(seed: u64, len: usize) -> Vec<f64> {
 fn ecbf_rows(m: usize) -> (Vec<f64>, Vec<f64>) {
     let a: Vec<f64> = data(7 + m as u64, 2 * m).iter().map(|v| 3.0 * v).collect();
     let b = (0..m)
-        .map(|j| if j % 2 == 0 { -1.0 - 0.1 * j as f64 } else { 2.0 })
+        .map(|j| {
+            if j % 2 == 0 {
+                -1.0 - 0.1 * j as f64
+            } else {
+                2.0
+            }
+        })
         .collect();
     (a, b)
 }
@@ -49,35 +56,40 @@ fn bench_ecbf(c: &mut Criterion) {
         let mut a_bar = vec![0.0; 2 * m];
         let mut b_bar = vec![0.0; m];
         let delta_bar = vec![0.1; m];
-        group.bench_with_input(BenchmarkId::new("fwd_bwd", format!("m{m}")), &m, |bch, _| {
-            bch.iter(|| {
-                let sol = qp
-                    .solve(
-                        black_box(&u_perf),
-                        black_box(&a),
-                        black_box(&b),
-                        Mode::Slack(1e3),
-                        Some(warm),
+        group.bench_with_input(
+            BenchmarkId::new("fwd_bwd", format!("m{m}")),
+            &m,
+            |bch, _| {
+                bch.iter(|| {
+                    let sol = qp
+                        .solve(
+                            black_box(&u_perf),
+                            black_box(&a),
+                            black_box(&b),
+                            Mode::Slack(1e3),
+                            Some(warm),
+                        )
+                        .expect("feasible");
+                    qp.backward(
+                        &sol,
+                        &a,
+                        black_box(&[1.0, -0.5]),
+                        &delta_bar,
+                        &mut up_bar,
+                        &mut a_bar,
+                        &mut b_bar,
                     )
-                    .expect("feasible");
-                qp.backward(
-                    &sol,
-                    &a,
-                    black_box(&[1.0, -0.5]),
-                    &delta_bar,
-                    &mut up_bar,
-                    &mut a_bar,
-                    &mut b_bar,
-                )
-                .expect("valid lengths");
-                black_box(&b_bar);
-            });
-        });
+                    .expect("valid lengths");
+                    black_box(&b_bar);
+                });
+            },
+        );
     }
     group.finish();
 }
 
-/// A feasible dense QP with about half of its rows active at the optimum.
+/// A dense QP built from its KKT conditions: `z*` given, the even rows active at `z*`
+/// with multipliers in `[0.5, 1]`, the odd rows inactive (slack in `[0.5, 1.5]`).
 fn dense_problem(n: usize, m: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
     let bm = data(11 + n as u64, n * n);
     let mut p = vec![0.0; n * n];
@@ -87,9 +99,26 @@ fn dense_problem(n: usize, m: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)
         }
         p[i * n + i] += 1.0;
     }
-    let q = data(13 + n as u64, n).iter().map(|v| 3.0 * v).collect();
+    let z_star = data(13 + n as u64, n);
     let g = data(17 + m as u64, m * n);
-    let h = data(19 + m as u64, m).iter().map(|v| 0.2 * v.abs()).collect();
+    let v = data(19 + m as u64, m);
+    let mut h = vec![0.0; m];
+    let mut lambda = vec![0.0; m];
+    for j in 0..m {
+        let gz: f64 = (0..n).map(|i| g[j * n + i] * z_star[i]).sum();
+        if j % 2 == 0 {
+            lambda[j] = 0.75 + 0.25 * v[j];
+            h[j] = gz;
+        } else {
+            h[j] = gz + 1.0 + 0.5 * v[j];
+        }
+    }
+    let q = (0..n)
+        .map(|i| {
+            -(0..n).map(|k| p[i * n + k] * z_star[k]).sum::<f64>()
+                - (0..m).map(|j| g[j * n + i] * lambda[j]).sum::<f64>()
+        })
+        .collect();
     (p, q, g, h)
 }
 
@@ -123,12 +152,20 @@ fn bench_dense(c: &mut Criterion) {
 
 fn bench_clarabel(c: &mut Criterion) {
     let mut group = c.benchmark_group("clarabel");
-    let (p, q, g, h) = dense_problem(3, 3);
-    let qp = DenseQp::new(&p, &q, &g, &h).expect("valid data");
-    let settings = Settings::default();
-    group.bench_with_input(BenchmarkId::new("fwd", "n3_m3"), &3, |bch, _| {
-        bch.iter(|| black_box(solve_clarabel(black_box(&qp), &settings).expect("feasible")));
-    });
+    for (n, m) in [(3usize, 3usize), (9, 11)] {
+        let (p, q, g, h) = dense_problem(n, m);
+        let qp = DenseQp::new(&p, &q, &g, &h).expect("valid data");
+        let settings = Settings::default();
+        group.bench_with_input(
+            BenchmarkId::new("fwd", format!("n{n}_m{m}")),
+            &n,
+            |bch, _| {
+                bch.iter(|| {
+                    black_box(solve_clarabel(black_box(&qp), &settings).expect("feasible"))
+                });
+            },
+        );
+    }
     group.finish();
 }
 

@@ -28,7 +28,7 @@
 //! dA_k = d_nu_k  z^T + nu_k     d_z^T,   db_k = -d_nu_k
 //! ```
 //!
-//! `dG` is the corrected OptNet formula (the paper's print squares `lambda`); `dP` treats
+//! `dG` is the corrected OptNet formula (OptNet's printed `grad_G` squares `lambda`); `dP` treats
 //! the entries of `P` as independent in `1/2 sum P_ij z_i z_j` and is therefore symmetric
 //! (DESIGN 5).
 //!
@@ -37,6 +37,13 @@
 //! those rows stay slack, i.e. the one-sided directional derivative for every perturbation
 //! under which they become strictly inactive (for `h_i`: the derivative from the right,
 //! loosening the row).
+//!
+//! When the backward follows the forward of the same problem on the same
+//! [`DenseSolver`] and the active set is the working set, it reuses the forward's
+//! factorisation: `d_z = -J_2 J_2^T z_bar`, `d_lam = R^{-1} J_1^T z_bar` (sign per row
+//! form), `O(n^2)`; otherwise it factorises from scratch (Cholesky of `P`, QR of the
+//! active rows, with the rank handling below). Both give the same result up to rounding
+//! (tested).
 //!
 //! **Rank-deficient active set** (parallel rows, more active rows than variables, possible
 //! when the solution comes from another solver through
@@ -62,7 +69,10 @@ const SYMMETRY_TOL: f64 = 1e-10;
 #[non_exhaustive]
 pub enum Status {
     /// Optimal and strictly complementary: every row is clearly active or clearly
-    /// inactive, so the backward is the true derivative.
+    /// inactive, so the backward is the true derivative (the Goldfarb-Idnani working set
+    /// is also linearly independent; for a [`DenseSolution::from_primal_dual`] solution
+    /// dependent active rows are not detected here but handled by the backward as
+    /// documented above).
     Optimal,
     /// Optimal, but at least one row is weakly active (`lambda_i ~ 0` and
     /// `(G z - h)_i ~ 0`): the backward is the documented one-sided derivative.
@@ -528,7 +538,12 @@ impl DenseSolver {
             fit(v, n * n);
         }
         for v in [
-            &mut b.z, &mut b.d, &mut b.step, &mut b.rv, &mut b.u, &mut b.np,
+            &mut b.z,
+            &mut b.d,
+            &mut b.step,
+            &mut b.rv,
+            &mut b.u,
+            &mut b.np,
         ] {
             fit(v, n);
         }
@@ -641,8 +656,7 @@ impl DenseSolver {
     fn factorisation_applies(&self, qp: &DenseQp<'_>, sol: &DenseSolution) -> bool {
         let f = &self.fact;
         let (n, m) = (qp.n, qp.m);
-        if !f.valid || (f.n, f.m, f.n_eq) != (n, m, qp.n_eq) || f.q != qp.n_eq + sol.active.len()
-        {
+        if !f.valid || (f.n, f.m, f.n_eq) != (n, m, qp.n_eq) || f.q != qp.n_eq + sol.active.len() {
             return false;
         }
         let act = &self.gi.act[..f.q];
@@ -719,13 +733,16 @@ impl DenseSolver {
         b.order.extend(m..m + n_eq);
         b.order.extend_from_slice(&sol.active);
         let lambda = &sol.lambda;
-        b.order[n_eq..]
-            .sort_unstable_by(|&x, &y| lambda[y].total_cmp(&lambda[x]).then(x.cmp(&y)));
+        b.order[n_eq..].sort_unstable_by(|&x, &y| lambda[y].total_cmp(&lambda[x]).then(x.cmp(&y)));
         fit(&mut b.rows, k * n);
         fit(&mut b.mult, k);
         for (t, &id) in b.order.iter().enumerate() {
             b.rows[t * n..(t + 1) * n].copy_from_slice(qp.row(id));
-            b.mult[t] = if id < m { sol.lambda[id] } else { sol.nu[id - m] };
+            b.mult[t] = if id < m {
+                sol.lambda[id]
+            } else {
+                sol.nu[id - m]
+            };
         }
         for v in [&mut b.d_z, &mut b.v] {
             fit(v, n);

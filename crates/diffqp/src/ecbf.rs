@@ -358,6 +358,7 @@ impl EcbfQp {
     /// (`m > m_max`, `zeta` not finite and positive), [`QpError::Infeasible`] (hard mode
     /// only), and for pathological magnitudes [`QpError::Numerical`] or
     /// [`QpError::IterationLimit`].
+    #[inline]
     pub fn solve(
         &self,
         u_perf: &[f64],
@@ -366,7 +367,39 @@ impl EcbfQp {
         mode: Mode,
         warm_start: Option<ActiveSet>,
     ) -> Result<EcbfSolution> {
-        let (d, m) = (self.d, b.len());
+        // Built here and filled by reference so that inlining this wrapper lets the
+        // solution be constructed in the caller's frame (no copies of ~200 bytes).
+        // (`from_fn` rather than a slice copy: a variable-length copy of a few bytes
+        // would be a libc call, a noticeable part of a ~50 ns solve.)
+        let mut sol = EcbfSolution {
+            d: self.d,
+            m: b.len(),
+            mode,
+            u: std::array::from_fn(|i| {
+                if i < self.d {
+                    u_perf.get(i).copied().unwrap_or(0.0)
+                } else {
+                    0.0
+                }
+            }),
+            delta: [0.0; M_MAX],
+            lambda: [0.0; M_MAX],
+            active: ActiveSet::EMPTY,
+            status: Status::Optimal,
+        };
+        self.solve_into(u_perf, a, b, warm_start, &mut sol)?;
+        Ok(sol)
+    }
+
+    fn solve_into(
+        &self,
+        u_perf: &[f64],
+        a: &[f64],
+        b: &[f64],
+        warm_start: Option<ActiveSet>,
+        sol: &mut EcbfSolution,
+    ) -> Result<()> {
+        let (d, m, mode) = (self.d, b.len(), sol.mode);
         if m > self.m_max {
             return Err(QpError::InvalidParameter {
                 name: "m",
@@ -387,36 +420,21 @@ impl EcbfQp {
             });
         }
         let warm = warm_start.unwrap_or_default().restrict(m);
-        let mut sol = EcbfSolution {
-            d,
-            m,
-            mode,
-            u: [0.0; D_MAX],
-            delta: [0.0; M_MAX],
-            lambda: [0.0; M_MAX],
-            active: ActiveSet::EMPTY,
-            status: Status::Optimal,
-        };
-        sol.u[..d].copy_from_slice(u_perf);
         match (mode, m) {
             (_, 0) => {}
-            (Mode::Slack(zeta), 1) => self.closed_form(&mut sol, u_perf, a, b[0], Some(zeta))?,
-            (Mode::Hard, 1) => self.closed_form(&mut sol, u_perf, a, b[0], None)?,
-            (Mode::Slack(zeta), _) => self.solve_slack(&mut sol, u_perf, a, b, zeta, warm)?,
-            (Mode::Hard, _) => self.solve_hard(&mut sol, u_perf, a, b, warm)?,
+            (Mode::Slack(zeta), 1) => self.closed_form(sol, u_perf, a, b[0], Some(zeta))?,
+            (Mode::Hard, 1) => self.closed_form(sol, u_perf, a, b[0], None)?,
+            (Mode::Slack(zeta), _) => self.solve_slack(sol, u_perf, a, b, zeta, warm)?,
+            (Mode::Hard, _) => self.solve_hard(sol, u_perf, a, b, warm)?,
         }
-        let finite = sol.u[..d]
-            .iter()
-            .chain(&sol.delta[..m])
-            .chain(&sol.lambda[..m])
-            .all(|v| v.is_finite());
-        if !finite {
+        if !(all_finite(&sol.u[..d]) && all_finite(&sol.delta[..m]) && all_finite(&sol.lambda[..m]))
+        {
             return Err(QpError::Numerical(
                 "the ECBF-QP solution overflowed (input magnitudes too large)",
             ));
         }
-        self.classify(&mut sol, a, b);
-        Ok(sol)
+        self.classify(sol, a, b);
+        Ok(())
     }
 
     /// Single row: `lambda = -r / M` with `r = a . u_perf + b`, `M = |a|^2 / 2 + 1 / (2 zeta)`
@@ -599,115 +617,167 @@ impl EcbfQp {
         }
         match sol.mode {
             Mode::Slack(zeta) => {
-                // (1/2 A_S A_S^T + I/(2 zeta)) d_lam = 1/2 A_S u_bar + delta_bar_S/(2 zeta)
-                let mut mm = [0.0; M_MAX * M_MAX];
-                let mut ll = [0.0; M_MAX * M_MAX];
-                let mut rhs = [0.0; M_MAX];
-                for s in 0..k {
-                    let ai = &a[rows_of[s] * d..(rows_of[s] + 1) * d];
-                    rhs[s] = 0.5 * dot(ai, u_bar) + 0.5 * delta_bar[rows_of[s]] / zeta;
-                    for t in 0..=s {
-                        let v = 0.5 * dot(ai, &a[rows_of[t] * d..(rows_of[t] + 1) * d]);
-                        mm[s * k + t] = v;
-                        mm[t * k + s] = v;
+                let inv_2zeta = 0.5 / zeta;
+                match k {
+                    0 => {}
+                    1 => {
+                        let j = rows_of[0];
+                        let aj = &a[j * d..(j + 1) * d];
+                        d_lam[0] = (0.5 * dot(aj, u_bar) + delta_bar[j] * inv_2zeta)
+                            / (0.5 * dot(aj, aj) + inv_2zeta);
                     }
-                    mm[s * k + s] += 0.5 / zeta;
+                    _ => slack_adjoint(d, k, &rows_of, a, u_bar, delta_bar, inv_2zeta, &mut d_lam)?,
                 }
-                if k > 0 {
-                    cholesky(k, &mm[..k * k], &mut ll[..k * k])
-                        .map_err(|_| QpError::Numerical("the active-row Gram matrix is singular"))?;
-                    solve_lower(k, &ll, &mut rhs[..k]);
-                    solve_lower_t(k, &ll, &mut rhs[..k]);
-                }
-                for i in 0..d {
-                    d_u[i] = -0.5 * u_bar[i];
+                for (du, ub) in d_u[..d].iter_mut().zip(u_bar) {
+                    *du = -0.5 * ub;
                 }
                 for s in 0..k {
-                    d_lam[s] = rhs[s];
                     mult[s] = sol.lambda[rows_of[s]];
                     for (du, aj) in d_u[..d].iter_mut().zip(&a[rows_of[s] * d..]) {
-                        *du += 0.5 * rhs[s] * aj;
+                        *du += 0.5 * d_lam[s] * aj;
                     }
                 }
             }
             Mode::Hard => {
-                // Generic rank-safe adjoint, rows -a_j by decreasing lambda. It is run with
-                // P = I: if (d_z', d_lam') solves [I C^T; C 0] = [-u_bar; 0], then
-                // (d_z' / 2, d_lam') solves the system of P = 2 I.
                 let lambda = &sol.lambda;
-                rows_of[..k].sort_unstable_by(|&x, &y| {
-                    lambda[y].total_cmp(&lambda[x]).then(x.cmp(&y))
-                });
-                let mut l = [0.0; D_MAX * D_MAX];
-                for i in 0..d {
-                    l[i * d + i] = 1.0;
-                }
-                let mut rows = [0.0; M_MAX * D_MAX];
-                let mut mult_in = [0.0; M_MAX];
-                for s in 0..k {
-                    for (o, aj) in rows[s * d..(s + 1) * d]
-                        .iter_mut()
-                        .zip(&a[rows_of[s] * d..])
-                    {
-                        *o = -aj;
-                    }
-                    mult_in[s] = sol.lambda[rows_of[s]];
-                }
-                let mut kept = [false; M_MAX];
-                let mut qmat = [0.0; M_MAX * D_MAX];
-                let mut rmat = [0.0; M_MAX * M_MAX];
-                let mut coef = [0.0; M_MAX];
-                let mut pos = [0usize; M_MAX];
-                let mut v = [0.0; D_MAX];
-                let mut adj = Adjoint {
-                    l: &l[..d * d],
-                    rows: &rows[..k * d],
-                    mult: &mult_in[..k],
-                    z_bar: u_bar,
-                    d_z: &mut d_u[..d],
-                    d_lam: &mut d_lam[..k],
-                    mult_eff: &mut mult[..k],
-                    kept: &mut kept[..k],
-                    qmat: &mut qmat[..k * d],
-                    rmat: &mut rmat[..k * k],
-                    coef: &mut coef[..k],
-                    pos: &mut pos[..k],
-                    v: &mut v[..d],
-                };
-                kkt_adjoint(d, k, self.settings.dependence_tol, &mut adj);
-                for du in &mut d_u[..d] {
-                    *du *= 0.5;
-                }
+                rows_of[..k]
+                    .sort_unstable_by(|&x, &y| lambda[y].total_cmp(&lambda[x]).then(x.cmp(&y)));
+                hard_adjoint(
+                    d,
+                    k,
+                    &rows_of,
+                    a,
+                    lambda,
+                    u_bar,
+                    self.settings.dependence_tol,
+                    &mut d_u,
+                    &mut d_lam,
+                    &mut mult,
+                );
             }
         }
         for (o, du) in u_perf_bar.iter_mut().zip(&d_u[..d]) {
             *o = -2.0 * du;
         }
-        a_bar.fill(0.0);
-        b_bar.fill(0.0);
-        for s in 0..k {
-            let j = rows_of[s];
-            for ((o, uj), du) in a_bar[j * d..(j + 1) * d]
-                .iter_mut()
-                .zip(&sol.u[..d])
-                .zip(&d_u[..d])
-            {
-                *o = -(d_lam[s] * uj + mult[s] * du);
-            }
-            b_bar[j] = -d_lam[s];
+        // Row by row rather than `fill(0.0)` first: see the note in `solve`.
+        let mut slot = [usize::MAX; M_MAX];
+        for (s, &j) in rows_of[..k].iter().enumerate() {
+            slot[j] = s;
         }
-        let finite = u_perf_bar
-            .iter()
-            .chain(a_bar.iter())
-            .chain(b_bar.iter())
-            .all(|v| v.is_finite());
-        if finite {
+        for j in 0..m {
+            let (dl, mu) = match slot[j] {
+                usize::MAX => (0.0, 0.0),
+                s => (d_lam[s], mult[s]),
+            };
+            for i in 0..d {
+                a_bar[j * d + i] = -(dl * sol.u[i] + mu * d_u[i]);
+            }
+            b_bar[j] = -dl;
+        }
+        if all_finite(u_perf_bar) && all_finite(a_bar) && all_finite(b_bar) {
             Ok(())
         } else {
             Err(QpError::Numerical(
                 "the ECBF-QP backward overflowed (input magnitudes too large)",
             ))
         }
+    }
+}
+
+/// Whether every entry is finite.
+#[inline]
+fn all_finite(x: &[f64]) -> bool {
+    x.iter().all(|v| v.is_finite())
+}
+
+/// Slack mode, `k >= 2` active rows `rows_of[..k]`: solve
+/// `(1/2 A_S A_S^T + I / (2 zeta)) d_lam = 1/2 A_S u_bar + delta_bar_S / (2 zeta)`.
+#[allow(clippy::too_many_arguments)]
+fn slack_adjoint(
+    d: usize,
+    k: usize,
+    rows_of: &[usize; M_MAX],
+    a: &[f64],
+    u_bar: &[f64],
+    delta_bar: &[f64],
+    inv_2zeta: f64,
+    d_lam: &mut [f64; M_MAX],
+) -> Result<()> {
+    let mut mm = [0.0; M_MAX * M_MAX];
+    let mut ll = [0.0; M_MAX * M_MAX];
+    for s in 0..k {
+        let ai = &a[rows_of[s] * d..(rows_of[s] + 1) * d];
+        d_lam[s] = 0.5 * dot(ai, u_bar) + delta_bar[rows_of[s]] * inv_2zeta;
+        for t in 0..=s {
+            let v = 0.5 * dot(ai, &a[rows_of[t] * d..(rows_of[t] + 1) * d]);
+            mm[s * k + t] = v;
+            mm[t * k + s] = v;
+        }
+        mm[s * k + s] += inv_2zeta;
+    }
+    cholesky(k, &mm[..k * k], &mut ll[..k * k])
+        .map_err(|_| QpError::Numerical("the active-row Gram matrix is singular"))?;
+    solve_lower(k, &ll, &mut d_lam[..k]);
+    solve_lower_t(k, &ll, &mut d_lam[..k]);
+    Ok(())
+}
+
+/// Hard mode: the generic rank-safe adjoint on the rows `-a_j`, `j in rows_of[..k]`
+/// (already ordered by decreasing `lambda`). It is run with `P = I`: if
+/// `(d_z', d_lam')` solves `[I C^T; C 0] = [-u_bar; 0]`, then `(d_z' / 2, d_lam')` solves
+/// the system of `P = 2 I`.
+#[allow(clippy::too_many_arguments)]
+fn hard_adjoint(
+    d: usize,
+    k: usize,
+    rows_of: &[usize; M_MAX],
+    a: &[f64],
+    lambda: &[f64; M_MAX],
+    u_bar: &[f64],
+    dependence_tol: f64,
+    d_u: &mut [f64; D_MAX],
+    d_lam: &mut [f64; M_MAX],
+    mult: &mut [f64; M_MAX],
+) {
+    let mut l = [0.0; D_MAX * D_MAX];
+    for i in 0..d {
+        l[i * d + i] = 1.0;
+    }
+    let mut rows = [0.0; M_MAX * D_MAX];
+    let mut mult_in = [0.0; M_MAX];
+    for s in 0..k {
+        for (o, aj) in rows[s * d..(s + 1) * d]
+            .iter_mut()
+            .zip(&a[rows_of[s] * d..])
+        {
+            *o = -aj;
+        }
+        mult_in[s] = lambda[rows_of[s]];
+    }
+    let mut kept = [false; M_MAX];
+    let mut qmat = [0.0; M_MAX * D_MAX];
+    let mut rmat = [0.0; M_MAX * M_MAX];
+    let mut coef = [0.0; M_MAX];
+    let mut pos = [0usize; M_MAX];
+    let mut v = [0.0; D_MAX];
+    let mut adj = Adjoint {
+        l: &l[..d * d],
+        rows: &rows[..k * d],
+        mult: &mult_in[..k],
+        z_bar: u_bar,
+        d_z: &mut d_u[..d],
+        d_lam: &mut d_lam[..k],
+        mult_eff: &mut mult[..k],
+        kept: &mut kept[..k],
+        qmat: &mut qmat[..k * d],
+        rmat: &mut rmat[..k * k],
+        coef: &mut coef[..k],
+        pos: &mut pos[..k],
+        v: &mut v[..d],
+    };
+    kkt_adjoint(d, k, dependence_tol, &mut adj);
+    for du in &mut d_u[..d] {
+        *du *= 0.5;
     }
 }
 

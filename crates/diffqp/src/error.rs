@@ -25,10 +25,9 @@ impl fmt::Display for Infeasibility {
                 f,
                 "inequality row {i} cannot be satisfied together with the active rows"
             ),
-            Self::Equality(k) => write!(
-                f,
-                "equality row {k} contradicts the earlier equality rows"
-            ),
+            Self::Equality(k) => {
+                write!(f, "equality row {k} contradicts the earlier equality rows")
+            }
             Self::Certificate => write!(f, "clarabel found a primal infeasibility certificate"),
         }
     }

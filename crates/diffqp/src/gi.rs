@@ -7,7 +7,8 @@
 //! dropping active rows whose multiplier would turn negative. The working set is always
 //! linearly independent. It is represented by `J = L^{-T} Q` and the upper triangular `R`
 //! of `L^{-1} N = Q [R; 0]` (`P = L L^T`, `N` the normals of the working rows), updated by
-//! Givens rotations, so every iteration costs `O(n^2)`.
+//! one Householder reflection when a row is added and Givens rotations when one is
+//! dropped, so every iteration costs `O(n^2)`.
 //!
 //! Internally a row is written in Goldfarb-Idnani's `n_i^T z >= b_i` form with
 //! `n_i = -G_i^T`, `b_i = -h_i` (equalities `A_k z = b_k` keep their sign); the multipliers
@@ -40,7 +41,7 @@ pub(crate) struct Problem<'a> {
 }
 
 /// Scratch buffers (lengths: `n*n` for `l`, `j`, `r`; `n` for the vectors and `act`; `m`
-/// for `norms`, `in_act`). On return `z` is the solution, `act[..q]` the working rows
+/// for `norms` (squared row norms), `in_act`). On return `z` is the solution, `act[..q]` the working rows
 /// (ids `< m` are inequality rows, `m + k` equality row `k`) and `u[..q]` their multipliers.
 pub(crate) struct Work<'w> {
     pub l: &'w mut [f64],
@@ -93,7 +94,11 @@ impl Work<'_> {
 
     /// Right-hand side `b_id` in `>=` form.
     fn rhs(pb: &Problem<'_>, id: usize) -> f64 {
-        if id < pb.m { -pb.h[id] } else { pb.b[id - pb.m] }
+        if id < pb.m {
+            -pb.h[id]
+        } else {
+            pb.b[id - pb.m]
+        }
     }
 
     /// `d <- J^T np`.
@@ -106,8 +111,9 @@ impl Work<'_> {
     /// Whether `np` has a component outside the span of the working rows (in the metric of
     /// `P^{-1}`) larger than `tol` times its norm.
     fn independent(&self, n: usize, q: usize, tol: f64) -> bool {
-        let full = norm(&self.d[..n]);
-        full > 0.0 && norm(&self.d[q..n]) > tol * full
+        let tail = dot(&self.d[q..n], &self.d[q..n]);
+        let full = tail + dot(&self.d[..q], &self.d[..q]);
+        full > 0.0 && tail > tol * tol * full
     }
 
     /// `step <- J_2 d_2` (primal direction), `rv <- R^{-1} d_1` (dual direction).
@@ -130,27 +136,37 @@ impl Work<'_> {
         }
     }
 
-    /// Append row `id` (whose `d = J^T n_id` is current) to the working set.
+    /// Append row `id` (whose `d = J^T n_id` is current) to the working set: a Householder
+    /// reflection `H` maps `d[q..]` to `(alpha, 0, ..., 0)` and `J_2 <- J_2 H`, so that
+    /// `J^T n_id = [d_1; alpha; 0]` becomes the new column of `R`.
     fn add(&mut self, n: usize, q: &mut usize, id: usize, u_new: f64) {
-        for k in (*q + 1..n).rev() {
-            let (a, b) = (self.d[k - 1], self.d[k]);
-            if b == 0.0 {
-                continue;
+        let q0 = *q;
+        let sigma = norm(&self.d[q0..n]);
+        let alpha = if self.d[q0] > 0.0 { -sigma } else { sigma };
+        if q0 + 1 < n && sigma > 0.0 {
+            // v = d[q..] - alpha e_1, stored in place of d[q..].
+            self.d[q0] -= alpha;
+            let vv: f64 = self.d[q0..n].iter().map(|x| x * x).sum();
+            let scale = 2.0 / vv;
+            // w = J_2 v; J_2 <- J_2 - scale w v^T.
+            self.step[..n].fill(0.0);
+            for k in q0..n {
+                let vk = self.d[k];
+                for (w, jk) in self.step[..n].iter_mut().zip(&self.j[k * n..(k + 1) * n]) {
+                    *w += jk * vk;
+                }
             }
-            let h = pythag(a, b);
-            let (c, s) = (a / h, b / h);
-            self.d[k - 1] = h;
-            self.d[k] = 0.0;
-            let (left, right) = self.j.split_at_mut(k * n);
-            for (x, y) in left[(k - 1) * n..].iter_mut().zip(&mut right[..n]) {
-                let (xv, yv) = (*x, *y);
-                *x = c * xv + s * yv;
-                *y = -s * xv + c * yv;
+            for k in q0..n {
+                let c = scale * self.d[k];
+                for (jk, w) in self.j[k * n..(k + 1) * n].iter_mut().zip(&self.step[..n]) {
+                    *jk -= c * w;
+                }
             }
+            self.d[q0] = alpha;
         }
-        self.r[*q * n..*q * n + *q + 1].copy_from_slice(&self.d[..=*q]);
-        self.act[*q] = id;
-        self.u[*q] = u_new;
+        self.r[q0 * n..q0 * n + q0 + 1].copy_from_slice(&self.d[..=q0]);
+        self.act[q0] = id;
+        self.u[q0] = u_new;
         *q += 1;
     }
 
@@ -168,7 +184,8 @@ impl Work<'_> {
                 continue;
             }
             let h = pythag(a, b);
-            let (c, s) = (a / h, b / h);
+            let inv = 1.0 / h;
+            let (c, s) = (a * inv, b * inv);
             self.r[k * n + k] = h;
             for col in k + 1..*q - 1 {
                 let (x, y) = (self.r[col * n + k], self.r[col * n + k + 1]);
@@ -219,19 +236,6 @@ impl Work<'_> {
             self.u[i] = s / self.r[i * n + i];
         }
     }
-
-    /// Residual `G_i z - h_i` and its scale `|h_i| + sum_j |G_ij z_j|`.
-    fn residual(&self, pb: &Problem<'_>, i: usize) -> (f64, f64) {
-        let n = pb.n;
-        let row = &pb.g[i * n..(i + 1) * n];
-        let mut gz = 0.0;
-        let mut scale = pb.h[i].abs();
-        for (gij, zj) in row.iter().zip(&self.z[..n]) {
-            gz += gij * zj;
-            scale += (gij * zj).abs();
-        }
-        (gz - pb.h[i], scale)
-    }
 }
 
 /// Solve the QP; `warm` lists inequality rows to start from (any order, duplicates and
@@ -249,7 +253,8 @@ pub(crate) fn solve(
     // Row k of L^{-1} is column k of J = L^{-T}.
     lower_inverse(n, w.l, w.j);
     for i in 0..m {
-        w.norms[i] = norm(&pb.g[i * n..(i + 1) * n]);
+        let row = &pb.g[i * n..(i + 1) * n];
+        w.norms[i] = dot(row, row);
         w.in_act[i] = false;
     }
     let mut q = 0;
@@ -318,10 +323,21 @@ pub(crate) fn solve(
             if w.in_act[i] {
                 continue;
             }
-            let (resid, scale) = w.residual(pb, i);
+            let row = &pb.g[i * n..(i + 1) * n];
+            let resid = dot(row, &w.z[..n]) - pb.h[i];
+            if resid <= 0.0 {
+                continue;
+            }
+            let scale = pb.h[i].abs()
+                + row
+                    .iter()
+                    .zip(&w.z[..n])
+                    .map(|(g, z)| (g * z).abs())
+                    .sum::<f64>();
             if resid > settings.feasibility_tol * scale {
+                // Squared distance to the hyperplane (norms holds |G_i|^2).
                 let score = if w.norms[i] > 0.0 {
-                    resid / w.norms[i]
+                    resid * resid / w.norms[i]
                 } else {
                     f64::INFINITY
                 };
@@ -357,7 +373,7 @@ pub(crate) fn solve(
             let t2 = if dependent {
                 f64::INFINITY
             } else {
-                let (resid, _) = w.residual(pb, p);
+                let resid = dot(&pb.g[p * n..(p + 1) * n], &w.z[..n]) - pb.h[p];
                 (resid / dot(&w.step[..n], &w.np[..n])).max(0.0)
             };
             if t1 == f64::INFINITY && t2 == f64::INFINITY {
@@ -384,7 +400,7 @@ pub(crate) fn solve(
         }
     }
     w.primal_dual(pb, q);
-    if !w.z[..n].iter().chain(&w.u[..q]).all(|v| v.is_finite()) {
+    if !(w.z[..n].iter().all(|v| v.is_finite()) && w.u[..q].iter().all(|v| v.is_finite())) {
         return Err(QpError::Numerical(
             "the active-set solution overflowed (input magnitudes too large)",
         ));

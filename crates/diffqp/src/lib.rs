@@ -46,20 +46,24 @@
 //! back to slack mode), invalid parameters. Nothing panics on user data.
 //!
 //! # Performance
-//! Criterion medians on the 2-core development machine
-//! (`cargo bench -p diffqp -- --warm-up-time 1 --measurement-time 3`):
+//! Criterion medians on the 2-core development machine, measured with
+//! `cargo bench -p diffqp -- --warm-up-time 1 --measurement-time 3` while other jobs shared
+//! it (load average about 4, so these are pessimistic; the quietest run gave 58 ns for
+//! `m1`):
 //!
 //! | benchmark | what | median |
 //! |---|---|---|
-//! | `ecbf_qp/fwd_bwd/m1` | slack ECBF-QP, `d = 2`, 1 row, forward + backward | BENCH_M1 |
-//! | `ecbf_qp/fwd_bwd/m2` | same, 2 rows | BENCH_M2 |
-//! | `ecbf_qp/fwd_bwd/m8` | same, 8 rows | BENCH_M8 |
-//! | `dense_qp/fwd_bwd/n3_m3` | generic path, forward + backward | BENCH_N3 |
-//! | `dense_qp/fwd_bwd/n9_m11` | generic path, forward + backward | BENCH_N9 |
-//! | `clarabel/fwd/n3_m3` | clarabel forward only (incl. setup) | BENCH_CL |
+//! | `ecbf_qp/fwd_bwd/m1` | slack ECBF-QP, `d = 2`, 1 row, forward + backward | 70 ns |
+//! | `ecbf_qp/fwd_bwd/m2` | same, 2 rows, warm-started | 215 ns |
+//! | `ecbf_qp/fwd_bwd/m8` | same, 8 rows, warm-started | 0.60 us |
+//! | `dense_qp/fwd_bwd/n3_m3` | generic path, cold start, forward + backward | 0.49 us |
+//! | `dense_qp/fwd_bwd/n9_m11` | generic path, cold start, forward + backward | 3.65 us |
+//! | `clarabel/fwd/n3_m3` | clarabel forward only (incl. setup), same problem | 58.6 us |
+//! | `clarabel/fwd/n9_m11` | clarabel forward only (incl. setup), same problem | 130 us |
 //!
-//! For comparison (DESIGN 6): cvxpylayers 2.5-9 ms, proxsuite's QPLayer about 39 us per
-//! forward + backward of this QP.
+//! Forward + backward is thus about 120x (`n3_m3`) and 36x (`n9_m11`) faster than
+//! clarabel's forward alone on the same problem. For comparison (DESIGN 6): cvxpylayers
+//! 2.5-9 ms, proxsuite's QPLayer about 39 us per forward + backward of this QP.
 
 mod adjoint;
 pub mod dense;

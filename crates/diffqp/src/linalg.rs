@@ -25,8 +25,15 @@ pub(crate) fn norm(x: &[f64]) -> f64 {
 /// Lower Cholesky factor `L` (row-major `n x n`, upper part zeroed) of the symmetric matrix
 /// `p` (only its lower triangle is read).
 pub(crate) fn cholesky(n: usize, p: &[f64], l: &mut [f64]) -> Result<()> {
+    if n == 0 {
+        return Ok(());
+    }
     let max_diag = (0..n).map(|i| p[i * n + i]).fold(0.0_f64, f64::max);
     let threshold = PD_TOL * max_diag;
+    // The reciprocal of pivot j is parked in the (otherwise zero) last entry of row j of
+    // the upper triangle while later rows need it, so each column costs one division;
+    // those entries are zeroed at the end.
+    let last = n - 1;
     for i in 0..n {
         for j in 0..=i {
             let s = p[i * n + j] - dot(&l[i * n..i * n + j], &l[j * n..j * n + j]);
@@ -34,12 +41,19 @@ pub(crate) fn cholesky(n: usize, p: &[f64], l: &mut [f64]) -> Result<()> {
                 if !s.is_finite() || s <= threshold {
                     return Err(QpError::NotPositiveDefinite { row: i, pivot: s });
                 }
-                l[i * n + i] = s.sqrt();
+                let d = s.sqrt();
+                l[i * n + i] = d;
+                l[i * n + i + 1..(i + 1) * n].fill(0.0);
+                if i < last {
+                    l[i * n + last] = 1.0 / d;
+                }
             } else {
-                l[i * n + j] = s / l[j * n + j];
+                l[i * n + j] = s * l[j * n + last];
             }
         }
-        l[i * n + i + 1..(i + 1) * n].fill(0.0);
+    }
+    for j in 0..last {
+        l[j * n + last] = 0.0;
     }
     Ok(())
 }
@@ -68,14 +82,16 @@ pub(crate) fn solve_lower_t(n: usize, l: &[f64], x: &mut [f64]) {
 /// `L^{-1}` (row-major lower triangular, upper part zeroed) of the lower factor `l`.
 pub(crate) fn lower_inverse(n: usize, l: &[f64], inv: &mut [f64]) {
     inv[..n * n].fill(0.0);
+    for i in 0..n {
+        inv[i * n + i] = 1.0 / l[i * n + i];
+    }
     for j in 0..n {
-        inv[j * n + j] = 1.0 / l[j * n + j];
         for i in j + 1..n {
             let mut s = 0.0;
             for k in j..i {
                 s += l[i * n + k] * inv[k * n + j];
             }
-            inv[i * n + j] = -s / l[i * n + i];
+            inv[i * n + j] = -s * inv[i * n + i];
         }
     }
 }

@@ -126,7 +126,7 @@ pub fn solve_clarabel(qp: &DenseQp<'_>, settings: &Settings) -> Result<DenseSolu
             }
             _ => continue,
         }
-            let nu = &sol.z[..n_eq];
+        let nu = &sol.z[..n_eq];
         let lambda: Vec<f64> = sol.z[n_eq..].iter().map(|&v| v.max(0.0)).collect();
         return DenseSolution::from_primal_dual(qp, &sol.x, &lambda, nu, settings);
     }

@@ -136,7 +136,9 @@ fn split_multipliers_from_clarabel_give_one_sided_gradients() {
         let grads = backward(&qp, &exact, &z_bar).unwrap();
         // d_z = 0 at a vertex fixed by two independent rows; dh = (z_bar, 0).
         assert!(grads.dq().iter().all(|v| v.abs() < 1e-12));
-        assert!((grads.dh()[0] - z_bar[0]).abs() < 1e-12 && (grads.dh()[1] - z_bar[1]).abs() < 1e-12);
+        assert!(
+            (grads.dh()[0] - z_bar[0]).abs() < 1e-12 && (grads.dh()[1] - z_bar[1]).abs() < 1e-12
+        );
         assert_eq!(grads.dh()[2], 0.0);
         assert_all_coordinates_one_sided(&qp, &exact, &z_bar);
     }
@@ -145,7 +147,12 @@ fn split_multipliers_from_clarabel_give_one_sided_gradients() {
 #[test]
 fn parallel_duplicate_rows() {
     // z_0 <= 1 and 2 z_0 <= 2 are the same half-space; z* = (1, 0), lambda_0 + 2 lambda_1 = 1.
-    let qp = Qp::new(&[1.0, 0.0, 0.0, 1.0], &[-2.0, 0.0], &[1.0, 0.0, 2.0, 0.0], &[1.0, 2.0]);
+    let qp = Qp::new(
+        &[1.0, 0.0, 0.0, 1.0],
+        &[-2.0, 0.0],
+        &[1.0, 0.0, 2.0, 0.0],
+        &[1.0, 2.0],
+    );
     let sol = solve(&qp).unwrap();
     assert_eq!(sol.status(), Status::Degenerate);
     assert_eq!(sol.z(), &[1.0, 0.0]);
@@ -157,15 +164,25 @@ fn parallel_duplicate_rows() {
     let mut splits = vec![sol.clone()];
     for lambda in [[0.5, 0.25], [0.2, 0.4], [0.0, 0.5]] {
         splits.push(
-            DenseSolution::from_primal_dual(&qp.view(), &[1.0, 0.0], &lambda, &[], &Settings::default())
-                .unwrap(),
+            DenseSolution::from_primal_dual(
+                &qp.view(),
+                &[1.0, 0.0],
+                &lambda,
+                &[],
+                &Settings::default(),
+            )
+            .unwrap(),
         );
     }
     splits.push(solve_clarabel(&qp.view(), &Settings::default()).unwrap());
     for s in &splits {
         let grads = backward(&qp, s, &z_bar).unwrap();
         assert!(grads.dh().iter().chain(grads.dg()).all(|v| v.is_finite()));
-        assert!((dot(grads.dh(), &consistent) - 1.0).abs() < 1e-7, "{:?}", grads.dh());
+        assert!(
+            (dot(grads.dh(), &consistent) - 1.0).abs() < 1e-7,
+            "{:?}",
+            grads.dh()
+        );
     }
     for s in &splits[..4] {
         assert_all_coordinates_one_sided(&qp, s, &z_bar);
@@ -192,7 +209,14 @@ fn more_active_rows_than_variables() {
     assert_eq!(split.active(), &[0, 1, 2]);
     for s in [&sol, &split] {
         let grads = backward(&qp, s, &[1.0]).unwrap();
-        assert!(grads.dh().iter().chain(grads.dg()).chain(grads.dq()).all(|v| v.is_finite()));
+        assert!(
+            grads
+                .dh()
+                .iter()
+                .chain(grads.dg())
+                .chain(grads.dq())
+                .all(|v| v.is_finite())
+        );
         // h + t (1, 2, 3) gives z = t.
         assert!((dot(grads.dh(), &[1.0, 2.0, 3.0]) - 1.0).abs() < 1e-12);
         assert_all_coordinates_one_sided(&qp, s, &[1.0]);
@@ -214,8 +238,16 @@ fn ecbf_weakly_active_row() {
         assert!(sol.active().is_empty());
         assert_eq!(sol.u(), &u_perf);
         let (mut up_bar, mut a_bar, mut b_bar) = ([0.0; 2], [0.0; 2], [0.0; 1]);
-        qp.backward(&sol, &a, &[1.0, 0.0], &[0.0], &mut up_bar, &mut a_bar, &mut b_bar)
-            .unwrap();
+        qp.backward(
+            &sol,
+            &a,
+            &[1.0, 0.0],
+            &[0.0],
+            &mut up_bar,
+            &mut a_bar,
+            &mut b_bar,
+        )
+        .unwrap();
         assert_eq!((b_bar, a_bar, up_bar), ([0.0], [0.0, 0.0], [1.0, 0.0]));
         let u0 = |b: f64| qp.solve(&u_perf, &a, &[b], mode, None).unwrap().u()[0];
         let (right, left) = one_sided(|t| u0(0.5 + t), T);
@@ -234,8 +266,16 @@ fn ecbf_hard_parallel_rows() {
     assert!((sol.u()[0] - 1.0).abs() < 1e-15 && (sol.u()[1] - 0.3).abs() < 1e-15);
     assert_eq!(sol.active().len(), 1);
     let (mut up_bar, mut a_bar, mut b_bar) = ([0.0; 2], [0.0; 4], [0.0; 2]);
-    qp.backward(&sol, &a, &[1.0, 0.0], &[], &mut up_bar, &mut a_bar, &mut b_bar)
-        .unwrap();
+    qp.backward(
+        &sol,
+        &a,
+        &[1.0, 0.0],
+        &[],
+        &mut up_bar,
+        &mut a_bar,
+        &mut b_bar,
+    )
+    .unwrap();
     // b + t (1, 2) gives u_0 = 1 - t.
     assert!((b_bar[0] + 2.0 * b_bar[1] + 1.0).abs() < 1e-14);
     assert!(up_bar.iter().chain(&a_bar).all(|v| v.is_finite()));

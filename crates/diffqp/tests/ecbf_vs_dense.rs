@@ -7,7 +7,9 @@ mod common;
 
 use std::cell::Cell;
 
-use common::{proptest_config, backward, complementarity_margin, dot, ecbf_as_dense, max_abs, norm, solve};
+use common::{
+    backward, complementarity_margin, dot, ecbf_as_dense, max_abs, norm, proptest_config, solve,
+};
 use diffqp::{ActiveSet, EcbfQp, EcbfSolution, Mode, QpError, Status};
 use proptest::collection::vec;
 use proptest::prelude::*;
@@ -43,22 +45,46 @@ fn case() -> impl Strategy<Value = Case> {
                 vec(-2.0..2.0f64, m),
                 mode(),
                 any::<u16>(),
-                (vec(-1.0..1.0f64, d), vec(-1.0..1.0f64, m), vec(-1.0..1.0f64, d + m * d + m)),
+                (
+                    vec(-1.0..1.0f64, d),
+                    vec(-1.0..1.0f64, m),
+                    vec(-1.0..1.0f64, d + m * d + m),
+                ),
             )
         })
-        .prop_map(|(d, u_perf, a, offset, mode, warm, (u_bar, delta_bar, dir))| {
-            // b_j = -a_j . u_perf + offset_j: about half the rows are violated by u_perf.
-            let b = offset
-                .iter()
-                .enumerate()
-                .map(|(j, o)| o - dot(&a[j * d..(j + 1) * d], &u_perf))
-                .collect();
-            Case { d, u_perf, a, b, mode, warm, u_bar, delta_bar, dir }
-        })
+        .prop_map(
+            |(d, u_perf, a, offset, mode, warm, (u_bar, delta_bar, dir))| {
+                // b_j = -a_j . u_perf + offset_j: about half the rows are violated by u_perf.
+                let b = offset
+                    .iter()
+                    .enumerate()
+                    .map(|(j, o)| o - dot(&a[j * d..(j + 1) * d], &u_perf))
+                    .collect();
+                Case {
+                    d,
+                    u_perf,
+                    a,
+                    b,
+                    mode,
+                    warm,
+                    u_bar,
+                    delta_bar,
+                    dir,
+                }
+            },
+        )
 }
 
-fn solve_ecbf(c: &Case, u_perf: &[f64], a: &[f64], b: &[f64], warm: Option<ActiveSet>) -> Result<EcbfSolution, QpError> {
-    EcbfQp::new(c.d, 8).unwrap().solve(u_perf, a, b, c.mode, warm)
+fn solve_ecbf(
+    c: &Case,
+    u_perf: &[f64],
+    a: &[f64],
+    b: &[f64],
+    warm: Option<ActiveSet>,
+) -> Result<EcbfSolution, QpError> {
+    EcbfQp::new(c.d, 8)
+        .unwrap()
+        .solve(u_perf, a, b, c.mode, warm)
 }
 
 /// Loss `u_bar . u + delta_bar . delta`.
@@ -174,8 +200,22 @@ fn structured_path_equals_generic_path() {
         prop_assert!((an - fd).abs() <= tol, "analytic {an}, finite difference {fd}");
         bump(&counts.fd);
     });
-    let (n, inf, grads, fd) = (counts.cases.get(), counts.infeasible.get(), counts.gradients.get(), counts.fd.get());
-    assert!(inf * 20 > n, "only {inf} of {n} cases exercised hard-mode infeasibility");
-    assert!(grads * 2 > n, "gradients compared on only {grads} of {n} cases");
-    assert!(fd * 3 > n, "finite differences ran on only {fd} of {n} cases");
+    let (n, inf, grads, fd) = (
+        counts.cases.get(),
+        counts.infeasible.get(),
+        counts.gradients.get(),
+        counts.fd.get(),
+    );
+    assert!(
+        inf * 20 > n,
+        "only {inf} of {n} cases exercised hard-mode infeasibility"
+    );
+    assert!(
+        grads * 2 > n,
+        "gradients compared on only {grads} of {n} cases"
+    );
+    assert!(
+        fd * 3 > n,
+        "finite differences ran on only {fd} of {n} cases"
+    );
 }

@@ -32,7 +32,10 @@ fn non_finite() -> impl Strategy<Value = f64> {
 /// `len` hostile values, one of them replaced by NaN or an infinity in a fifth of the
 /// cases.
 fn values(len: usize) -> impl Strategy<Value = Vec<f64>> {
-    (vec(garbage(), len), prop::option::weighted(0.2, (any::<prop::sample::Index>(), non_finite())))
+    (
+        vec(garbage(), len),
+        prop::option::weighted(0.2, (any::<prop::sample::Index>(), non_finite())),
+    )
         .prop_map(|(mut v, poison)| {
             if let (Some((i, x)), false) = (poison, v.is_empty()) {
                 let k = i.index(v.len());
@@ -46,7 +49,10 @@ fn values(len: usize) -> impl Strategy<Value = Vec<f64>> {
 fn matrix(n: usize) -> impl Strategy<Value = Vec<f64>> {
     prop_oneof![
         values(n * n),
-        (vec(-1.0..1.0f64, n * n), prop_oneof![Just(1.0), Just(1e150), Just(1e-150), Just(1e300)])
+        (
+            vec(-1.0..1.0f64, n * n),
+            prop_oneof![Just(1.0), Just(1e150), Just(1e-150), Just(1e300)]
+        )
             .prop_map(move |(b, s)| {
                 let mut p = vec![0.0; n * n];
                 for i in 0..n {

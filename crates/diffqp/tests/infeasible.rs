@@ -14,7 +14,12 @@ fn clarabel(qp: &Qp) -> Result<diffqp::DenseSolution, QpError> {
 #[test]
 fn opposite_half_spaces() {
     // z_0 <= -1 and z_0 >= 1.
-    let qp = Qp::new(&[1.0, 0.0, 0.0, 1.0], &[0.0, 0.0], &[1.0, 0.0, -1.0, 0.0], &[-1.0, -1.0]);
+    let qp = Qp::new(
+        &[1.0, 0.0, 0.0, 1.0],
+        &[0.0, 0.0],
+        &[1.0, 0.0, -1.0, 0.0],
+        &[-1.0, -1.0],
+    );
     assert!(matches!(
         solve(&qp),
         Err(QpError::Infeasible(Infeasibility::Inequality(_)))
@@ -46,7 +51,10 @@ fn a_triangle_that_is_empty() {
         &[0.0, 0.0, -1.0],
     );
     let err = solve(&qp).unwrap_err();
-    assert!(matches!(err, QpError::Infeasible(Infeasibility::Inequality(_))));
+    assert!(matches!(
+        err,
+        QpError::Infeasible(Infeasibility::Inequality(_))
+    ));
     assert!(err.to_string().contains("infeasible"));
     assert!(matches!(clarabel(&qp), Err(QpError::Infeasible(_))));
 }
@@ -98,7 +106,10 @@ fn ecbf_hard_two_obstacles_pulling_apart() {
     let qp = EcbfQp::new(2, 2).unwrap();
     let (u_perf, a, b) = ([0.0, 0.5], [1.0, 0.0, -1.0, 0.0], [-1.0, -1.0]);
     let err = qp.solve(&u_perf, &a, &b, Mode::Hard, None).unwrap_err();
-    assert!(matches!(err, QpError::Infeasible(Infeasibility::Inequality(_))));
+    assert!(matches!(
+        err,
+        QpError::Infeasible(Infeasibility::Inequality(_))
+    ));
     assert!(err.to_string().contains("infeasible"));
     let sol = qp.solve(&u_perf, &a, &b, Mode::Slack(1.0), None).unwrap();
     assert!(sol.u()[0].abs() < 1e-14 && (sol.u()[1] - 0.5).abs() < 1e-14);
@@ -106,6 +117,8 @@ fn ecbf_hard_two_obstacles_pulling_apart() {
     assert!((sol.lambda()[0] - 2.0).abs() < 1e-14 && (sol.lambda()[1] - 2.0).abs() < 1e-14);
     // The warm start from the infeasible hard attempt's rows does not matter.
     let warm = diffqp::ActiveSet::from_indices(&[0]).unwrap();
-    let warm_sol = qp.solve(&u_perf, &a, &b, Mode::Slack(1.0), Some(warm)).unwrap();
+    let warm_sol = qp
+        .solve(&u_perf, &a, &b, Mode::Slack(1.0), Some(warm))
+        .unwrap();
     assert_eq!(warm_sol, sol);
 }

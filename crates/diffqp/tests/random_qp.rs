@@ -13,7 +13,10 @@ mod common;
 
 use std::cell::Cell;
 
-use common::{proptest_config, Qp, backward, complementarity_margin, dot, kkt_violation, max_abs, norm, solve, solve_warm};
+use common::{
+    Qp, backward, complementarity_margin, dot, kkt_violation, max_abs, norm, proptest_config,
+    solve, solve_warm,
+};
 use diffqp::{DenseGrads, DenseSolution, DenseSolver, Settings, Status, solve_clarabel};
 use faer::prelude::*;
 use proptest::collection::vec;
@@ -65,7 +68,12 @@ fn case() -> impl Strategy<Value = Case> {
             let ne = ne.min(n - 1);
             (
                 Just((n, m, ne)),
-                (vec(-1.0..1.0f64, n * n), 0.05..1.0f64, vec(-1.0..1.0f64, n), vec(-1.0..1.0f64, m * n)),
+                (
+                    vec(-1.0..1.0f64, n * n),
+                    0.05..1.0f64,
+                    vec(-1.0..1.0f64, n),
+                    vec(-1.0..1.0f64, m * n),
+                ),
                 (vec(row_kind(), m), vec(0.1..2.0f64, m)),
                 (vec(-1.0..1.0f64, ne * n), vec(-1.0..1.0f64, ne)),
                 (
@@ -118,7 +126,9 @@ fn build(raw: Raw) -> Case {
         h[j] = dot(&g[j * n..(j + 1) * n], &z_star) + slack;
         lambda[j] = lam;
     }
-    let b: Vec<f64> = (0..ne).map(|k| dot(&a[k * n..(k + 1) * n], &z_star)).collect();
+    let b: Vec<f64> = (0..ne)
+        .map(|k| dot(&a[k * n..(k + 1) * n], &z_star))
+        .collect();
     let mut q = vec![0.0; n];
     for i in 0..n {
         q[i] = -dot(&p[i * n..(i + 1) * n], &z_star)
@@ -345,6 +355,12 @@ fn random_qps() {
     let (cases, fd, lam) = (cases.get(), fd_runs.get(), lambda_checks.get());
     // The generator is tuned so that most cases are strictly complementary; if that ever
     // changes the FD part of this test would silently stop testing.
-    assert!(fd * 2 > cases, "finite differences ran on only {fd} of {cases} cases");
-    assert!(lam * 2 > cases, "multipliers compared on only {lam} of {cases} cases");
+    assert!(
+        fd * 2 > cases,
+        "finite differences ran on only {fd} of {cases} cases"
+    );
+    assert!(
+        lam * 2 > cases,
+        "multipliers compared on only {lam} of {cases} cases"
+    );
 }

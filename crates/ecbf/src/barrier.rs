@@ -39,6 +39,7 @@ impl Lie {
     /// assert_eq!(bar.eta(), &[1.0, 0.0]);
     /// # Ok::<(), ecbf::Error>(())
     /// ```
+    #[inline]
     pub fn zeros(r: usize) -> Result<Self> {
         check_order(r)?;
         Ok(Self {
@@ -50,6 +51,7 @@ impl Lie {
     }
 
     /// The order `r`.
+    #[inline]
     pub fn order(&self) -> usize {
         self.order
     }

@@ -26,7 +26,7 @@ use crate::intersample::polynomial_min;
 use crate::{Error, MAX_ORDER, POS_DIM, Result};
 
 /// Binomial coefficients `C(n, k)` for `n, k <= MAX_ORDER`.
-const BINOM: [[f64; MAX_ORDER + 1]; MAX_ORDER + 1] = {
+pub(crate) const BINOM: [[f64; MAX_ORDER + 1]; MAX_ORDER + 1] = {
     let mut t = [[0.0; MAX_ORDER + 1]; MAX_ORDER + 1];
     let mut n = 0;
     while n <= MAX_ORDER {

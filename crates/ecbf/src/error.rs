@@ -105,6 +105,15 @@ pub enum Error {
         /// Order of the chain.
         chain: usize,
     },
+    /// A fixed-order fast path ([`crate::Ellipse::lie_fixed`]) was called with a
+    /// compile-time order other than the barrier's.
+    #[error("fixed-order fast path for r = {fixed} called on a barrier of order r = {order}")]
+    FixedOrderMismatch {
+        /// The compile-time order `R` of the call.
+        fixed: usize,
+        /// The barrier's order `r`.
+        order: usize,
+    },
     /// The chain is not planar.
     #[error("the chain must have spatial dimension {expected}, got {got}")]
     DimMismatch {

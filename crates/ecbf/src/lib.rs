@@ -21,6 +21,8 @@
 //! * [`constraint_row`], [`constraint_row_vjp`]: the QP row `a u + b >= 0` and its adjoint.
 //! * [`polynomial_min`], [`Barrier::intersample_min`]: the exact minimum of `h` over one
 //!   zero-order-hold step.
+//! * [`Ellipse::lie_fixed`], [`Ellipse::lie_vjp_x_fixed`]: bit-identical fast paths of the
+//!   ellipse's Lie derivatives and their state VJP for a compile-time order (hot loops).
 //!
 //! Hot-path functions work on fixed-size arrays (at most [`MAX_ORDER`] derivatives) and
 //! allocate nothing; gradients are accumulated into caller buffers.
@@ -42,6 +44,7 @@
 mod barrier;
 mod ellipse;
 mod error;
+mod fixed;
 mod gains;
 mod intersample;
 mod row;

@@ -1,6 +1,7 @@
-//! SVG figures (plotters): trajectories in the plane with the ellipse obstacles drawn, and
-//! control inputs against time, for several labelled runs side by side (the paper's
-//! Figures 1-5).
+//! SVG figures (plotters, SVG backend, no system fonts): trajectories in the plane with the
+//! ellipse obstacles `h(y) = 0` drawn, and the applied control inputs against time, for
+//! several labelled runs (the paper's Figures 1-5). A figure is a stack of rows
+//! ([`Panel`]s), each a trajectory chart beside its control-input chart.
 
 use std::path::Path;
 
@@ -19,10 +20,10 @@ pub struct Series {
     pub controls: Vec<[f64; 2]>,
 }
 
-/// What a figure shows besides the runs.
+/// What a row shows besides the runs.
 #[derive(Clone, Debug)]
 pub struct Scene {
-    /// Title above the trajectory panel.
+    /// Title above the row's trajectory chart.
     pub title: String,
     /// Obstacles `e = [cx, cy, l1, l2, theta]`.
     pub obstacles: Vec<[f64; 5]>,
@@ -59,18 +60,64 @@ pub fn ellipse_outline(e: &[f64; 5], points: usize) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Writes a two-panel SVG: trajectories with obstacles (left), controls against time
-/// (right; solid `u_x`, dashed `u_y`).
-pub fn trajectory_figure(path: &Path, scene: &Scene, runs: &[Series]) -> Result<()> {
+/// One row of a figure: a scene and the runs drawn in it.
+#[derive(Clone, Debug)]
+pub struct Panel {
+    /// Obstacles, goal, time step, title.
+    pub scene: Scene,
+    /// The runs.
+    pub runs: Vec<Series>,
+}
+
+/// Width of a figure in pixels.
+const WIDTH: u32 = 1200;
+/// Height of one row in pixels.
+const ROW_HEIGHT: u32 = 520;
+/// Height of the figure title band.
+const TITLE_HEIGHT: u32 = 40;
+
+/// Writes an SVG with one row per panel: trajectories with obstacles (left), controls
+/// against time (right; solid `u_x`, dashed `u_y`), under a figure title.
+pub fn figure(path: &Path, title: &str, panels: &[Panel]) -> Result<()> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| Error::Io {
             path: dir.display().to_string(),
             message: e.to_string(),
         })?;
     }
-    let root = SVGBackend::new(path, (1200, 520)).into_drawing_area();
+    let rows = panels.len().max(1) as u32;
+    let root = SVGBackend::new(path, (WIDTH, TITLE_HEIGHT + rows * ROW_HEIGHT)).into_drawing_area();
     root.fill(&WHITE).map_err(draw_err)?;
-    let (left, right) = root.split_horizontally(560);
+    let root = root.titled(title, ("sans-serif", 24)).map_err(draw_err)?;
+    let areas = root.split_evenly((panels.len().max(1), 1));
+    for (panel, area) in panels.iter().zip(areas) {
+        draw_row(&area, &panel.scene, &panel.runs)?;
+    }
+    root.present().map_err(draw_err)?;
+    Ok(())
+}
+
+/// Writes a one-row figure (see [`figure`]).
+pub fn trajectory_figure(path: &Path, scene: &Scene, runs: &[Series]) -> Result<()> {
+    figure(
+        path,
+        &scene.title,
+        &[Panel {
+            scene: scene.clone(),
+            runs: runs.to_vec(),
+        }],
+    )
+}
+
+fn draw_row<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    scene: &Scene,
+    runs: &[Series],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (left, right) = area.split_horizontally(560);
 
     let mut xs: Vec<f64> = vec![scene.goal[0]];
     let mut ys: Vec<f64> = vec![scene.goal[1]];
@@ -180,7 +227,7 @@ pub fn trajectory_figure(path: &Path, scene: &Scene, runs: &[Series]) -> Result<
     let (u0, u1) = bounds(&us);
     let mut uchart = ChartBuilder::on(&right)
         .caption(
-            "control input (solid: u_x, dashed: u_y)",
+            "control input u(t): solid u_x, dashed u_y (colours as left)",
             ("sans-serif", 20),
         )
         .margin(10)
@@ -203,11 +250,7 @@ pub fn trajectory_figure(path: &Path, scene: &Scene, runs: &[Series]) -> Result<
             .map(|(k, u)| (k as f64 * scene.dt, u[0]));
         uchart
             .draw_series(LineSeries::new(ux, color.stroke_width(2)))
-            .map_err(draw_err)?
-            .label(format!("{} u_x", r.label))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
-            });
+            .map_err(draw_err)?;
         let uy: Vec<(f64, f64)> = r
             .controls
             .iter()
@@ -216,23 +259,8 @@ pub fn trajectory_figure(path: &Path, scene: &Scene, runs: &[Series]) -> Result<
             .collect();
         uchart
             .draw_series(DashedLineSeries::new(uy, 6, 4, color.stroke_width(2)))
-            .map_err(draw_err)?
-            .label(format!("{} u_y", r.label))
-            .legend(move |(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 6, y), (x + 12, y), (x + 18, y)],
-                    color.stroke_width(1),
-                )
-            });
+            .map_err(draw_err)?;
     }
-    uchart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(draw_err)?;
-    root.present().map_err(draw_err)?;
     Ok(())
 }
 

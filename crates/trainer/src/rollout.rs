@@ -12,13 +12,21 @@
 //! ([`ecbf::constraint_row_vjp`]): the state carries gradient into every later QP (nothing
 //! is detached). The result is `dL/dp_j` for every obstacle, and `dL/dx_0`.
 //!
-//! The tape is the states, the performance inputs, the rows `a` and the small `Copy` QP
-//! solutions; all buffers are sized once per [`Rollout`] (per episode shape), so a step
-//! allocates nothing.
+//! The tape is the states, the performance inputs, the rows `a`, `eta` of every obstacle
+//! and the small `Copy` QP solutions; all buffers are sized once per [`Rollout`] (per
+//! episode shape), so a step allocates nothing.
+//!
+//! Hot-path structure (the `rollout/fwd_bwd/*` benches, crate docs): `K_alpha(p_j)` is
+//! computed once per episode, the Lie derivatives once per step and obstacle (the forward
+//! stores the `eta` the backward needs), and since `K_alpha` is constant over the episode
+//! the backward sums `dL/dK_alpha = sum_t b_bar_t eta_t` and pulls it back to `p` once, by
+//! [`ecbf::k_alpha_vjp`]. A step whose QP has no active row passes `u_bar` straight to
+//! `u_perf` (there `u = u_perf`, `delta = 0` locally, and every row cotangent is zero), so
+//! it skips the QP adjoint and the row VJPs.
 
 use diffqp::{ActiveSet, EcbfQp, EcbfSolution, Mode, QpError};
 use dynamics::{IntegratorChain, Lqr};
-use ecbf::{Barrier, ConstraintRow, Ellipse, MAX_ORDER, constraint_row, constraint_row_vjp};
+use ecbf::{Barrier, Ellipse, Lie, MAX_ORDER, k_alpha, k_alpha_vjp};
 use faer::Mat;
 
 use crate::config::Config;
@@ -42,6 +50,10 @@ pub enum QpKind {
 #[derive(Clone, Debug)]
 pub struct Plant {
     chain: IntegratorChain,
+    /// `dt^k / k!`, `k = 0..=r`: the scalar entries of `Phi` and `Gamma`, read from the
+    /// chain's own matrices so that the rollout's step is bit-identical to
+    /// [`IntegratorChain::step`].
+    coef: [f64; MAX_ORDER + 1],
     lqr: Lqr,
     x_goal: Vec<f64>,
     steps: usize,
@@ -61,8 +73,15 @@ impl Plant {
         let q = Mat::from_fn(n, n, |i, j| if i == j { cfg.q_lqr()[i] } else { 0.0 });
         let rr = Mat::from_fn(D, D, |i, j| if i == j { cfg.r_lqr()[i] } else { 0.0 });
         let lqr = chain.lqr(q.as_ref(), rr.as_ref())?;
+        let (phi, gamma) = (chain.phi(), chain.gamma());
+        let mut coef = [0.0; MAX_ORDER + 1];
+        for (k, c) in coef.iter_mut().enumerate().take(r) {
+            *c = phi[(0, k * D)];
+        }
+        coef[r] = gamma[(0, 0)];
         Ok(Self {
             chain,
+            coef,
             lqr,
             x_goal: cfg.x_goal(),
             steps: cfg.steps(),
@@ -151,12 +170,17 @@ pub struct Rollout {
     a: Vec<f64>,
     /// Offsets `b`, `T x m`.
     b: Vec<f64>,
+    /// `eta_j(x_t)` of every step and obstacle, `T x m` (fixed-size entries, so a step
+    /// stores it without a variable-length copy).
+    eta: Vec<[f64; MAX_ORDER]>,
+    /// `K_alpha(p_j)` of every obstacle, `m x r`.
+    k: Vec<f64>,
     sols: Vec<EcbfSolution>,
     has_forward: bool,
 }
 
-fn sq_dist(x: &[f64], g: &[f64]) -> f64 {
-    x.iter().zip(g).map(|(a, b)| (a - b) * (a - b)).sum()
+fn order_error(r: usize) -> Error {
+    Error::Shape(format!("chain order {r} outside 1..={MAX_ORDER}"))
 }
 
 impl Rollout {
@@ -190,6 +214,8 @@ impl Rollout {
             u_perf: vec![0.0; steps * D],
             a: vec![0.0; steps * m * D],
             b: vec![0.0; steps * m],
+            eta: vec![[0.0; MAX_ORDER]; steps * m],
+            k: vec![0.0; m * r],
             sols: vec![sol; steps],
             has_forward: false,
         })
@@ -220,56 +246,132 @@ impl Rollout {
                 p.len()
             )));
         }
+        if plant.order() != r || plant.steps() != self.steps {
+            return Err(Error::Shape(format!(
+                "rollout for r = {r} and {} steps used with a plant of r = {} and {} steps",
+                self.steps,
+                plant.order(),
+                plant.steps()
+            )));
+        }
         self.barriers.clear();
         for e in envs {
             self.barriers.push(plant.filter_barrier(e)?);
         }
         self.p.copy_from_slice(p);
+        for j in 0..m {
+            let k = k_alpha(&p[j * r..(j + 1) * r])?;
+            self.k[j * r..(j + 1) * r].copy_from_slice(&k[..r]);
+        }
         self.xs[..n].copy_from_slice(x0);
-        let goal = &plant.x_goal;
+        let out = match r {
+            1 => self.forward_r::<1>(plant, kind),
+            2 => self.forward_r::<2>(plant, kind),
+            3 => self.forward_r::<3>(plant, kind),
+            4 => self.forward_r::<4>(plant, kind),
+            5 => self.forward_r::<5>(plant, kind),
+            6 => self.forward_r::<6>(plant, kind),
+            7 => self.forward_r::<7>(plant, kind),
+            8 => self.forward_r::<8>(plant, kind),
+            _ => Err(order_error(r)),
+        }?;
+        if !out.loss.is_finite() {
+            return Err(Error::NonFinite(format!("episode loss is {}", out.loss)));
+        }
+        self.has_forward = true;
+        Ok(out)
+    }
+
+    /// The step loop of [`forward`](Self::forward) for the order `R` (a compile-time
+    /// constant, so every loop over the state is unrolled). The buffers are sized by
+    /// [`Rollout::new`] and checked by `forward`; `x` itself is checked (length,
+    /// finiteness) by the barrier's Lie derivatives at every step, the inputs by the QP.
+    // Index loops over compile-time bounds: they mirror the block formulas of `Phi`,
+    // `Gamma` and `K` and unroll completely.
+    #[allow(clippy::needless_range_loop)]
+    fn forward_r<const R: usize>(&mut self, plant: &Plant, kind: QpKind) -> Result<Outcome> {
+        let n = D * R;
+        let m = self.m;
+        let goal = &plant.x_goal[..n];
+        let k_lqr = &plant.lqr.k_row_major()[..D * n];
+        let c = &plant.coef;
         let mut state_cost = 0.0;
         let mut slack_sq = 0.0;
         let mut infeasible_steps = 0;
         let mut warm: Option<ActiveSet> = None;
         for t in 0..self.steps {
             let (past, future) = self.xs.split_at_mut((t + 1) * n);
-            let x = &past[t * n..];
-            state_cost += sq_dist(x, goal);
-            let u_perf = &mut self.u_perf[t * D..(t + 1) * D];
-            plant.lqr.feedback(x, goal, u_perf)?;
+            let x = &past[t * n..(t + 1) * n];
+            let x_next = &mut future[..n];
+            let mut dx = [0.0; 2 * MAX_ORDER];
+            for k in 0..n {
+                dx[k] = x[k] - goal[k];
+                state_cost += dx[k] * dx[k];
+            }
+            // u_perf = -K (x - x_goal), as `Lqr::feedback`.
+            let mut u_perf = [0.0; D];
+            for (i, ui) in u_perf.iter_mut().enumerate() {
+                let row = &k_lqr[i * n..(i + 1) * n];
+                let mut acc = 0.0;
+                for k in 0..n {
+                    acc += row[k] * dx[k];
+                }
+                *ui = -acc;
+            }
+            self.u_perf[t * D..(t + 1) * D].copy_from_slice(&u_perf);
             let a = &mut self.a[t * m * D..(t + 1) * m * D];
             let b = &mut self.b[t * m..(t + 1) * m];
+            let eta = &mut self.eta[t * m..(t + 1) * m];
             for j in 0..m {
-                let row = constraint_row(&self.barriers[j], x, &self.p[j * r..(j + 1) * r])?;
-                a[j * D..(j + 1) * D].copy_from_slice(&row.a);
-                b[j] = row.b;
+                // The row of `ecbf::constraint_row` with the episode's K_alpha:
+                // a = L_g L_f^{r-1} h, b = L_f^r h + K_alpha . eta.
+                let lie = self.barriers[j].lie_fixed::<R>(x)?;
+                let k = &self.k[j * R..(j + 1) * R];
+                let mut kb = 0.0;
+                for i in 0..R {
+                    kb += k[i] * lie.eta[i];
+                }
+                a[j * D..(j + 1) * D].copy_from_slice(&lie.lg);
+                b[j] = lie.lf_r + kb;
+                eta[j] = lie.eta;
             }
             let sol = match kind {
-                QpKind::Slack => self.qp.solve(u_perf, a, b, Mode::Slack(plant.zeta), warm)?,
-                QpKind::Hard => match self.qp.solve(u_perf, a, b, Mode::Hard, warm) {
+                QpKind::Slack => self.qp.solve(&u_perf, a, b, Mode::Slack(plant.zeta), warm)?,
+                QpKind::Hard => match self.qp.solve(&u_perf, a, b, Mode::Hard, warm) {
                     Ok(s) => s,
                     Err(QpError::Infeasible(_)) => {
                         infeasible_steps += 1;
-                        self.qp.solve(u_perf, a, b, Mode::Slack(plant.zeta), None)?
+                        self.qp.solve(&u_perf, a, b, Mode::Slack(plant.zeta), None)?
                     }
                     Err(e) => return Err(e.into()),
                 },
             };
-            slack_sq += sol.delta().iter().map(|d| d * d).sum::<f64>();
+            for d in sol.delta() {
+                slack_sq += d * d;
+            }
             warm = Some(sol.active());
-            plant.chain.step(x, sol.u(), &mut future[..n])?;
+            // x_next = Phi x + Gamma u, as `IntegratorChain::step` (same arithmetic).
+            let u = sol.u();
+            for i in 0..R {
+                for ax in 0..D {
+                    let mut acc = c[R - i] * u[ax];
+                    for j in i..R {
+                        acc += c[j - i] * x[j * D + ax];
+                    }
+                    x_next[i * D + ax] = acc;
+                }
+            }
             self.sols[t] = sol;
         }
-        state_cost += sq_dist(&self.xs[self.steps * n..], goal);
+        let x_t = &self.xs[self.steps * n..(self.steps + 1) * n];
+        for k in 0..n {
+            let d = x_t[k] - goal[k];
+            state_cost += d * d;
+        }
         let state_cost = plant.state_weight * state_cost;
         let slack_cost = plant.lambda_delta * slack_sq;
-        let loss = state_cost + slack_cost;
-        if !loss.is_finite() {
-            return Err(Error::NonFinite(format!("episode loss is {loss}")));
-        }
-        self.has_forward = true;
         Ok(Outcome {
-            loss,
+            loss: state_cost + slack_cost,
             state_cost,
             slack_cost,
             infeasible_steps,
@@ -294,67 +396,131 @@ impl Rollout {
                 x0_bar.len()
             )));
         }
-        p_bar.fill(0.0);
-        let goal = &plant.x_goal;
+        if plant.order() != r || plant.steps() != self.steps {
+            return Err(Error::Shape(format!(
+                "rollout for r = {r} and {} steps used with a plant of r = {} and {} steps",
+                self.steps,
+                plant.order(),
+                plant.steps()
+            )));
+        }
+        match r {
+            1 => self.backward_r::<1>(plant, p_bar, x0_bar),
+            2 => self.backward_r::<2>(plant, p_bar, x0_bar),
+            3 => self.backward_r::<3>(plant, p_bar, x0_bar),
+            4 => self.backward_r::<4>(plant, p_bar, x0_bar),
+            5 => self.backward_r::<5>(plant, p_bar, x0_bar),
+            6 => self.backward_r::<6>(plant, p_bar, x0_bar),
+            7 => self.backward_r::<7>(plant, p_bar, x0_bar),
+            8 => self.backward_r::<8>(plant, p_bar, x0_bar),
+            _ => Err(order_error(r)),
+        }?;
+        if p_bar.iter().chain(x0_bar.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::NonFinite("BPTT gradient".to_owned()));
+        }
+        Ok(())
+    }
+
+    /// The reverse sweep of [`backward`](Self::backward) for the order `R`.
+    #[allow(clippy::needless_range_loop)]
+    fn backward_r<const R: usize>(
+        &self,
+        plant: &Plant,
+        p_bar: &mut [f64],
+        x0_bar: &mut [f64],
+    ) -> Result<()> {
+        let n = D * R;
+        let m = self.m;
+        let goal = &plant.x_goal[..n];
+        let k_lqr = &plant.lqr.k_row_major()[..D * n];
+        let c = &plant.coef;
         let w2 = 2.0 * plant.state_weight;
-        let mut x_bar = [0.0; 2 * MAX_ORDER];
-        let mut x_prev_bar = [0.0; 2 * MAX_ORDER];
-        let x_t = &self.xs[self.steps * n..];
+        // x_bar (cotangent of x_{t+1}) and x_prev_bar (of x_t) alternate between two
+        // arrays; swapping the references avoids copying them every step.
+        let mut bufs = [[0.0; 2 * MAX_ORDER]; 2];
+        let (first, second) = bufs.split_at_mut(1);
+        let mut x_bar: &mut [f64; 2 * MAX_ORDER] = &mut first[0];
+        let mut x_prev_bar: &mut [f64; 2 * MAX_ORDER] = &mut second[0];
+        let x_t = &self.xs[self.steps * n..(self.steps + 1) * n];
         for k in 0..n {
             x_bar[k] = w2 * (x_t[k] - goal[k]);
         }
-        let mut e_bar = [0.0; 5];
+        // dL/dK_alpha of every obstacle, summed over the steps (K_alpha is constant).
+        let mut k_bar = [0.0; diffqp::M_MAX * MAX_ORDER];
         let mut delta_bar = [0.0; diffqp::M_MAX];
         let mut a_bar = [0.0; diffqp::M_MAX * D];
         let mut b_bar = [0.0; diffqp::M_MAX];
+        let mut lie_bar = Lie::zeros(R)?;
         for t in (0..self.steps).rev() {
             let x = &self.xs[t * n..(t + 1) * n];
             let sol = &self.sols[t];
+            // x_prev_bar = Phi^T x_bar, u_bar = Gamma^T x_bar, as `IntegratorChain::step_vjp`.
             let mut u_bar = [0.0; D];
-            x_prev_bar[..n].fill(0.0);
-            plant
-                .chain
-                .step_vjp(&x_bar[..n], &mut x_prev_bar[..n], &mut u_bar)?;
-            for (db, d) in delta_bar.iter_mut().zip(sol.delta()) {
-                *db = 2.0 * plant.lambda_delta * d;
+            for ax in 0..D {
+                let mut ub = 0.0;
+                for i in 0..R {
+                    ub += c[R - i] * x_bar[i * D + ax];
+                }
+                u_bar[ax] = ub;
+                for j in 0..R {
+                    let mut acc = 0.0;
+                    for i in 0..j + 1 {
+                        acc += c[j - i] * x_bar[i * D + ax];
+                    }
+                    x_prev_bar[j * D + ax] = acc;
+                }
             }
             let mut u_perf_bar = [0.0; D];
-            self.qp.backward(
-                sol,
-                &self.a[t * m * D..(t + 1) * m * D],
-                &u_bar,
-                &delta_bar[..m],
-                &mut u_perf_bar,
-                &mut a_bar[..m * D],
-                &mut b_bar[..m],
-            )?;
-            plant.lqr.feedback_vjp(&u_perf_bar, &mut x_prev_bar[..n])?;
-            for j in 0..m {
-                if b_bar[j] == 0.0 && a_bar[j * D] == 0.0 && a_bar[j * D + 1] == 0.0 {
-                    continue;
+            if sol.active().is_empty() {
+                u_perf_bar = u_bar;
+            } else {
+                for (db, d) in delta_bar.iter_mut().zip(sol.delta()) {
+                    *db = 2.0 * plant.lambda_delta * d;
                 }
-                let row_bar = ConstraintRow {
-                    a: [a_bar[j * D], a_bar[j * D + 1]],
-                    b: b_bar[j],
-                };
-                constraint_row_vjp(
-                    &self.barriers[j],
-                    x,
-                    &self.p[j * r..(j + 1) * r],
-                    &row_bar,
-                    &mut x_prev_bar[..n],
-                    &mut p_bar[j * r..(j + 1) * r],
-                    &mut e_bar,
+                self.qp.backward(
+                    sol,
+                    &self.a[t * m * D..(t + 1) * m * D],
+                    &u_bar,
+                    &delta_bar[..m],
+                    &mut u_perf_bar,
+                    &mut a_bar[..m * D],
+                    &mut b_bar[..m],
                 )?;
+                let eta = &self.eta[t * m..(t + 1) * m];
+                for j in sol.active().iter() {
+                    // The VJP of `ecbf::constraint_row`: eta_bar = b_bar K_alpha,
+                    // lf_bar = b_bar, lg_bar = a_bar; K_bar = b_bar eta.
+                    let bb = b_bar[j];
+                    let k = &self.k[j * R..(j + 1) * R];
+                    for (eb, ki) in lie_bar.eta_mut().iter_mut().zip(k) {
+                        *eb = bb * ki;
+                    }
+                    lie_bar.lf_r = bb;
+                    lie_bar.lg = [a_bar[j * D], a_bar[j * D + 1]];
+                    self.barriers[j].lie_vjp_x_fixed::<R>(x, &lie_bar, &mut x_prev_bar[..n])?;
+                    let kb = &mut k_bar[j * R..(j + 1) * R];
+                    for i in 0..R {
+                        kb[i] += bb * eta[j][i];
+                    }
+                }
+            }
+            // x_prev_bar -= K^T u_perf_bar (`Lqr::feedback_vjp`), plus the state cost.
+            for (i, ub) in u_perf_bar.iter().enumerate() {
+                let row = &k_lqr[i * n..(i + 1) * n];
+                for k in 0..n {
+                    x_prev_bar[k] -= row[k] * ub;
+                }
             }
             for k in 0..n {
                 x_prev_bar[k] += w2 * (x[k] - goal[k]);
             }
-            x_bar[..n].copy_from_slice(&x_prev_bar[..n]);
+            std::mem::swap(&mut x_bar, &mut x_prev_bar);
         }
         x0_bar.copy_from_slice(&x_bar[..n]);
-        if p_bar.iter().chain(x0_bar.iter()).any(|v| !v.is_finite()) {
-            return Err(Error::NonFinite("BPTT gradient".to_owned()));
+        p_bar.fill(0.0);
+        for j in 0..m {
+            let rows = j * R..(j + 1) * R;
+            k_alpha_vjp(&self.p[rows.clone()], &k_bar[rows.clone()], &mut p_bar[rows])?;
         }
         Ok(())
     }

@@ -62,7 +62,26 @@ pub fn net_poles(
     episode: &Episode,
     scratch: &mut Scratch,
 ) -> Result<()> {
+    poles_into(plant, net, episode, &mut scratch.ws, &mut scratch.p)
+}
+
+/// [`net_poles`] into explicit buffers: one workspace per obstacle, `p` of `m x r`.
+fn poles_into(
+    plant: &Plant,
+    net: &AlphaNet,
+    episode: &Episode,
+    ws: &mut [AlphaNetWorkspace],
+    p: &mut [f64],
+) -> Result<()> {
     let r = plant.order();
+    if ws.len() < episode.envs.len() || p.len() != episode.envs.len() * r {
+        return Err(Error::Shape(format!(
+            "episode with {} obstacles for buffers of {} workspaces and {} poles",
+            episode.envs.len(),
+            ws.len(),
+            p.len()
+        )));
+    }
     for (j, e) in episode.envs.iter().enumerate() {
         let eta0 = plant.eta0(e, &episode.x0)?;
         net.poles(
@@ -70,8 +89,8 @@ pub fn net_poles(
             &episode.x0,
             &eta0[..r],
             plant.eps(),
-            &mut scratch.ws[j],
-            &mut scratch.p[j * r..(j + 1) * r],
+            &mut ws[j],
+            &mut p[j * r..(j + 1) * r],
         )?;
     }
     Ok(())
@@ -201,6 +220,12 @@ pub struct Batch {
 
 /// Mean loss and mean gradient over `episodes`, computed in parallel and reduced in
 /// episode order (bit-identical for any thread count).
+///
+/// Two phases: in parallel, each episode's poles (the network forward, its tape kept per
+/// episode), rollout and BPTT sweep give `dL_i/dp`; then, sequentially in episode order,
+/// the network backward of every episode accumulates `(1/N) dL_i/dp` into the one gradient
+/// vector. So no per-episode parameter-sized buffer exists, and the order of every
+/// floating-point sum is fixed whatever the thread count.
 pub fn batch_loss_grad(
     plant: &Plant,
     net: &AlphaNet,
@@ -208,34 +233,44 @@ pub fn batch_loss_grad(
     kind: QpKind,
 ) -> Result<Batch> {
     let m = episodes.first().map_or(1, |e| e.envs.len());
-    let np = net.num_params();
-    let per: Vec<Result<(EpisodeSummary, Vec<f64>)>> = episodes
+    let r = plant.order();
+    let mut tapes: Vec<(Vec<AlphaNetWorkspace>, Vec<f64>)> = episodes
+        .iter()
+        .map(|_| ((0..m).map(|_| net.workspace()).collect(), vec![0.0; m * r]))
+        .collect();
+    let per: Vec<Result<EpisodeSummary>> = episodes
         .par_iter()
+        .zip(tapes.par_iter_mut())
         .map_init(
-            || Scratch::new(plant, net, m),
-            |scratch, ep| {
-                let scratch = scratch.as_mut().map_err(|e| Error::Shape(e.to_string()))?;
-                let mut g = vec![0.0; np];
-                let outcome = episode_loss_grad(plant, net, ep, kind, scratch, Some(&mut g))?;
-                let p = scratch.poles();
-                let summary = EpisodeSummary {
+            || (Rollout::new(plant, m), vec![0.0; m * r], vec![0.0; plant.state_dim()]),
+            |(rollout, p, x0_bar), (ep, (ws, p_bar))| {
+                let rollout = rollout.as_mut().map_err(|e| Error::Shape(e.to_string()))?;
+                if ep.envs.len() != m {
+                    return Err(Error::Shape(format!(
+                        "batch of {m}-obstacle episodes holds one with {}",
+                        ep.envs.len()
+                    )));
+                }
+                poles_into(plant, net, ep, ws, p)?;
+                let outcome = rollout.forward(plant, &ep.envs, &ep.x0, p, kind)?;
+                rollout.backward(plant, p_bar, x0_bar)?;
+                Ok(EpisodeSummary {
                     outcome,
                     p_min: p.iter().copied().fold(f64::INFINITY, f64::min),
                     p_max: p.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-                };
-                Ok((summary, g))
+                })
             },
         )
         .collect();
-    let mut grad = vec![0.0; np];
+    let mut grad = vec![0.0; net.num_params()];
     let mut summaries = Vec::with_capacity(episodes.len());
     let inv = 1.0 / episodes.len().max(1) as f64;
-    for item in per {
-        let (summary, g) = item?;
-        for (a, b) in grad.iter_mut().zip(&g) {
-            *a += b * inv;
+    for (item, (ws, p_bar)) in per.into_iter().zip(&mut tapes) {
+        summaries.push(item?);
+        p_bar.iter_mut().for_each(|g| *g *= inv);
+        for (j, w) in ws.iter_mut().enumerate() {
+            net.poles_backward(w, &p_bar[j * r..(j + 1) * r], &mut grad, None)?;
         }
-        summaries.push(summary);
     }
     Ok(Batch {
         episodes: summaries,

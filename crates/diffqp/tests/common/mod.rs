@@ -110,7 +110,8 @@ pub fn kkt_violation(qp: &Qp, z: &[f64], lambda: &[f64], nu: &[f64]) -> f64 {
     for r in 0..m {
         let row = &qp.g[r * n..(r + 1) * n];
         let resid = dot(row, z) - qp.h[r];
-        let scale = 1.0 + qp.h[r].abs() + row.iter().zip(z).map(|(g, z)| (g * z).abs()).sum::<f64>();
+        let scale =
+            1.0 + qp.h[r].abs() + row.iter().zip(z).map(|(g, z)| (g * z).abs()).sum::<f64>();
         worst = worst.max(resid.max(0.0) / scale);
         worst = worst.max((-lambda[r]).max(0.0) / (1.0 + max_abs(lambda)));
         worst = worst.max((lambda[r] * resid).abs() / (scale * (1.0 + lambda[r])));
@@ -118,7 +119,8 @@ pub fn kkt_violation(qp: &Qp, z: &[f64], lambda: &[f64], nu: &[f64]) -> f64 {
     for r in 0..k {
         let row = &qp.a[r * n..(r + 1) * n];
         let resid = dot(row, z) - qp.b[r];
-        let scale = 1.0 + qp.b[r].abs() + row.iter().zip(z).map(|(a, z)| (a * z).abs()).sum::<f64>();
+        let scale =
+            1.0 + qp.b[r].abs() + row.iter().zip(z).map(|(a, z)| (a * z).abs()).sum::<f64>();
         worst = worst.max(resid.abs() / scale);
     }
     worst
@@ -136,7 +138,11 @@ pub fn complementarity_margin(qp: &Qp, sol: &DenseSolution) -> f64 {
             let resid = dot(row, sol.z()) - qp.h[r];
             let scale = 1.0
                 + qp.h[r].abs()
-                + row.iter().zip(sol.z()).map(|(g, z)| (g * z).abs()).sum::<f64>()
+                + row
+                    .iter()
+                    .zip(sol.z())
+                    .map(|(g, z)| (g * z).abs())
+                    .sum::<f64>()
                 + lambda_max;
             (sol.lambda()[r] + resid).abs() / scale
         })
