@@ -7,8 +7,10 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod evaluate;
 mod gradcheck;
 mod qp;
+mod reproduce;
 mod simulate;
 mod train;
 mod util;
@@ -25,6 +27,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Reproduce Table I (DESIGN 5): train, evaluate, write reports and Figures 1-4.
+    ReproduceTable1(reproduce::ReproduceTable1Args),
+    /// Reproduce the paper: Table I, both ablations, Figures 1-5.
+    ReproducePaper(reproduce::ReproducePaperArgs),
+    /// Evaluate a trained alpha-net on a scenario config's test set.
+    Eval(evaluate::EvalArgs),
     /// Solve and differentiate one dense QP given as JSON (DESIGN 5).
     Qp(qp::QpArgs),
     /// Train the alpha-net (Algorithm 1); writes model, checkpoint, log and config.
@@ -48,6 +56,9 @@ fn main() -> ExitCode {
         }
     };
     match cli.command {
+        Command::ReproduceTable1(args) => reproduce::run_table1(&args),
+        Command::ReproducePaper(args) => reproduce::run_paper(&args),
+        Command::Eval(args) => evaluate::run(&args),
         Command::Qp(args) => qp::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Gradcheck(args) => gradcheck::run(&args),

@@ -391,6 +391,51 @@ impl EcbfQp {
         Ok(sol)
     }
 
+    /// [`EcbfQp::solve`] into an existing solution, which is overwritten: for callers that
+    /// keep one solution per step in a buffer (a rollout's tape). It avoids the copy of the
+    /// returned ~200-byte solution into the buffer, which, coming right after the solver's
+    /// narrow stores, stalls on store-to-load forwarding (measured at about a fifth of a
+    /// double-integrator training episode). The result is identical to `solve`'s; on error
+    /// `sol` holds an unspecified (but valid) solution.
+    ///
+    /// # Errors
+    /// Those of [`EcbfQp::solve`].
+    ///
+    /// # Example
+    /// ```
+    /// use diffqp::{EcbfQp, Mode};
+    /// let qp = EcbfQp::new(2, 1)?;
+    /// let mut tape = vec![qp.solve(&[0.0; 2], &[1.0, 0.0], &[1.0], Mode::Hard, None)?; 3];
+    /// qp.solve_in_place(&[-1.0, 2.0], &[1.0, 0.0], &[0.0], Mode::Hard, None, &mut tape[1])?;
+    /// assert_eq!(tape[1], qp.solve(&[-1.0, 2.0], &[1.0, 0.0], &[0.0], Mode::Hard, None)?);
+    /// # Ok::<(), diffqp::QpError>(())
+    /// ```
+    pub fn solve_in_place(
+        &self,
+        u_perf: &[f64],
+        a: &[f64],
+        b: &[f64],
+        mode: Mode,
+        warm_start: Option<ActiveSet>,
+        sol: &mut EcbfSolution,
+    ) -> Result<()> {
+        sol.d = self.d;
+        sol.m = b.len();
+        sol.mode = mode;
+        for (i, ui) in sol.u.iter_mut().enumerate() {
+            *ui = if i < self.d {
+                u_perf.get(i).copied().unwrap_or(0.0)
+            } else {
+                0.0
+            };
+        }
+        sol.delta = [0.0; M_MAX];
+        sol.lambda = [0.0; M_MAX];
+        sol.active = ActiveSet::EMPTY;
+        sol.status = Status::Optimal;
+        self.solve_into(u_perf, a, b, warm_start, sol)
+    }
+
     fn solve_into(
         &self,
         u_perf: &[f64],

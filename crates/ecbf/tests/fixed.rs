@@ -155,20 +155,55 @@ fn errors_name_the_problem() {
         Error::FixedOrderMismatch { fixed: 3, order: 2 }
     );
     let err = obs.lie_fixed::<2>(&x[..3]).unwrap_err();
-    assert!(matches!(err, Error::LengthMismatch { name: "x", expected: 4, got: 3 }), "{err}");
+    assert!(
+        matches!(
+            err,
+            Error::LengthMismatch {
+                name: "x",
+                expected: 4,
+                got: 3
+            }
+        ),
+        "{err}"
+    );
     let err = obs.lie_fixed::<2>(&[1.0, f64::NAN, 0.0, 0.0]).unwrap_err();
-    assert!(matches!(err, Error::NonFinite { name: "x", index: 1, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            Error::NonFinite {
+                name: "x",
+                index: 1,
+                ..
+            }
+        ),
+        "{err}"
+    );
     let bar = Lie::zeros(2).unwrap();
     let mut short = [0.0; 3];
     let err = obs.lie_vjp_x_fixed::<2>(&x, &bar, &mut short).unwrap_err();
-    assert!(matches!(err, Error::LengthMismatch { name: "x_bar", .. }), "{err}");
+    assert!(
+        matches!(err, Error::LengthMismatch { name: "x_bar", .. }),
+        "{err}"
+    );
     let mut x_bar = [0.0; 4];
     let err = obs
         .lie_vjp_x_fixed::<2>(&x, &Lie::zeros(3).unwrap(), &mut x_bar)
         .unwrap_err();
-    assert!(matches!(err, Error::LengthMismatch { name: "lie_bar.eta", .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            Error::LengthMismatch {
+                name: "lie_bar.eta",
+                ..
+            }
+        ),
+        "{err}"
+    );
     let err = obs.lie_vjp_x_fixed::<1>(&x[..2], &Lie::zeros(1).unwrap(), &mut x_bar[..2]);
-    assert_eq!(err.unwrap_err(), Error::FixedOrderMismatch { fixed: 1, order: 2 });
+    assert_eq!(
+        err.unwrap_err(),
+        Error::FixedOrderMismatch { fixed: 1, order: 2 }
+    );
     let msg = obs.lie_fixed::<3>(&[0.0; 6]).unwrap_err().to_string();
     assert!(msg.contains("r = 3") && msg.contains("r = 2"), "{msg}");
 }

@@ -12,12 +12,16 @@
 //! `g_i = dL/dp_i + sum_{k > i} g_k db_k/dp_i`, `dL/dz_i = g_i sigmoid(z_i)`
 //! ([`ecbf::validity_bound_vjp`]), with `dL/dp` from [`Rollout::backward`].
 //!
-//! Adam (step size `optimum.step_size`) runs `optimum.iterations` steps from each of
-//! `optimum.starts` starts: start 0 is the alpha-net's own `p` (offsets below `1e-3` are
-//! lifted to `1e-3`, where `z` is finite), starts `1..` are random valid draws
-//! ([`crate::methods::random_poles`]) from their own per-episode generators. Every
-//! evaluated loss competes, Ours' exact loss included, so the result is never worse than
-//! Ours.
+//! Adam (step size `optimum.step_size`) runs up to `optimum.iterations` steps from each of
+//! `optimum.starts` starts: start 0 is the alpha-net's own `p` (offsets below
+//! [`MIN_OFFSET`] are lifted to it, where `z` is finite), starts `1..` are random valid
+//! draws ([`crate::methods::random_poles`]) from their own per-episode generators. A start
+//! stops early after `optimum.patience` consecutive iterations that do not improve its own
+//! best loss by the relative `optimum.tolerance` (a rule on loss values only, so it is as
+//! deterministic as the rest). Every evaluated loss competes, Ours' exact loss included,
+//! so the result is never worse than Ours; it is an upper bound on the true optimum (the
+//! loss is not convex in `p`, and with two obstacles more starts still find lower
+//! minima).
 
 use alphanet::{Adam, AdamConfig};
 use trainer::rollout::{Plant, QpKind, Rollout};

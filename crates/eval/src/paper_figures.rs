@@ -262,3 +262,44 @@ pub fn figure_paths(dir: &Path) -> [PathBuf; 5] {
         dir.join("fig5_ablations.svg"),
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::methods::EpisodeEval;
+
+    fn record(index: usize, effort: f64, final_distance: f64) -> EpisodeRecord {
+        let ev = EpisodeEval {
+            loss: 1.0,
+            state_cost: 1.0,
+            slack_cost: 0.0,
+            infeasible_steps: 0,
+            min_h: 0.5,
+            filter_effort: effort,
+            final_distance,
+            p: vec![1.0, 1.0],
+        };
+        EpisodeRecord {
+            index,
+            envs: vec![[0.0, 0.0, 6.0, 6.0, 0.0]],
+            x0: vec![-1.0, 0.0, 0.0, 0.0],
+            ours: ev.clone(),
+            random: ev.clone(),
+            optimal: ev,
+            optimal_start: 0,
+        }
+    }
+
+    #[test]
+    fn episodes_drawn_pass_first_then_most_filtered_then_by_index() {
+        let recs = vec![
+            record(0, 1.0, 0.01),
+            record(1, 9.0, 0.50), // most filtered, but stuck: last
+            record(2, 3.0, 0.01),
+            record(3, 3.0, 0.02), // tie with 2: by index
+            record(4, 0.5, 0.01),
+        ];
+        assert_eq!(most_filtered(&recs, 3), vec![2, 3, 0]);
+        assert_eq!(most_filtered(&recs, 10), vec![2, 3, 0, 4, 1]);
+    }
+}

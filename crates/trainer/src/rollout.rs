@@ -335,17 +335,33 @@ impl Rollout {
                 b[j] = lie.lf_r + kb;
                 eta[j] = lie.eta;
             }
-            let sol = match kind {
-                QpKind::Slack => self.qp.solve(&u_perf, a, b, Mode::Slack(plant.zeta), warm)?,
-                QpKind::Hard => match self.qp.solve(&u_perf, a, b, Mode::Hard, warm) {
-                    Ok(s) => s,
-                    Err(QpError::Infeasible(_)) => {
-                        infeasible_steps += 1;
-                        self.qp.solve(&u_perf, a, b, Mode::Slack(plant.zeta), None)?
+            // Solved straight into the tape (no copy of the solution, see
+            // `EcbfQp::solve_in_place`).
+            let sol = &mut self.sols[t];
+            match kind {
+                QpKind::Slack => {
+                    self.qp
+                        .solve_in_place(&u_perf, a, b, Mode::Slack(plant.zeta), warm, sol)?;
+                }
+                QpKind::Hard => {
+                    match self.qp.solve_in_place(&u_perf, a, b, Mode::Hard, warm, sol) {
+                        Ok(()) => {}
+                        Err(QpError::Infeasible(_)) => {
+                            infeasible_steps += 1;
+                            self.qp.solve_in_place(
+                                &u_perf,
+                                a,
+                                b,
+                                Mode::Slack(plant.zeta),
+                                None,
+                                sol,
+                            )?;
+                        }
+                        Err(e) => return Err(e.into()),
                     }
-                    Err(e) => return Err(e.into()),
-                },
-            };
+                }
+            }
+            let sol = &self.sols[t];
             for d in sol.delta() {
                 slack_sq += d * d;
             }
@@ -361,7 +377,6 @@ impl Rollout {
                     x_next[i * D + ax] = acc;
                 }
             }
-            self.sols[t] = sol;
         }
         let x_t = &self.xs[self.steps * n..(self.steps + 1) * n];
         for k in 0..n {
@@ -520,7 +535,11 @@ impl Rollout {
         p_bar.fill(0.0);
         for j in 0..m {
             let rows = j * R..(j + 1) * R;
-            k_alpha_vjp(&self.p[rows.clone()], &k_bar[rows.clone()], &mut p_bar[rows])?;
+            k_alpha_vjp(
+                &self.p[rows.clone()],
+                &k_bar[rows.clone()],
+                &mut p_bar[rows],
+            )?;
         }
         Ok(())
     }

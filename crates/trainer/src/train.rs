@@ -242,7 +242,13 @@ pub fn batch_loss_grad(
         .par_iter()
         .zip(tapes.par_iter_mut())
         .map_init(
-            || (Rollout::new(plant, m), vec![0.0; m * r], vec![0.0; plant.state_dim()]),
+            || {
+                (
+                    Rollout::new(plant, m),
+                    vec![0.0; m * r],
+                    vec![0.0; plant.state_dim()],
+                )
+            },
             |(rollout, p, x0_bar), (ep, (ws, p_bar))| {
                 let rollout = rollout.as_mut().map_err(|e| Error::Shape(e.to_string()))?;
                 if ep.envs.len() != m {
