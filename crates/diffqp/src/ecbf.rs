@@ -419,6 +419,9 @@ impl EcbfQp {
         warm_start: Option<ActiveSet>,
         sol: &mut EcbfSolution,
     ) -> Result<()> {
+        if b.len() == 1 && self.one_row_in_place(u_perf, a, b[0], mode, sol) {
+            return Ok(());
+        }
         sol.d = self.d;
         sol.m = b.len();
         sol.mode = mode;
@@ -434,6 +437,88 @@ impl EcbfQp {
         sol.active = ActiveSet::EMPTY;
         sol.status = Status::Optimal;
         self.solve_into(u_perf, a, b, warm_start, sol)
+    }
+
+    /// The single-row case of [`EcbfQp::solve_in_place`] (every step of a one-obstacle
+    /// rollout) in straight-line code: the operations of `closed_form` and `classify` in
+    /// the same order, so the result is bit-identical (tested against `solve`). Returns
+    /// `false`, leaving `sol` untouched, whenever the general path has to decide (wrong
+    /// lengths, non-finite input, invalid `zeta`, infeasible, overflow): it then produces
+    /// the same result or error as `solve`.
+    #[inline]
+    fn one_row_in_place(
+        &self,
+        u_perf: &[f64],
+        a: &[f64],
+        b: f64,
+        mode: Mode,
+        sol: &mut EcbfSolution,
+    ) -> bool {
+        let d = self.d;
+        if self.m_max < 1 || u_perf.len() != d || a.len() != d {
+            return false;
+        }
+        let zeta = match mode {
+            Mode::Slack(z) if z.is_finite() && z > 0.0 => Some(z),
+            Mode::Slack(_) => return false,
+            Mode::Hard => None,
+        };
+        if !(b.is_finite() && all_finite(u_perf) && all_finite(a)) {
+            return false;
+        }
+        let mut r = b;
+        let mut scale = b.abs();
+        let mut aa = 0.0;
+        for (ai, ui) in a.iter().zip(u_perf) {
+            r += ai * ui;
+            scale += (ai * ui).abs();
+            aa += ai * ai;
+        }
+        let mut u = [0.0; D_MAX];
+        for (i, ui) in u.iter_mut().enumerate().take(d) {
+            *ui = u_perf[i];
+        }
+        let (mut lambda, mut delta) = (0.0, 0.0);
+        if -r > self.settings.feasibility_tol * scale {
+            let mass = match zeta {
+                Some(zeta) => 0.5 * aa + 0.5 / zeta,
+                None if aa > 0.0 => 0.5 * aa,
+                None => return false,
+            };
+            lambda = -r / mass;
+            for (ui, ai) in u[..d].iter_mut().zip(a) {
+                *ui += 0.5 * lambda * ai;
+            }
+            if let Some(zeta) = zeta {
+                delta = 0.5 * lambda / zeta;
+            }
+        }
+        if !(all_finite(&u[..d]) && lambda.is_finite() && delta.is_finite()) {
+            return false;
+        }
+        let lambda_max = 0.0_f64.max(lambda);
+        let mut c = b + delta;
+        let mut row_scale = 1.0 + b.abs() + delta.abs() + lambda_max;
+        for (aj, uj) in a.iter().zip(&u[..d]) {
+            c += aj * uj;
+            row_scale += (aj * uj).abs();
+        }
+        let (active, weak) = self.settings.classify(lambda, -c, row_scale);
+        sol.d = d;
+        sol.m = 1;
+        sol.mode = mode;
+        sol.u = u;
+        sol.delta = [0.0; M_MAX];
+        sol.delta[0] = delta;
+        sol.lambda = [0.0; M_MAX];
+        sol.lambda[0] = lambda;
+        sol.active = ActiveSet::EMPTY.with(0, active);
+        sol.status = if weak {
+            Status::Degenerate
+        } else {
+            Status::Optimal
+        };
+        true
     }
 
     fn solve_into(
