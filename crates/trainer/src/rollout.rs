@@ -8,21 +8,33 @@
 //! `L = (dt / dt_ref) sum_{t=0..T} |x_t - x_goal|^2 + lambda_delta sum_t |delta_t|^2`.
 //!
 //! Backward: the adjoint `x_bar` runs from `t = T` down to `0` through the step, the QP
-//! (KKT adjoint, [`diffqp::EcbfQp::backward`]), the LQR law and the rows
-//! ([`ecbf::constraint_row_vjp`]): the state carries gradient into every later QP (nothing
-//! is detached). The result is `dL/dp_j` for every obstacle, and `dL/dx_0`.
+//! (KKT adjoint, [`diffqp::EcbfQp::backward`]), the LQR law and the rows (the VJP of
+//! [`ecbf::constraint_row`]): the state carries gradient into every later QP (nothing is
+//! detached). The result is `dL/dp_j` for every obstacle, and `dL/dx_0`.
 //!
 //! The tape is the states, the performance inputs, the rows `a`, `eta` of every obstacle
 //! and the small `Copy` QP solutions; all buffers are sized once per [`Rollout`] (per
-//! episode shape), so a step allocates nothing.
+//! episode shape), so a step allocates nothing (`tests/no_alloc.rs`).
 //!
-//! Hot-path structure (the `rollout/fwd_bwd/*` benches, crate docs): `K_alpha(p_j)` is
-//! computed once per episode, the Lie derivatives once per step and obstacle (the forward
-//! stores the `eta` the backward needs), and since `K_alpha` is constant over the episode
-//! the backward sums `dL/dK_alpha = sum_t b_bar_t eta_t` and pulls it back to `p` once, by
-//! [`ecbf::k_alpha_vjp`]. A step whose QP has no active row passes `u_bar` straight to
-//! `u_perf` (there `u = u_perf`, `delta = 0` locally, and every row cotangent is zero), so
-//! it skips the QP adjoint and the row VJPs.
+//! Hot-path structure (the `rollout/fwd_bwd/*` benches, crate docs):
+//! * the step loops are monomorphised for the order `r` (`forward_r::<R>`), so every loop
+//!   over the state unrolls, and use the chain's `Phi`/`Gamma` coefficients and the LQR
+//!   gain directly, with the arithmetic of [`IntegratorChain::step`],
+//!   [`IntegratorChain::step_vjp`], [`Lqr::feedback`] and [`Lqr::feedback_vjp`] but
+//!   without their per-call checks (the rollout sizes its buffers; `x` is checked at every
+//!   step by [`Ellipse::lie_fixed`], the QP inputs by the QP);
+//! * `K_alpha(p_j)` is computed once per episode and the Lie derivatives once per step and
+//!   obstacle ([`Ellipse::lie_fixed`], bit-identical to [`Barrier::lie`]); the forward
+//!   stores the `eta` the backward needs;
+//! * the QP is solved straight into the tape ([`diffqp::EcbfQp::solve_in_place`]: copying
+//!   a freshly written solution stalls on store-to-load forwarding);
+//! * since `K_alpha` is constant over the episode, the backward sums
+//!   `dL/dK_alpha = sum_t b_bar_t eta_t` and pulls it back to `p` once
+//!   ([`ecbf::k_alpha_vjp`]); the row VJP needs only the state part
+//!   ([`Ellipse::lie_vjp_x_fixed`], no environment gradient);
+//! * a step whose QP has no active row passes `u_bar` straight to `u_perf` (there
+//!   `u = u_perf` and `delta = 0` locally and every row cotangent is zero), skipping the
+//!   QP adjoint and the row VJPs.
 
 use diffqp::{ActiveSet, EcbfQp, EcbfSolution, Mode, QpError};
 use dynamics::{IntegratorChain, Lqr};

@@ -1,28 +1,57 @@
 //! No heap allocation per step (DESIGN 4, issue 4): with its buffers allocated, one
 //! episode's forward and backward pass allocates nothing, whatever the horizon. A counting
-//! global allocator (`stats_alloc`, so that this crate stays free of `unsafe`) measures
-//! the allocations of horizons `T` and `2 T`.
+//! global allocator (below: the only `unsafe` in the workspace, a pass-through to the
+//! system allocator that counts calls) measures the allocations of horizons `T` and `2 T`.
 //!
 //! This binary holds a single test: the counter is process-wide, and concurrently running
 //! tests would be counted too.
 
 mod common;
 
-use std::alloc::System;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
-use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 use trainer::rollout::{Plant, QpKind, Rollout};
 use trainer::train::{Scratch, TrainState, episode_loss_grad, iteration_episodes, net_poles};
 
+/// Counts allocations and reallocations, then forwards to [`System`].
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: every method forwards its arguments unchanged to `System`, which upholds the
+// `GlobalAlloc` contract; the only addition is a relaxed atomic increment.
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded contract of `GlobalAlloc::alloc`.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded contract of `GlobalAlloc::alloc_zeroed`.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded contract of `GlobalAlloc::realloc`.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded contract of `GlobalAlloc::dealloc`.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
 #[global_allocator]
-static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+static GLOBAL: Counting = Counting;
 
 /// Allocations (including reallocations) of `f`.
 fn allocations(f: impl FnOnce()) -> usize {
-    let region = Region::new(GLOBAL);
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
     f();
-    let change = region.change();
-    change.allocations + change.reallocations
+    ALLOCATIONS.load(Ordering::SeqCst) - before
 }
 
 /// Allocations of one rollout forward + backward, and of one full training episode (net
