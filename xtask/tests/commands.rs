@@ -265,3 +265,106 @@ fn gradcheck_passes_and_reports() {
         "--episodes",
     );
 }
+
+#[test]
+fn reproduce_table1_small_run_writes_reports_and_eval_reads_a_model() {
+    let dir = tmp("repro-small");
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("table1.toml");
+    std::fs::write(
+        &cfg,
+        "[overrides]\ntrain_iterations = 2\ntrain_envs = 3\nexperiments = 4\nsubtasks = 2\n\
+         [optimum]\nstarts = 1\niterations = 2\n[figures]\nenabled = false\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = xtask(&["reproduce-table1", "--config", s(&cfg), "--out", s(&out)]);
+    // A tiny run may fail an acceptance check (exit 1), never a usage error; files exist.
+    assert!(matches!(o.status.code(), Some(0 | 1)), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("Double Integrator"), "{stdout}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table1.json")).unwrap()).unwrap();
+    let names: Vec<&str> = json["scenarios"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|sc| sc["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "double_integrator",
+            "quadruple_integrator",
+            "multiple_obstacles"
+        ]
+    );
+    for sc in json["scenarios"].as_array().unwrap() {
+        assert_eq!(sc["experiments"], 4);
+        for k in ["ours", "random", "optimal"] {
+            assert!(sc[k]["mean"].as_f64().unwrap().is_finite(), "{k}");
+            assert!(sc[k]["std"].as_f64().unwrap() >= 0.0, "{k}");
+        }
+        assert_eq!(sc["safety"]["violations"], 0);
+    }
+    assert!(json["wall_seconds"].as_f64().unwrap() > 0.0);
+    assert!(out.join("table1.md").is_file());
+
+    // `eval` with a trained model.
+    let run = dir.join("run");
+    let di = config("double_integrator.toml");
+    let o = xtask(&[
+        "train",
+        "--config",
+        s(&di),
+        "--iterations",
+        "1",
+        "--envs",
+        "2",
+        "--out",
+        s(&run),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let small = dir.join("di_small.toml");
+    let text = std::fs::read_to_string(&di)
+        .unwrap()
+        .replace("experiments = 200", "experiments = 4")
+        .replace("subtasks = 4", "subtasks = 2");
+    std::fs::write(&small, text).unwrap();
+    let eval_out = dir.join("eval");
+    let model = run.join("model.json");
+    let o = xtask(&[
+        "eval",
+        "--config",
+        s(&small),
+        "--model",
+        s(&model),
+        "--out",
+        s(&eval_out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A model for the wrong system is rejected with exit 2.
+    let qi = config("quadruple_integrator.toml");
+    assert_bad(
+        &xtask(&[
+            "eval",
+            "--config",
+            s(&qi),
+            "--model",
+            s(&model),
+            "--out",
+            s(&eval_out),
+        ]),
+        "",
+    );
+    assert_bad(
+        &xtask(&[
+            "reproduce-table1",
+            "--config",
+            s(&dir.join("missing.toml")),
+            "--out",
+            s(&out),
+        ]),
+        "missing.toml",
+    );
+}
