@@ -238,6 +238,20 @@ impl Rollout {
         self.m
     }
 
+    /// The plant must be the one the buffers were sized for (order and horizon).
+    fn check_plant(&self, plant: &Plant) -> Result<()> {
+        if plant.order() == self.r && plant.steps() == self.steps {
+            return Ok(());
+        }
+        Err(Error::Shape(format!(
+            "rollout for r = {} and {} steps used with a plant of r = {} and {} steps",
+            self.r,
+            self.steps,
+            plant.order(),
+            plant.steps()
+        )))
+    }
+
     /// Runs one episode from `x0` among the obstacles `envs` (`m` of them) with the poles
     /// `p` (`m x r`, row `j` for obstacle `j`), recording the tape.
     pub fn forward(
@@ -258,14 +272,7 @@ impl Rollout {
                 p.len()
             )));
         }
-        if plant.order() != r || plant.steps() != self.steps {
-            return Err(Error::Shape(format!(
-                "rollout for r = {r} and {} steps used with a plant of r = {} and {} steps",
-                self.steps,
-                plant.order(),
-                plant.steps()
-            )));
-        }
+        self.check_plant(plant)?;
         self.barriers.clear();
         for e in envs {
             self.barriers.push(plant.filter_barrier(e)?);
@@ -423,14 +430,7 @@ impl Rollout {
                 x0_bar.len()
             )));
         }
-        if plant.order() != r || plant.steps() != self.steps {
-            return Err(Error::Shape(format!(
-                "rollout for r = {r} and {} steps used with a plant of r = {} and {} steps",
-                self.steps,
-                plant.order(),
-                plant.steps()
-            )));
-        }
+        self.check_plant(plant)?;
         match r {
             1 => self.backward_r::<1>(plant, p_bar, x0_bar),
             2 => self.backward_r::<2>(plant, p_bar, x0_bar),
