@@ -10,18 +10,47 @@ pub enum Error {
         /// The rejected value.
         dt: f64,
     },
-    /// The intra-step time `s` is negative, infinite or NaN.
-    #[error("time s must be non-negative and finite, got {s}")]
-    InvalidTime {
-        /// The rejected value.
-        s: f64,
+    /// The state and input counts do not describe a supported system shape.
+    #[error(
+        "a system with {states} states and {inputs} inputs is not supported: a chain needs \
+         states = r * inputs with 1 <= r <= {max_order} and inputs >= 1"
+    )]
+    ChainShape {
+        /// Number of states `N`.
+        states: usize,
+        /// Number of inputs `M`.
+        inputs: usize,
+        /// Largest supported order.
+        max_order: usize,
     },
-    /// The chain order `r` is zero.
-    #[error("chain order r must be at least 1, got r = 0")]
-    ZeroOrder,
-    /// The spatial dimension `d` is zero.
-    #[error("spatial dimension d must be at least 1, got d = 0")]
-    ZeroDim,
+    /// The number of RK4 substeps is out of range.
+    #[error("substeps must be in 1..={max}, got {substeps}")]
+    InvalidSubsteps {
+        /// The rejected value.
+        substeps: usize,
+        /// Largest supported value.
+        max: usize,
+    },
+    /// A model parameter is out of its range.
+    #[error("{name} = {value}: {reason}")]
+    InvalidParameter {
+        /// Name of the parameter.
+        name: &'static str,
+        /// The rejected value.
+        value: f64,
+        /// What it must satisfy.
+        reason: &'static str,
+    },
+    /// The linearisation point of an LQR design is not an equilibrium.
+    #[error(
+        "the LQR reference is not an equilibrium: entry {index} of f(x_ref) + g(x_ref) u_ref is {value}"
+    )]
+    NotEquilibrium {
+        /// Entry of the vector field.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
     /// A derivative order above the chain order was requested.
     #[error("derivative order {deriv} exceeds the chain order r = {order}")]
     DerivativeOrder {

@@ -23,8 +23,9 @@ use faer::linalg::solvers::DenseSolveCore;
 use faer::prelude::*;
 use faer::{Mat, MatRef, Side};
 
+use crate::ad::{Dual, jacobian};
 use crate::error::{check_finite, check_len};
-use crate::{Error, Result};
+use crate::{Error, LinearFeedback, Result, System};
 
 /// Relative residual above which a Riccati solution is rejected.
 pub const RICCATI_TOLERANCE: f64 = 1e-8;
@@ -422,4 +423,56 @@ fn sign_function_solution(
         return Err(Error::NoStabilisingSolution);
     }
     Ok(p)
+}
+
+/// The LQR state feedback of a [`System`] linearised at the equilibrium `(x_ref, u_ref)`:
+/// `A = d(f + g u)/dx`, `B = g(x_ref)` (by forward-mode AD, exact for linear systems such
+/// as the integrator chain), weights `Q = diag(q_diag)`, `R = diag(r_diag)`, and
+/// `u = u_ref - K (x - x_ref)` with `K` from [`lqr`].
+///
+/// # Errors
+/// [`Error::NonFinite`], [`Error::NotEquilibrium`] when `f(x_ref) + g(x_ref) u_ref` is not
+/// zero (relative to the size of its terms, `1e-9`), and those of [`lqr`].
+///
+/// # Example
+/// ```
+/// use dynamics::{Controller, DoubleIntegrator2D, lqr_feedback};
+/// let di = DoubleIntegrator2D::new(0.02)?;
+/// let (k, _) = lqr_feedback(&di, &[1.0, 0.0, 0.0, 0.0], &[0.0; 2], &[1.0; 4], &[1.0; 2])?;
+/// // Q = I, R = I per axis: K = [1, sqrt(3)].
+/// assert!((k.gain()[0][0] - 1.0).abs() < 1e-10 && (k.gain()[0][2] - 3f64.sqrt()).abs() < 1e-10);
+/// assert_eq!(k.control(&[1.0, 0.0, 0.0, 0.0]), [0.0, 0.0]);
+/// # Ok::<(), dynamics::Error>(())
+/// ```
+pub fn lqr_feedback<Sys: System<N, M> + ?Sized, const N: usize, const M: usize>(
+    sys: &Sys,
+    x_ref: &[f64; N],
+    u_ref: &[f64; M],
+    q_diag: &[f64; N],
+    r_diag: &[f64; M],
+) -> Result<(LinearFeedback<N, M>, Lqr)> {
+    check_finite("x_ref", x_ref)?;
+    check_finite("u_ref", u_ref)?;
+    let (phi, jac) = jacobian(x_ref, |x| {
+        let u: [Dual<f64, N>; M] = u_ref.map(Dual::constant);
+        sys.vector_field(x, &u)
+    });
+    let g = sys.input_matrix(x_ref);
+    let f = sys.drift(x_ref);
+    for i in 0..N {
+        let scale: f64 = f[i].abs() + g[i].iter().zip(u_ref).map(|(a, b)| (a * b).abs()).sum::<f64>();
+        if phi[i].abs() > 1e-9 * scale.max(f64::MIN_POSITIVE) && phi[i] != 0.0 {
+            return Err(Error::NotEquilibrium {
+                index: i,
+                value: phi[i],
+            });
+        }
+    }
+    let a = Mat::from_fn(N, N, |i, j| jac[i][j]);
+    let b = Mat::from_fn(N, M, |i, j| g[i][j]);
+    let q = Mat::from_fn(N, N, |i, j| if i == j { q_diag[i] } else { 0.0 });
+    let r = Mat::from_fn(M, M, |i, j| if i == j { r_diag[i] } else { 0.0 });
+    let sol = lqr(a.as_ref(), b.as_ref(), q.as_ref(), r.as_ref())?;
+    let gain: [[f64; N]; M] = std::array::from_fn(|i| std::array::from_fn(|j| sol.k()[(i, j)]));
+    Ok((LinearFeedback::new(gain, *x_ref, *u_ref)?, sol))
 }
