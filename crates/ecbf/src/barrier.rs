@@ -1,151 +1,122 @@
-//! The barrier abstraction: what the QP rows, the validity bounds, the trainer and the
-//! safety audit need from an obstacle, independent of its shape (DESIGN 2.2).
+//! The barrier abstraction: a smooth function `h(x; theta)` of the state whose
+//! super-level set `{h >= 0}` is the safe set, with parameters `theta` (the environment
+//! vector the alpha-net sees, e.g. an obstacle's centre, size and orientation).
 //!
-//! A barrier `h(y)` on the position `y in R^2` of a planar chain of integrators of order `r`
-//! (state `x = [y, y', ..., y^(r-1)]`, input `u = y^(r)`) has relative degree `r`:
-//! `eta(x) = [h, h', ..., h^(r-1)]` (`h^(k) = L_f^k h`) depends on the state only, and
-//! `h^(r) = L_f^r h(x) + L_g L_f^{r-1} h(x) u`.
+//! A [`Barrier`] is written once over a generic [`Scalar`] ([`Barrier::h_param`]); the Lie
+//! derivatives along any [`dynamics::System`] and all their derivatives (in the state and in
+//! `theta`) follow by forward-mode AD ([`crate::lie`]). Shapes that are quadratic in the
+//! position also expose that form ([`Barrier::quadric`]), which gives closed-form fast paths
+//! on integrator chains (the same numbers, tested).
+//!
+//! Conventions: `h > 0` outside the obstacle (safe), `h = 0` on its boundary, `h < 0`
+//! inside. Barriers on the position read the first [`Barrier::position_dim`] state entries
+//! (the position of every shipped system).
 
-use dynamics::IntegratorChain;
+use dynamics::Scalar;
 
-use crate::error::check_order;
-use crate::{MAX_ORDER, POS_DIM, Result};
+/// Most parameters a barrier may have (the stack buffer of the default [`Barrier::h`]).
+pub const MAX_PARAMS: usize = 32;
 
-/// Lie derivatives of a barrier at one state, and (the same shape) their cotangent in a
-/// backward pass.
-///
-/// Entries `eta[order..]` are zero and ignored.
+/// Largest position dimension of a [`Quadric`].
+pub const MAX_POS_DIM: usize = 3;
+
+/// A barrier quadratic in the position `y` (the first `dim` state entries):
+/// `h(y) = (y - c)^T Q (y - c) + g^T (y - c) + k`, `Q` symmetric positive semidefinite
+/// (so `h` is convex). Ellipses, ellipsoids, circles and spheres have `g = 0`, `k = -1`
+/// (or `-r^2` scaled), half-planes `Q = 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Lie {
-    order: usize,
-    /// `eta = [h, h', ..., h^(r-1)]` in `eta[..r]`.
-    pub eta: [f64; MAX_ORDER],
-    /// `L_f^r h`.
-    pub lf_r: f64,
-    /// `L_g L_f^{r-1} h` (a row of length [`POS_DIM`]).
-    pub lg: [f64; POS_DIM],
+pub struct Quadric {
+    /// Position dimension (`<= MAX_POS_DIM`).
+    pub dim: usize,
+    /// `Q`, row-major in the leading `dim x dim` block.
+    pub q: [[f64; MAX_POS_DIM]; MAX_POS_DIM],
+    /// The centre `c`.
+    pub c: [f64; MAX_POS_DIM],
+    /// The linear term `g`.
+    pub g: [f64; MAX_POS_DIM],
+    /// The constant `k`.
+    pub k: f64,
 }
 
-impl Lie {
-    /// All-zero Lie data of order `r` (a cotangent to fill in a backward pass).
-    ///
-    /// # Errors
-    /// [`crate::Error::InvalidOrder`] unless `1 <= r <= MAX_ORDER`.
-    ///
-    /// # Example
-    /// ```
-    /// let mut bar = ecbf::Lie::zeros(2)?;
-    /// bar.eta[0] = 1.0; // d(loss)/dh
-    /// assert_eq!(bar.eta(), &[1.0, 0.0]);
-    /// # Ok::<(), ecbf::Error>(())
-    /// ```
-    #[inline]
-    pub fn zeros(r: usize) -> Result<Self> {
-        check_order(r)?;
-        Ok(Self {
-            order: r,
-            eta: [0.0; MAX_ORDER],
-            lf_r: 0.0,
-            lg: [0.0; POS_DIM],
-        })
-    }
-
-    /// The order `r`.
-    #[inline]
-    pub fn order(&self) -> usize {
-        self.order
-    }
-
-    /// `eta[..r]`.
-    pub fn eta(&self) -> &[f64] {
-        &self.eta[..self.order]
-    }
-
-    /// `eta[..r]`, mutable.
-    pub fn eta_mut(&mut self) -> &mut [f64] {
-        &mut self.eta[..self.order]
-    }
-
-    /// `h^(r) = L_f^r h + L_g L_f^{r-1} h u` for the input `u`.
-    pub fn h_r(&self, u: [f64; POS_DIM]) -> f64 {
-        self.lf_r + self.lg[0] * u[0] + self.lg[1] * u[1]
+impl Quadric {
+    /// `h(y)` (only the first `dim` entries of `y` are read).
+    pub fn h(&self, y: &[f64]) -> f64 {
+        let d = self.dim;
+        let mut w = [0.0; MAX_POS_DIM];
+        for i in 0..d {
+            w[i] = y[i] - self.c[i];
+        }
+        let mut acc = self.k;
+        for i in 0..d {
+            let mut qw = 0.0;
+            for j in 0..d {
+                qw += self.q[i][j] * w[j];
+            }
+            acc += w[i] * qw + self.g[i] * w[i];
+        }
+        acc
     }
 }
 
-/// The minimum of `h` over one zero-order-hold step and where it is attained.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepMin {
-    /// `min_{s in [0, dt]} h(y(s))`.
-    pub h_min: f64,
-    /// The time `s in [0, dt]` since the start of the step at which it is attained.
-    pub s_min: f64,
-}
-
-/// A barrier `h` of relative degree `r` on the planar chain of integrators.
+/// A barrier `h(x; theta)` on states of length `N` (module docs for the conventions).
 ///
-/// Implementations validate their parameters at construction, so the methods only check
-/// argument lengths and finiteness, and allocate nothing. Vector-Jacobian products **add**
-/// into their output buffers.
-pub trait Barrier {
-    /// The relative degree `r` (the order of the chain it is used with).
-    fn order(&self) -> usize;
+/// Implement [`params`](Self::params) and [`h_param`](Self::h_param); override
+/// [`h`](Self::h) with precomputed constants where it pays (the hot path evaluates it once
+/// per step on series types), and [`position_dim`](Self::position_dim),
+/// [`convex_in_position`](Self::convex_in_position), [`quadric`](Self::quadric) where they
+/// hold.
+///
+/// # Example
+/// ```
+/// use dynamics::Scalar;
+/// use ecbf::Barrier;
+/// /// Stay inside the corridor |y| <= w (y = x[1]): h = w^2 - y^2.
+/// struct Corridor { w: [f64; 1] }
+/// impl Barrier<4> for Corridor {
+///     fn params(&self) -> &[f64] { &self.w }
+///     fn h_param<S: Scalar>(&self, x: &[S; 4], theta: &[S]) -> S {
+///         theta[0] * theta[0] - x[1] * x[1]
+///     }
+/// }
+/// let c = Corridor { w: [0.5] };
+/// assert_eq!(c.h(&[0.0, 0.3, 0.0, 0.0]), 0.25 - 0.09);
+/// ```
+pub trait Barrier<const N: usize>: Send + Sync {
+    /// The parameters `theta` (at most [`MAX_PARAMS`]).
+    fn params(&self) -> &[f64];
 
-    /// Length of the environment vector `e` (the gradient buffer `e_bar`).
-    fn num_params(&self) -> usize;
+    /// `h(x; theta)` for any parameters `theta` (length of [`params`](Self::params)).
+    fn h_param<S: Scalar>(&self, x: &[S; N], theta: &[S]) -> S;
 
-    /// The state dimension `n = POS_DIM * r`.
-    fn state_dim(&self) -> usize {
-        POS_DIM * self.order()
+    /// `h(x)` with the barrier's own parameters.
+    #[inline]
+    fn h<S: Scalar>(&self, x: &[S; N]) -> S {
+        let p = self.params();
+        let theta: [S; MAX_PARAMS] =
+            std::array::from_fn(|i| S::from_f64(p.get(i).copied().unwrap_or(0.0)));
+        self.h_param(x, &theta[..p.len().min(MAX_PARAMS)])
     }
 
-    /// `eta(x)`, `L_f^r h(x)` and `L_g L_f^{r-1} h(x)` at the state `x` (length `n`).
-    ///
-    /// # Errors
-    /// [`crate::Error::LengthMismatch`], [`crate::Error::NonFinite`] in `x`.
-    fn lie(&self, x: &[f64]) -> Result<Lie>;
-
-    /// Vector-Jacobian product of [`lie`](Self::lie): given the cotangent `lie_bar`,
-    /// **adds** `d<lie_bar, lie(x, e)>/dx` to `x_bar` (length `n`) and `.../de` to `e_bar`
-    /// (length [`num_params`](Self::num_params)).
-    ///
-    /// # Errors
-    /// [`crate::Error::LengthMismatch`] (also for `lie_bar` of another order),
-    /// [`crate::Error::NonFinite`].
-    fn lie_vjp(&self, x: &[f64], lie_bar: &Lie, x_bar: &mut [f64], e_bar: &mut [f64])
-    -> Result<()>;
-
-    /// The exact minimum of `h` over one ZOH step of `chain` from `x` under the held input
-    /// `u`: the primitive of the continuous-time safety audit (DESIGN 2.8).
-    ///
-    /// # Errors
-    /// [`crate::Error::OrderMismatch`], [`crate::Error::DimMismatch`], length and
-    /// finiteness errors.
-    fn intersample_min(&self, chain: &IntegratorChain, x: &[f64], u: &[f64]) -> Result<StepMin>;
-
-    /// `eta(x) = [h, ..., h^(r-1)]` (entries `r..` zero).
-    ///
-    /// # Errors
-    /// Those of [`lie`](Self::lie).
-    fn eta(&self, x: &[f64]) -> Result<[f64; MAX_ORDER]> {
-        Ok(self.lie(x)?.eta)
+    /// `Some(k)` if `h` depends on the state only through its first `k` entries (the
+    /// position of the shipped systems); checked against the system's position dimension.
+    fn position_dim(&self) -> Option<usize> {
+        None
     }
 
-    /// Vector-Jacobian product of [`eta`](Self::eta) (`eta_bar` of length `r`): **adds**
-    /// into `x_bar` and `e_bar`.
-    ///
-    /// # Errors
-    /// Those of [`lie_vjp`](Self::lie_vjp), and [`crate::Error::LengthMismatch`] for
-    /// `eta_bar`.
-    fn eta_vjp(
-        &self,
-        x: &[f64],
-        eta_bar: &[f64],
-        x_bar: &mut [f64],
-        e_bar: &mut [f64],
-    ) -> Result<()> {
-        crate::error::check_len("eta_bar", eta_bar, self.order())?;
-        let mut bar = Lie::zeros(self.order())?;
-        bar.eta_mut().copy_from_slice(eta_bar);
-        self.lie_vjp(x, &bar, x_bar, e_bar)
+    /// Whether `h` is convex in the position (with [`position_dim`](Self::position_dim)
+    /// set). Enables the sampled-data safety row on integrator chains
+    /// ([`crate::sampled`]).
+    fn convex_in_position(&self) -> bool {
+        false
+    }
+
+    /// The quadratic form of `h` in the position, if it has one.
+    fn quadric(&self) -> Option<Quadric> {
+        None
+    }
+
+    /// A short name for messages (`"ellipse"`, ...).
+    fn name(&self) -> &'static str {
+        "barrier"
     }
 }

@@ -4,23 +4,65 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
-    /// An entry of the environment vector `e = [cx, cy, l1, l2, theta]` is not finite.
-    #[error("environment e[{index}] ({name}) must be finite, got {value}")]
+    /// A shape got the wrong number of parameters.
+    #[error("{shape}: needs {expected} parameters, got {got}")]
+    ParameterCount {
+        /// The shape.
+        shape: &'static str,
+        /// Required count (the maximum for polygons).
+        expected: usize,
+        /// Count received.
+        got: usize,
+    },
+    /// A shape parameter is not finite.
+    #[error("{shape}: parameter {index} must be finite, got {value}")]
     NonFiniteParameter {
-        /// Index in `e`.
+        /// The shape.
+        shape: &'static str,
+        /// Index in the parameter vector.
         index: usize,
-        /// Name of the entry.
+        /// The rejected value.
+        value: f64,
+    },
+    /// A shape parameter that must be positive is not.
+    #[error("{shape}: {name} must be positive, got {value}")]
+    NonPositiveParameter {
+        /// The shape.
+        shape: &'static str,
+        /// The parameter.
         name: &'static str,
         /// The rejected value.
         value: f64,
     },
-    /// An ellipse weight `l_i = 1 / a_i^2` is not positive.
-    #[error("ellipse weight {name} must be positive, got {value}")]
-    NonPositiveAxis {
-        /// `"l1"` or `"l2"`.
-        name: &'static str,
-        /// The rejected value.
-        value: f64,
+    /// The vertices of a polygon do not turn strictly counter-clockwise.
+    #[error(
+        "polygon: the vertices must be in counter-clockwise order and strictly convex; the turn at vertex {vertex} has cross product {cross}"
+    )]
+    NotConvex {
+        /// The vertex where the turn fails.
+        vertex: usize,
+        /// The cross product of the two edges there.
+        cross: f64,
+    },
+    /// A shape name is not one of the shipped shapes.
+    #[error(
+        "unknown shape `{name}` (known: ellipse, ellipsoid, circle, sphere, half_plane, half_space, polygon)"
+    )]
+    UnknownShape {
+        /// The name given.
+        name: String,
+    },
+    /// The input appears in a time derivative of `h` below the relative degree claimed.
+    #[error(
+        "{barrier}: the input appears in the derivative of order {order} of h, below the relative degree r = {r}"
+    )]
+    RelativeDegree {
+        /// The barrier.
+        barrier: &'static str,
+        /// The relative degree claimed.
+        r: usize,
+        /// The lowest order at which the input appears.
+        order: usize,
     },
     /// The barrier margin is negative or not finite.
     #[error("barrier margin must be finite and non-negative, got {margin}")]
@@ -97,30 +139,56 @@ pub enum Error {
         /// Order `r`.
         r: usize,
     },
-    /// The order of the barrier and of the integrator chain differ.
-    #[error("barrier order r = {barrier} does not match the chain order r = {chain}")]
-    OrderMismatch {
-        /// Order of the barrier.
+    /// More barriers than the QP supports.
+    #[error("at most {max} barriers per filter, got {got}")]
+    TooManyBarriers {
+        /// Barriers given.
+        got: usize,
+        /// The QP's row limit.
+        max: usize,
+    },
+    /// A pole is not finite and positive.
+    #[error("pole {index} must be finite and positive, got {value}")]
+    InvalidPoles {
+        /// Flat index in the `m x r` poles.
+        index: usize,
+        /// The rejected value.
+        value: f64,
+    },
+    /// A pole is below its validity bound at the start state.
+    #[error(
+        "barrier {barrier}: pole p{index} = {pole} is below its validity bound b{index} = {bound} at the start state (forward invariance needs p_i >= b_i)"
+    )]
+    PoleBelowBound {
+        /// The barrier.
         barrier: usize,
-        /// Order of the chain.
+        /// 1-based pole index `i`.
+        index: usize,
+        /// The pole.
+        pole: f64,
+        /// Its bound.
+        bound: f64,
+    },
+    /// The QP failed.
+    #[error(transparent)]
+    Qp(#[from] diffqp::QpError),
+    /// A barrier used on an integrator chain of another order.
+    #[error("relative degree {barrier} requested on a chain of order {chain}")]
+    OrderMismatch {
+        /// The relative degree requested.
+        barrier: usize,
+        /// The chain's order.
         chain: usize,
     },
-    /// A fixed-order fast path ([`crate::Ellipse::lie_fixed`]) was called with a
-    /// compile-time order other than the barrier's.
-    #[error("fixed-order fast path for r = {fixed} called on a barrier of order r = {order}")]
-    FixedOrderMismatch {
-        /// The compile-time order `R` of the call.
-        fixed: usize,
-        /// The barrier's order `r`.
-        order: usize,
-    },
-    /// The chain is not planar.
-    #[error("the chain must have spatial dimension {expected}, got {got}")]
+    /// A barrier's position dimension differs from the system's.
+    #[error(
+        "a barrier on a {barrier}-dimensional position used on a system whose position has {system} entries"
+    )]
     DimMismatch {
-        /// Required dimension ([`crate::POS_DIM`]).
-        expected: usize,
-        /// Dimension of the chain.
-        got: usize,
+        /// The barrier's position dimension.
+        barrier: usize,
+        /// The system's.
+        system: usize,
     },
     /// The end of the interval for [`crate::polynomial_min`] is not positive and finite.
     #[error("interval end s_max must be positive and finite, got {s_max}")]

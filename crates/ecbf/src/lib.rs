@@ -1,65 +1,67 @@
-//! Exponential control barrier functions: ellipse barrier, Lie derivatives and their
-//! Jacobians, `K_alpha` from poles, validity bounds, constraint rows and their adjoints,
-//! intersample safety check.
+//! Exponential control barrier functions for any control-affine system and any barrier
+//! shape: Lie derivatives to the relative degree and their adjoints, `K_alpha` from poles,
+//! validity bounds, constraint rows, the sampled-data safety row, the continuous-time audit
+//! and the [`SafetyFilter`].
 //!
-//! The setting (DESIGN 2.1-2.3; the paper's Section on ECBFs): a planar chain of
-//! integrators of order `r` (`dynamics::IntegratorChain` with `d = 2`), state
-//! `x = [y, y', ..., y^(r-1)]`, input `u = y^(r)`, and an obstacle barrier `h(y)` of relative
-//! degree `r`. The ECBF condition
+//! For `x' = f(x) + g(x) u` ([`dynamics::System`]) and a barrier `h` ([`Barrier`]) of
+//! relative degree `r`, the ECBF condition (Nguyen & Sreenath 2016; the paper's ECBF-QP)
 //!
-//! `L_f^r h(x) + L_g L_f^{r-1} h(x) u >= -K_alpha(p) eta(x)`, `eta = [h, h', ..., h^(r-1)]`,
+//! ```text
+//! L_f^r h(x) + L_g L_f^(r-1) h(x) u >= -K_alpha(p) eta(x),   eta = [h, h', ..., h^(r-1)],
+//! ```
 //!
-//! with `K_alpha` placing the poles `-p_1..-p_r` (`prod (s + p_i) = s^r + k_{r-1} s^{r-1}
-//! + ... + k_0`), keeps `h >= 0` for all time when the poles satisfy the validity bounds
-//! `p_i >= b_i(x_0)`.
+//! with `K_alpha` placing the poles `-p_1..-p_r` (`prod (s + p_i) = s^r + k_(r-1) s^(r-1) +
+//! ... + k_0`), keeps `h >= 0` for all time when the poles satisfy the validity bounds
+//! `p_i >= b_i(x_0)` at the start. The filter solves
+//! `min |u - u_nom|^2 (+ zeta |delta|^2)` subject to these rows (and input limits).
 //!
-//! * [`Barrier`]: the shape-independent trait (Lie derivatives, their VJP, the exact
-//!   intersample minimum); [`Ellipse`] implements it for `e = [c_x, c_y, l1, l2, theta]`.
+//! * [`Barrier`] and the shapes ([`Ellipse`], [`Ellipsoid`], [`Circle`], [`Sphere`],
+//!   [`HalfPlane`], [`HalfSpace`], [`ConvexPolygon`], the enum [`Shape`]); user barriers
+//!   implement the trait.
+//! * [`lie`], [`lie_vjp_x`], [`lie_vjp_theta`]: Lie derivatives for any system (Taylor-mode
+//!   AD), with closed forms on integrator chains.
 //! * [`k_alpha`], [`k_alpha_jacobian`], [`k_alpha_vjp`]: gains from poles.
 //! * [`v`], [`validity_bound`], [`validity_bound_vjp`], [`sequential_poles`]: the `v_i`
 //!   family and the sequential bounds with the margin `eps`.
-//! * [`constraint_row`], [`constraint_row_vjp`]: the QP row `a u + b >= 0` and its adjoint.
-//! * [`polynomial_min`], [`Barrier::intersample_min`]: the exact minimum of `h` over one
-//!   zero-order-hold step.
-//! * [`Ellipse::lie_fixed`], [`Ellipse::lie_vjp_x_fixed`]: bit-identical fast paths of the
-//!   ellipse's Lie derivatives and their state VJP for a compile-time order (hot loops).
+//! * [`constraint_row`], [`constraint_row_vjp`], [`row_with_gains`], [`row_vjp_x`]: the QP
+//!   row `a . u + b >= 0` and its adjoint, with the sampled-data condition of [`sampled`]
+//!   merged in on chains.
+//! * [`step_min`], [`polynomial_min`]: the minimum of `h` over one zero-order-hold step.
 //!
-//! Hot-path functions work on fixed-size arrays (at most [`MAX_ORDER`] derivatives) and
-//! allocate nothing; gradients are accumulated into caller buffers.
-//!
-//! # Performance
-//! Measured medians (criterion, the workspace's bench profile, rustc 1.95, a 2-core machine
-//! running other builds at the time, load average about 5, so these are upper bounds), from
-//! `cargo bench -p ecbf --bench constraint_row -- --warm-up-time 1 --measurement-time 3`:
-//!
-//! | bench id | median |
-//! |---|---|
-//! | `constraint_row/fwd/r2` | 49 ns |
-//! | `constraint_row/vjp/r2` | 135 ns |
-//! | `constraint_row/fwd/r4` | 59 ns |
-//! | `constraint_row/vjp/r4` | 187 ns |
-//!
-//! For scale (DESIGN 6): one ECBF-QP forward+backward through cvxpylayers takes 2.5-9 ms.
+//! Conventions: rows read `a . u + b >= 0`; `h > 0` is safe; positions are the first
+//! entries of the state; vector-Jacobian products either return the gradient or **add**
+//! into the caller's buffer, as each function says.
 
 mod barrier;
-mod ellipse;
 mod error;
-mod fixed;
+mod filter;
 mod gains;
 mod intersample;
+mod lie;
 mod row;
+pub mod sampled;
+mod shapes;
 mod validity;
 
-pub use barrier::{Barrier, Lie, StepMin};
-pub use ellipse::Ellipse;
+pub use barrier::{Barrier, MAX_PARAMS, MAX_POS_DIM, Quadric};
+pub use diffqp;
+pub use dynamics;
 pub use error::{Error, Result};
+pub use filter::{FilterConfig, FilterGradients, FilterMode, Filtered, SafetyFilter};
 pub use gains::{k_alpha, k_alpha_jacobian, k_alpha_vjp};
-pub use intersample::{MAX_POLY_DEGREE, polynomial_min};
-pub use row::{ConstraintRow, constraint_row, constraint_row_vjp};
+pub use intersample::{AUDIT_SUBSTEPS, MAX_POLY_DEGREE, StepMin, polynomial_min, step_min};
+pub use lie::{
+    Lie, MAX_GENERIC_ORDER, lie, lie_generic, lie_vjp_theta, lie_vjp_x, lie_vjp_x_generic,
+};
+pub use row::{
+    ConstraintRow, RowOptions, RowTape, constraint_row, constraint_row_vjp, row_vjp_theta,
+    row_vjp_x, row_with_gains,
+};
+pub use shapes::{
+    Ball, Circle, ConvexPolygon, DEFAULT_KAPPA, Ellipse, Ellipsoid, HalfPlane, HalfSpace,
+    MAX_VERTICES, Shape, ShapeKind, Sphere,
+};
 pub use validity::{sequential_poles, v, v_dot, validity_bound, validity_bound_vjp};
 
 /// Largest supported relative degree `r` (fixed-size stack buffers).
 pub const MAX_ORDER: usize = 8;
-
-/// Dimension of the position `y` (the planar case of the paper).
-pub const POS_DIM: usize = 2;

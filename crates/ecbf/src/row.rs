@@ -1,90 +1,319 @@
-//! The ECBF constraint row and its vector-Jacobian product (DESIGN 2.3, 2.5; the paper's
-//! ECBF-QP constraint).
+//! The ECBF constraint row and its vector-Jacobian products (the paper's ECBF-QP
+//! constraint).
 //!
-//! The ECBF condition `L_f^r h + L_g L_f^{r-1} h u >= -K_alpha(p) eta` is the row
-//! `a u + b >= 0` with `a = L_g L_f^{r-1} h(x)` and `b = L_f^r h(x) + K_alpha(p) . eta(x)`
-//! (equivalently `v_r(x, u) >= 0`). BPTT consumes its adjoint: given `(a_bar, b_bar)`,
-//! `eta_bar = b_bar K_alpha`, `K_bar = b_bar eta`, `lf_bar = b_bar`, `lg_bar = a_bar`,
-//! pulled back to `x`, `e` (through the barrier) and `p` (through `K_alpha`).
+//! The ECBF condition `L_f^r h + L_g L_f^(r-1) h u >= -K_alpha(p) eta` is the row
+//! `a . u + b >= 0` with `a = L_g L_f^(r-1) h(x)` and `b = L_f^r h(x) + K_alpha(p) . eta(x)`
+//! (equivalently `v_r(x, u) >= 0`), for the filter's barrier `h - margin`. On integrator
+//! chains with barriers convex in the position the row also carries the sampled-data
+//! condition of [`crate::sampled`]: `b = min(b_ecbf, b_s)` (same `a`), which keeps `h >= 0`
+//! between samples for any poles ([`RowOptions::sampled_data`]).
+//!
+//! Backward, given `(a_bar, b_bar)`: `lg_bar = a_bar` always; on the ECBF branch
+//! `eta_bar = b_bar K_alpha`, `lf_bar = b_bar`, `K_bar = b_bar eta`; on the sampled-data
+//! branch `b_bar` flows through `b_s` instead (its kink: the branch taken, ties to ECBF).
 
-use crate::barrier::{Barrier, Lie};
+use dynamics::System;
+use dynamics::ad::Dual;
+
+use crate::barrier::{Barrier, MAX_PARAMS};
 use crate::error::{check_len, check_order};
 use crate::gains::{k_alpha, k_alpha_vjp};
-use crate::{MAX_ORDER, POS_DIM, Result};
+use crate::lie::{Lie, lie, lie_vjp_theta, lie_vjp_x};
+use crate::sampled::{SampledRow, applies, sampled_row, sampled_row_vjp_x};
+use crate::{Error, MAX_ORDER, Result};
 
-/// One constraint row `a u + b >= 0` (also used as its cotangent `(a_bar, b_bar)`).
+/// One constraint row `a . u + b >= 0` (also used as its cotangent `(a_bar, b_bar)`).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ConstraintRow {
-    /// `a = L_g L_f^{r-1} h(x)`.
-    pub a: [f64; POS_DIM],
-    /// `b = L_f^r h(x) + K_alpha(p) . eta(x)`.
+pub struct ConstraintRow<const M: usize> {
+    /// `a = L_g L_f^(r-1) h(x)`.
+    pub a: [f64; M],
+    /// `b = L_f^r h(x) + K_alpha(p) . eta(x)` (or the sampled-data offset where smaller).
     pub b: f64,
 }
 
-fn check_poles<B: Barrier + ?Sized>(barrier: &B, p: &[f64]) -> Result<()> {
-    check_order(barrier.order())?;
-    check_len("p", p, barrier.order())
+/// How rows are built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowOptions {
+    /// The filter enforces the ECBF condition on `h - margin` (`margin >= 0`).
+    pub margin: f64,
+    /// Merge the sampled-data row where it applies (integrator chains, barriers convex in
+    /// the position); default `true`.
+    pub sampled_data: bool,
 }
 
-/// The ECBF row `(a, b)` of `barrier` at the state `x` with the poles `p` (length `r`).
-/// Allocation-free.
+impl Default for RowOptions {
+    fn default() -> Self {
+        Self {
+            margin: 0.0,
+            sampled_data: true,
+        }
+    }
+}
+
+impl RowOptions {
+    /// Checks the margin.
+    ///
+    /// # Errors
+    /// [`Error::InvalidMargin`] for a negative or non-finite margin.
+    pub fn validate(&self) -> Result<()> {
+        if self.margin.is_finite() && self.margin >= 0.0 {
+            Ok(())
+        } else {
+            Err(Error::InvalidMargin {
+                margin: self.margin,
+            })
+        }
+    }
+}
+
+/// What the backward of one row needs: the Lie derivatives and the sampled-data branch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowTape<const M: usize> {
+    /// The Lie derivatives of `h - margin` at the state.
+    pub lie: Lie<M>,
+    /// The sampled-data row where it was computed.
+    pub sampled: Option<SampledRow>,
+    /// Whether `b` is the sampled-data offset (it was strictly smaller).
+    pub sampled_active: bool,
+}
+
+/// The row at `x` with the gains `k = K_alpha(p)` (length `r`): the hot-path form, with the
+/// tape of its backward. Allocation-free.
 ///
 /// # Errors
-/// [`crate::Error::LengthMismatch`] (`x`: `n`, `p`: `r`), [`crate::Error::NonFinite`].
+/// Those of [`lie`].
+#[inline]
+pub fn row_with_gains<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    x: &[f64; N],
+    k: &[f64],
+    opts: &RowOptions,
+) -> Result<(ConstraintRow<M>, RowTape<M>)>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    let r = k.len();
+    let lie = lie(sys, bar, x, r, opts.margin)?;
+    let mut kb = 0.0;
+    for i in 0..r {
+        kb += k[i] * lie.eta[i];
+    }
+    let mut row = ConstraintRow {
+        a: lie.lg,
+        b: lie.lf_r + kb,
+    };
+    let mut tape = RowTape {
+        lie,
+        sampled: None,
+        sampled_active: false,
+    };
+    if opts.sampled_data && applies(sys, bar) {
+        let h0 = lie.eta[0] + opts.margin;
+        if let Some(s) = sampled_row(sys, x, h0, &lie.lg, opts.margin) {
+            tape.sampled = Some(s);
+            if s.b < row.b {
+                row.b = s.b;
+                tape.sampled_active = true;
+            }
+        }
+    }
+    Ok((row, tape))
+}
+
+/// The ECBF row `(a, b)` of `bar` at the state `x` with the poles `p` (length `r`).
+///
+/// # Errors
+/// [`Error::InvalidOrder`], [`Error::InvalidMargin`], and those of [`lie`]
+/// ([`Error::NonFinite`] in `x` or `p` among them).
 ///
 /// # Example
 /// ```
-/// use ecbf::{Ellipse, constraint_row};
-/// let obs = Ellipse::new([0.0, 0.0, 4.0, 4.0, 0.0], 2)?;
-/// let row = constraint_row(&obs, &[1.0, 0.0, -1.0, 0.0], &[1.0, 2.0])?;
+/// use dynamics::DoubleIntegrator2D;
+/// use ecbf::{Ellipse, RowOptions, constraint_row};
+/// let di = DoubleIntegrator2D::new(0.02)?;
+/// let obs = Ellipse::new([0.0, 0.0, 4.0, 4.0, 0.0])?;
+/// let opts = RowOptions { sampled_data: false, ..RowOptions::default() };
+/// let row = constraint_row(&di, &obs, &[1.0, 0.0, -1.0, 0.0], &[1.0, 2.0], &opts)?;
 /// // a = 2 Q (y - c) = (8, 0); b = L_f^2 h + k_0 h + k_1 h' = 8 + 2*3 + 3*(-8).
 /// assert_eq!(row.a, [8.0, 0.0]);
 /// assert_eq!(row.b, 8.0 + 6.0 - 24.0);
-/// # Ok::<(), ecbf::Error>(())
+/// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-pub fn constraint_row<B: Barrier + ?Sized>(
-    barrier: &B,
-    x: &[f64],
+pub fn constraint_row<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    x: &[f64; N],
     p: &[f64],
-) -> Result<ConstraintRow> {
-    check_poles(barrier, p)?;
+    opts: &RowOptions,
+) -> Result<ConstraintRow<M>>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    check_order(p.len())?;
+    opts.validate()?;
     let k = k_alpha(p)?;
-    let lie = barrier.lie(x)?;
-    let b = lie.lf_r + (0..p.len()).map(|i| k[i] * lie.eta[i]).sum::<f64>();
-    Ok(ConstraintRow { a: lie.lg, b })
+    Ok(row_with_gains(sys, bar, x, &k[..p.len()], opts)?.0)
 }
 
-/// Vector-Jacobian product of [`constraint_row`]: given the cotangent `row_bar =
-/// (a_bar, b_bar)`, **adds** the gradients to `x_bar` (length `n`), `p_bar` (length `r`) and
-/// `e_bar` (length [`Barrier::num_params`]). Allocation-free.
+/// State part of the row's backward: `(d<row_bar, row>/dx, d<row_bar, row>/dK_alpha)`
+/// from the tape of [`row_with_gains`] (`k` the gains it was built with). Allocation-free.
 ///
 /// # Errors
-/// Those of [`constraint_row`] and of [`Barrier::lie_vjp`], [`crate::Error::LengthMismatch`]
-/// (`p_bar`).
-pub fn constraint_row_vjp<B: Barrier + ?Sized>(
-    barrier: &B,
-    x: &[f64],
+/// Those of [`lie_vjp_x`].
+#[inline]
+pub fn row_vjp_x<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    x: &[f64; N],
+    k: &[f64],
+    tape: &RowTape<M>,
+    row_bar: &ConstraintRow<M>,
+) -> Result<([f64; N], [f64; MAX_ORDER])>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    let r = k.len();
+    let mut lie_bar = Lie::zeros(r)?;
+    lie_bar.lg = row_bar.a;
+    let mut k_bar = [0.0; MAX_ORDER];
+    if !tape.sampled_active {
+        for (eb, ki) in lie_bar.eta.iter_mut().zip(&k[..r]) {
+            *eb = row_bar.b * ki;
+        }
+        lie_bar.lf_r = row_bar.b;
+        for (kb, eta) in k_bar.iter_mut().zip(&tape.lie.eta[..r]) {
+            *kb = row_bar.b * eta;
+        }
+    }
+    let mut x_bar = lie_vjp_x(sys, bar, x, &lie_bar)?;
+    if let (true, Some(s)) = (tape.sampled_active, &tape.sampled) {
+        let xs = sampled_row_vjp_x(sys, bar, x, s, row_bar.b)?;
+        for (a, b) in x_bar.iter_mut().zip(xs) {
+            *a += b;
+        }
+    }
+    Ok((x_bar, k_bar))
+}
+
+/// Parameter part of the row's backward: **adds** `d<row_bar, row>/dtheta` to `theta_bar`
+/// (length of [`Barrier::params`]).
+///
+/// # Errors
+/// Those of [`lie_vjp_theta`].
+pub fn row_vjp_theta<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    x: &[f64; N],
+    k: &[f64],
+    tape: &RowTape<M>,
+    row_bar: &ConstraintRow<M>,
+    theta_bar: &mut [f64],
+) -> Result<()>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    let r = k.len();
+    let mut lie_bar = Lie::zeros(r)?;
+    lie_bar.lg = row_bar.a;
+    if !tape.sampled_active {
+        for (eb, ki) in lie_bar.eta.iter_mut().zip(&k[..r]) {
+            *eb = row_bar.b * ki;
+        }
+        lie_bar.lf_r = row_bar.b;
+    }
+    lie_vjp_theta(sys, bar, x, &lie_bar, theta_bar)?;
+    if let (true, Some(s), Some(r)) = (tape.sampled_active, &tape.sampled, sys.chain_order()) {
+        sampled_vjp_theta(bar, x, s, r, M, row_bar.b, theta_bar);
+    }
+    Ok(())
+}
+
+/// `b_bar d b_s / d theta` with `b_s = psi(s*; h, g_j)`:
+/// `d/dtheta_i (db/dh h + grad h . w)`, `w = sum_j db/dg_j y^(j)`, one nested-dual pass per
+/// parameter.
+fn sampled_vjp_theta<B, const N: usize>(
+    bar: &B,
+    x: &[f64; N],
+    s: &SampledRow,
+    r: usize,
+    m: usize,
+    b_bar: f64,
+    theta_bar: &mut [f64],
+) where
+    B: Barrier<N> + ?Sized,
+{
+    let mut fact = [1.0; MAX_ORDER + 1];
+    for k in 1..=MAX_ORDER {
+        fact[k] = fact[k - 1] * k as f64;
+    }
+    let t = s.s_min;
+    let db_dh = fact[r] / t.powi(r as i32);
+    let mut w = [0.0; N];
+    for j in 1..r {
+        let db_dg = fact[r] * t.powi(j as i32 - r as i32) / fact[j];
+        for a in 0..m {
+            w[a] += db_dg * x[j * m + a];
+        }
+    }
+    let params = bar.params();
+    let xd: [Dual<Dual<f64, 1>, 1>; N] =
+        std::array::from_fn(|i| Dual::new(Dual::constant(x[i]), [Dual::constant(w[i])]));
+    for (i, tb) in theta_bar.iter_mut().enumerate().take(params.len()) {
+        let th: [Dual<Dual<f64, 1>, 1>; MAX_PARAMS] = std::array::from_fn(|j| {
+            let v = params.get(j).copied().unwrap_or(0.0);
+            Dual::constant(if j == i {
+                Dual::variable(v, 0)
+            } else {
+                Dual::constant(v)
+            })
+        });
+        let hd = bar.h_param(&xd, &th[..params.len()]);
+        *tb += b_bar * (db_dh * hd.re.eps[0] + hd.eps[0].eps[0]);
+    }
+}
+
+/// Vector-Jacobian product of [`constraint_row`]: given the cotangent `row_bar`, **adds**
+/// the gradients to `x_bar` (`N`), `p_bar` (`r`) and, if given, `theta_bar` (the
+/// barrier's parameters).
+///
+/// # Errors
+/// Those of [`constraint_row`], [`Error::LengthMismatch`] (`p_bar`, `theta_bar`).
+#[allow(clippy::too_many_arguments)]
+pub fn constraint_row_vjp<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    x: &[f64; N],
     p: &[f64],
-    row_bar: &ConstraintRow,
-    x_bar: &mut [f64],
+    opts: &RowOptions,
+    row_bar: &ConstraintRow<M>,
+    x_bar: &mut [f64; N],
     p_bar: &mut [f64],
-    e_bar: &mut [f64],
-) -> Result<()> {
-    check_poles(barrier, p)?;
+    theta_bar: Option<&mut [f64]>,
+) -> Result<()>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    check_order(p.len())?;
+    opts.validate()?;
     check_len("p_bar", p_bar, p.len())?;
+    crate::error::check_finite("row_bar.a", &row_bar.a)?;
+    crate::error::check_finite("row_bar.b", &[row_bar.b])?;
     let r = p.len();
     let k = k_alpha(p)?;
-    let lie = barrier.lie(x)?;
-    let mut lie_bar = Lie::zeros(r)?;
-    for (eb, ki) in lie_bar.eta.iter_mut().zip(&k[..r]) {
-        *eb = row_bar.b * ki;
+    let (_, tape) = row_with_gains(sys, bar, x, &k[..r], opts)?;
+    let (xb, kb) = row_vjp_x(sys, bar, x, &k[..r], &tape, row_bar)?;
+    for (a, b) in x_bar.iter_mut().zip(xb) {
+        *a += b;
     }
-    lie_bar.lf_r = row_bar.b;
-    lie_bar.lg = row_bar.a;
-    barrier.lie_vjp(x, &lie_bar, x_bar, e_bar)?;
-    let mut k_bar = [0.0; MAX_ORDER];
-    for (kb, eta) in k_bar.iter_mut().zip(&lie.eta[..r]) {
-        *kb = row_bar.b * eta;
+    k_alpha_vjp(p, &kb[..r], p_bar)?;
+    if let Some(tb) = theta_bar {
+        row_vjp_theta(sys, bar, x, &k[..r], &tape, row_bar, tb)?;
     }
-    k_alpha_vjp(p, &k_bar[..r], p_bar)
+    Ok(())
 }

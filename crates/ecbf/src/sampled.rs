@@ -1,0 +1,185 @@
+//! The sampled-data safety row: safety between samples for any accepted poles, on
+//! integrator chains with barriers convex in the position.
+//!
+//! The ECBF condition `h^(r) >= -K_alpha eta` is a continuous-time statement; the filter
+//! holds `u` for a period `dt`, and with large poles, small obstacles or fast approaches the
+//! robot can cross the obstacle between two samples (tested). For the chain of order `r`
+//! the position inside a step is the polynomial
+//! `y(s) = y_0 + sum_{j=1..r-1} y^(j) s^j / j! + u s^r / r!`, and for an `h` convex in `y`
+//! the tangent plane at the sample is a lower bound everywhere:
+//!
+//! ```text
+//! h(y) >= l(y) = h(y_0) + grad h(y_0) . (y - y_0).
+//! ```
+//!
+//! So `l(y(s)) >= 0` for all `s in [0, dt]` keeps `h >= 0` on the whole step. With
+//! `g_j = grad h(y_0) . y^(j)` and `P(s) = h(y_0) + sum_{j=1..r-1} g_j s^j / j!`,
+//! `l(y(s)) = P(s) + (grad h . u) s^r / r!`, and the condition is the single linear row
+//!
+//! ```text
+//! grad h(y_0) . u + b_s >= 0,     b_s = min_{0 < s <= dt} psi(s),   psi(s) = r! P(s) / s^r.
+//! ```
+//!
+//! `psi -> +inf` as `s -> 0` (`h(y_0) > 0`), its critical points are the roots of
+//! `s P'(s) - r P(s)` (degree `r - 1`, found exactly by [`crate::polynomial_min`]'s root
+//! isolation), so `b_s` is exact. For `r = 1` it is `h / dt` (the discrete-time condition
+//! `h + dt h' >= 0`); for `r = 2` with an approach `g_1 < 0` inside the step it is
+//! `-g_1^2 / (2 h)`: brake at least `v^2 / (2 d)`.
+//!
+//! On a chain `L_g L_f^(r-1) h = grad h(y_0)`, the ECBF row's own `a`, so the two rows
+//! merge into `a . u + min(b, b_s) >= 0`: the QP keeps one row per obstacle, and by
+//! induction over the steps `h(y(t)) >= 0` for all `t` whenever `h(y_0) > 0`, **whatever the
+//! poles** (and whatever `dt`). The price is conservatism only when the tangent-plane bound
+//! binds before the ECBF row does (fast approaches with large poles).
+//!
+//! The row uses the filter's barrier `h - margin` while that is positive (so `h >= margin`
+//! is kept between samples), and the true `h` inside the margin band.
+//!
+//! Gradient (envelope theorem: at the minimiser `s*`, interior or `dt`, `d psi / d s = 0` or
+//! `s*` is fixed): `db_s/dh = r! / s*^r`, `db_s/dg_j = r! s*^(j-r) / j!`, then
+//! `dh/dy_0 = grad h`, `dg_j/dy^(j) = grad h`, `dg_j/dy_0 = hess h y^(j)`.
+
+use dynamics::ad::Dual;
+use dynamics::System;
+
+use crate::barrier::Barrier;
+use crate::intersample::real_roots;
+use crate::{MAX_ORDER, Result};
+
+const FACT: [f64; MAX_ORDER + 1] = {
+    let mut f = [1.0; MAX_ORDER + 1];
+    let mut k = 1;
+    while k <= MAX_ORDER {
+        f[k] = f[k - 1] * k as f64;
+        k += 1;
+    }
+    f
+};
+
+/// The sampled-data row's offset and what its backward needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampledRow {
+    /// `b_s = min psi`.
+    pub b: f64,
+    /// The minimiser `s*` in `(0, dt]`.
+    pub s_min: f64,
+    /// The margin used (`margin`, or 0 inside the margin band).
+    pub margin: f64,
+}
+
+/// Whether the row applies: a chain, a barrier on its position that is convex there.
+pub fn applies<Sys, B, const N: usize, const M: usize>(sys: &Sys, bar: &B) -> bool
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    sys.chain_order().is_some() && bar.convex_in_position() && bar.position_dim() == Some(M)
+}
+
+/// The sampled-data row offset `b_s` at `x`, given `h(y_0)` (`h0`, without margin) and
+/// `grad h(y_0)` (`grad`, the ECBF row's `a` on a chain); `None` when `h(y_0) <= 0` (the
+/// state is already unsafe, nothing can be guaranteed) or the row does not apply (module
+/// docs).
+pub fn sampled_row<Sys, const N: usize, const M: usize>(
+    sys: &Sys,
+    x: &[f64; N],
+    h0: f64,
+    grad: &[f64; M],
+    margin: f64,
+) -> Option<SampledRow>
+where
+    Sys: System<N, M> + ?Sized,
+{
+    let r = sys.chain_order()?;
+    let margin = if h0 - margin > 0.0 {
+        margin
+    } else if h0 > 0.0 {
+        0.0
+    } else {
+        return None;
+    };
+    let mut pc = [0.0; MAX_ORDER];
+    pc[0] = h0 - margin;
+    for j in 1..r {
+        let mut gj = 0.0;
+        for a in 0..M {
+            gj += grad[a] * x[j * M + a];
+        }
+        pc[j] = gj / FACT[j];
+    }
+    let dt = sys.dt();
+    let psi = |s: f64| {
+        let mut acc = 0.0;
+        for c in pc[..r].iter().rev() {
+            acc = acc * s + c;
+        }
+        FACT[r] * acc / s.powi(r as i32)
+    };
+    // s P'(s) - r P(s) = sum_j (j - r) pc_j s^j.
+    let mut crit = [0.0; MAX_ORDER];
+    for j in 0..r {
+        crit[j] = (j as f64 - r as f64) * pc[j];
+    }
+    let mut best = SampledRow {
+        b: psi(dt),
+        s_min: dt,
+        margin,
+    };
+    let mut roots = [0.0; 2 * MAX_ORDER];
+    let n = real_roots(&crit[..r], 0.0, dt, &mut roots);
+    for &s in &roots[..n] {
+        let v = psi(s);
+        if s > 0.0 && v < best.b {
+            best.b = v;
+            best.s_min = s;
+        }
+    }
+    Some(best)
+}
+
+/// Vector-Jacobian product of [`sampled_row`]'s offset in the state, for the cotangent
+/// `b_bar` of `b_s` (module docs): `dh/dx` and `dg_j/dx` through `grad h` and its Hessian,
+/// from one evaluation of `h` on nested duals (a Hessian-vector product).
+pub fn sampled_row_vjp_x<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    x: &[f64; N],
+    row: &SampledRow,
+    b_bar: f64,
+) -> Result<[f64; N]>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    let mut x_bar = [0.0; N];
+    let Some(r) = sys.chain_order() else {
+        return Ok(x_bar);
+    };
+    let s = row.s_min;
+    let db_dh = FACT[r] / s.powi(r as i32);
+    // w = sum_j db/dg_j y^(j), the direction of the Hessian-vector product.
+    let mut db_dg = [0.0; MAX_ORDER];
+    let mut w = [0.0; N];
+    for j in 1..r {
+        db_dg[j] = FACT[r] * s.powi(j as i32 - r as i32) / FACT[j];
+        for a in 0..M {
+            w[a] += db_dg[j] * x[j * M + a];
+        }
+    }
+    // h on Dual<Dual<f64, N>, 1>: re = (h, grad h), eps = (grad h . w, hess h w).
+    let xd: [Dual<Dual<f64, N>, 1>; N] =
+        std::array::from_fn(|i| Dual::new(Dual::variable(x[i], i), [Dual::constant(w[i])]));
+    let hd = bar.h(&xd);
+    let grad = hd.re.eps;
+    let hess_w = hd.eps[0].eps;
+    for i in 0..N {
+        x_bar[i] += b_bar * (db_dh * grad[i] + hess_w[i]);
+    }
+    for j in 1..r {
+        for a in 0..M {
+            x_bar[j * M + a] += b_bar * db_dg[j] * grad[a];
+        }
+    }
+    crate::error::check_finite("sampled-data row gradient", &x_bar)?;
+    Ok(x_bar)
+}
