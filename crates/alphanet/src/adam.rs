@@ -11,14 +11,21 @@
 //!
 //! The whole state (hyperparameters, `t`, `m`, `v`) is serialisable (serde, or
 //! [`Adam::save_json`]); restoring it and continuing gives bit-identical steps.
+//!
+//! A step cannot corrupt the state: it is computed entry by entry **without writing**,
+//! and only if every new `m_t`, `v_t` and `theta_t` is finite (and `t` does not overflow
+//! `u64`) is it computed again, identically, and committed. Otherwise it is refused with
+//! [`AlphaNetError::DivergingStep`] (or [`AlphaNetError::StepCounterOverflow`]) and
+//! nothing changed, so a trainer never saves a checkpoint of NaNs.
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Serialize, Serializer};
 
-use crate::error::{AlphaNetError, Result, check_finite, check_len};
-use crate::persist::AdamRecord;
+use crate::error::{AlphaNetError, Result, check_finite, check_len, check_limit};
+use crate::limits::MAX_PARAMS;
+use crate::persist::{AdamRecord, AdamRecordRef};
 
-/// Adam hyperparameters. Defaults: `lr = 1e-3` (DESIGN 3), `beta1 = 0.9`,
-/// `beta2 = 0.999`, `eps = 1e-8`.
+/// Adam hyperparameters. Defaults: `lr = 1e-3` (the project's default training rate),
+/// `beta1 = 0.9`, `beta2 = 0.999`, `eps = 1e-8` (Kingma & Ba's).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdamConfig {
@@ -74,10 +81,13 @@ impl AdamConfig {
 
 /// Adam state for a flat parameter vector of fixed length.
 ///
-/// Serde (de)serialises it as the record [`Adam::save_json`] writes (with `format` and
-/// `format_version`), validated on the way in.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "AdamRecord", into = "AdamRecord")]
+/// Serde (de)serialises it as the payload [`Adam::save_json`] writes,
+/// `{"lr", "beta1", "beta2", "eps", "t", "m", "v"}`, validated on the way in (a legacy
+/// version-1 record with `format` / `format_version` tags is accepted too). Its moments
+/// are always finite: the constructors check them and a step that would break this is
+/// refused.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(try_from = "AdamRecord")]
 pub struct Adam {
     config: AdamConfig,
     t: u64,
@@ -89,7 +99,9 @@ impl Adam {
     /// Fresh state (`t = 0`, zero moments) for `num_params` parameters.
     ///
     /// # Errors
-    /// [`AlphaNetError::InvalidAdamSetting`] if a hyperparameter is out of range.
+    /// [`AlphaNetError::InvalidAdamSetting`] if a hyperparameter is out of range,
+    /// [`AlphaNetError::TooLarge`] if `num_params` exceeds
+    /// [`MAX_PARAMS`].
     ///
     /// # Example
     /// ```
@@ -103,6 +115,7 @@ impl Adam {
     /// ```
     pub fn new(num_params: usize, config: AdamConfig) -> Result<Self> {
         config.validate()?;
+        check_limit(|| "num_params".into(), num_params, MAX_PARAMS)?;
         Ok(Self {
             config,
             t: 0,
@@ -115,6 +128,7 @@ impl Adam {
     ///
     /// # Errors
     /// [`AlphaNetError::InvalidAdamSetting`] for a bad hyperparameter,
+    /// [`AlphaNetError::TooLarge`] for more than [`MAX_PARAMS`] entries,
     /// [`AlphaNetError::LengthMismatch`] if `m` and `v` differ in length,
     /// [`AlphaNetError::NonFinite`] for a non-finite moment, and
     /// [`AlphaNetError::InvalidAdamSetting`] (`field = "v"`) for a negative second moment.
@@ -128,6 +142,7 @@ impl Adam {
     /// ```
     pub fn from_state(config: AdamConfig, t: u64, m: Vec<f64>, v: Vec<f64>) -> Result<Self> {
         config.validate()?;
+        check_limit(|| "m.len()".into(), m.len(), MAX_PARAMS)?;
         check_len("v", m.len(), v.len())?;
         check_finite("m", &m)?;
         check_finite("v", &v)?;
@@ -142,39 +157,43 @@ impl Adam {
     }
 
     /// One Adam step: updates `params` in place from `grad` and advances `t`.
-    /// Allocation-free.
+    /// Allocation-free (two passes over the parameters: check, then commit).
     ///
     /// # Errors
     /// [`AlphaNetError::LengthMismatch`] if `params` or `grad` does not have
     /// [`Adam::num_params`] entries, [`AlphaNetError::NonFinite`] for a NaN/infinite
-    /// gradient entry. On error neither `params` nor the state changes.
+    /// gradient entry, [`AlphaNetError::StepCounterOverflow`] at `t = u64::MAX`,
+    /// [`AlphaNetError::DivergingStep`] if a new moment or parameter would not be finite
+    /// (a huge learning rate or gradient, or a parameter that already is not finite). On
+    /// error neither `params` nor the state changes.
     pub fn step(&mut self, params: &mut [f64], grad: &[f64]) -> Result<()> {
         check_len("params", self.m.len(), params.len())?;
         check_len("grad", self.m.len(), grad.len())?;
         check_finite("grad", grad)?;
-        self.t += 1;
-        let AdamConfig {
-            lr,
-            beta1,
-            beta2,
-            eps,
-        } = self.config;
-        // t is far below 2^53 in any run, so the conversion is exact.
-        let t = self.t as f64;
-        let bc1 = 1.0 - beta1.powf(t);
-        let bc2 = 1.0 - beta2.powf(t);
+        let t = self
+            .t
+            .checked_add(1)
+            .ok_or(AlphaNetError::StepCounterOverflow(self.t))?;
+        let rule = StepRule::new(&self.config, t);
+        for (index, (((&theta, &g), &m), &v)) in
+            params.iter().zip(grad).zip(&self.m).zip(&self.v).enumerate()
+        {
+            let next = rule.apply(theta, g, m, v);
+            for (what, value) in [("m", next.0), ("v", next.1), ("params", next.2)] {
+                if !value.is_finite() {
+                    return Err(AlphaNetError::DivergingStep { what, index, value });
+                }
+            }
+        }
         for (((theta, &g), m), v) in params
             .iter_mut()
             .zip(grad)
             .zip(self.m.iter_mut())
             .zip(self.v.iter_mut())
         {
-            *m = beta1 * *m + (1.0 - beta1) * g;
-            *v = beta2 * *v + (1.0 - beta2) * g * g;
-            let m_hat = *m / bc1;
-            let v_hat = *v / bc2;
-            *theta -= lr * m_hat / (v_hat.sqrt() + eps);
+            (*m, *v, *theta) = rule.apply(*theta, g, *m, *v);
         }
+        self.t = t;
         Ok(())
     }
 
@@ -218,7 +237,65 @@ impl Adam {
         &self.v
     }
 
-    pub(crate) fn into_parts(self) -> (AdamConfig, u64, Vec<f64>, Vec<f64>) {
-        (self.config, self.t, self.m, self.v)
+    /// The borrowed serialisation record.
+    pub(crate) fn record(&self) -> AdamRecordRef<'_> {
+        let AdamConfig {
+            lr,
+            beta1,
+            beta2,
+            eps,
+        } = self.config;
+        AdamRecordRef {
+            lr,
+            beta1,
+            beta2,
+            eps,
+            t: self.t,
+            m: &self.m,
+            v: &self.v,
+        }
+    }
+}
+
+impl Serialize for Adam {
+    fn serialize<S: Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
+        self.record().serialize(serializer)
+    }
+}
+
+/// The update of step `t` for one coordinate, the same arithmetic in the checking and
+/// the committing pass (so the committed values are the checked ones, bit for bit).
+struct StepRule {
+    lr: f64,
+    beta1: f64,
+    beta2: f64,
+    eps: f64,
+    bc1: f64,
+    bc2: f64,
+}
+
+impl StepRule {
+    fn new(config: &AdamConfig, t: u64) -> Self {
+        // Exact below 2^53 steps; beyond, neighbouring counts may share a bias correction,
+        // which is harmless.
+        let tf = t as f64;
+        Self {
+            lr: config.lr,
+            beta1: config.beta1,
+            beta2: config.beta2,
+            eps: config.eps,
+            bc1: 1.0 - config.beta1.powf(tf),
+            bc2: 1.0 - config.beta2.powf(tf),
+        }
+    }
+
+    /// `(m_t, v_t, theta_t)` from `theta_{t-1}`, `g_t`, `m_{t-1}`, `v_{t-1}`.
+    #[inline]
+    fn apply(&self, theta: f64, g: f64, m: f64, v: f64) -> (f64, f64, f64) {
+        let m = self.beta1 * m + (1.0 - self.beta1) * g;
+        let v = self.beta2 * v + (1.0 - self.beta2) * g * g;
+        let m_hat = m / self.bc1;
+        let v_hat = v / self.bc2;
+        (m, v, theta - self.lr * m_hat / (v_hat.sqrt() + self.eps))
     }
 }

@@ -3,15 +3,39 @@
 
 use std::path::PathBuf;
 
+use crate::layout::InputLayout;
+
 /// Everything that can go wrong in this crate.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum AlphaNetError {
-    /// A layer dimension (input, hidden or output) is zero.
+    /// A dimension (input, hidden, output, a layout field, the system order) is zero.
     #[error("{what} must be at least 1, got 0")]
     ZeroDimension {
-        /// Which dimension (`input_dim`, `hidden[1]`, `output_dim`, ...).
+        /// Which dimension (`input_dim`, `hidden[1]`, `layout.state_dim`, ...).
         what: String,
+    },
+    /// A size is above its documented limit ([`crate::limits`]).
+    #[error("{what} = {value} exceeds the limit {limit}")]
+    TooLarge {
+        /// Which size (`hidden[0]`, `input_dim`, `number of layers`, `num_params`, ...).
+        what: String,
+        /// The rejected value.
+        value: usize,
+        /// The largest admissible value.
+        limit: usize,
+    },
+    /// The layer sizes are each admissible but need more parameters in total than
+    /// [`crate::limits::MAX_PARAMS`].
+    #[error("layer sizes {sizes:?} need {count} parameters, more than the limit {limit}")]
+    TooManyParameters {
+        /// The layer sizes `[s_0, ..., s_L]`.
+        sizes: Vec<usize>,
+        /// The parameter count they need (exact: every size is at most
+        /// [`crate::limits::MAX_LAYER_SIZE`], so it cannot overflow).
+        count: u64,
+        /// [`crate::limits::MAX_PARAMS`].
+        limit: usize,
     },
     /// The initialisation scale is not a finite positive number.
     #[error("init_scale must be finite and positive, got {0}")]
@@ -36,6 +60,27 @@ pub enum AlphaNetError {
         /// Its value.
         value: f64,
     },
+    /// An entry of the input normalisation's scale is zero or not finite.
+    #[error("input_scale[{index}] must be finite and non-zero, got {value}")]
+    InvalidScale {
+        /// Index of the first offending entry.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// A network's input dimension does not match the input layout it is used with.
+    #[error(
+        "input layout {layout:?} needs input_dim = env_dim + state_dim + context_dim = \
+         {expected}, the network has input_dim = {input_dim}"
+    )]
+    LayoutMismatch {
+        /// The layout.
+        layout: InputLayout,
+        /// The input dimension the layout needs.
+        expected: usize,
+        /// The network's input dimension.
+        input_dim: usize,
+    },
     /// A workspace or tape built for another architecture was passed in.
     #[error("workspace was built for layer sizes {workspace:?}, the network has {network:?}")]
     WorkspaceMismatch {
@@ -47,34 +92,52 @@ pub enum AlphaNetError {
     /// A backward pass was requested before any forward pass filled the workspace/tape.
     #[error("backward called before forward: the {0} holds no forward pass")]
     BackwardBeforeForward(&'static str),
-    /// An Adam hyperparameter is out of range.
+    /// An Adam hyperparameter (or a restored second moment) is out of range.
     #[error("Adam {field} must be {requirement}, got {value}")]
     InvalidAdamSetting {
-        /// Which hyperparameter ("lr", "beta1", "beta2", "eps").
+        /// Which hyperparameter ("lr", "beta1", "beta2", "eps", or "v").
         field: &'static str,
         /// The admissible range, in words.
         requirement: &'static str,
         /// The rejected value.
         value: f64,
     },
+    /// Adam's step counter is at `u64::MAX` and cannot advance.
+    #[error("Adam step counter t = {0} cannot advance: it would overflow u64")]
+    StepCounterOverflow(u64),
+    /// An Adam step would make a parameter or a moment NaN or infinite; it was refused
+    /// before anything was modified.
+    #[error(
+        "Adam step refused: {what}[{index}] would become {value}; parameters and moments \
+         are unchanged"
+    )]
+    DivergingStep {
+        /// `"params"`, `"m"` or `"v"`.
+        what: &'static str,
+        /// Index of the first entry that would become non-finite.
+        index: usize,
+        /// The value it would take.
+        value: f64,
+    },
     /// The head's margin `eps` is not finite and positive.
     #[error("head margin eps must be finite and positive, got {0}")]
     InvalidEps(f64),
-    /// The alpha-net's input dimension is not `5 + n` for a state dimension `n >= 1`.
-    #[error("an alpha-net needs input_dim = 5 + n with n >= 1, got input_dim = {0}")]
+    /// A version-1 alpha-net file (input `[e, x_0]` with a 5-entry ellipse `e`) has an
+    /// input dimension that is not `5 + n` for a state dimension `n >= 1`.
+    #[error("a version-1 alpha-net needs input_dim = 5 + n with n >= 1, got input_dim = {0}")]
     NotAnAlphaNet(usize),
-    /// A serialised record (for example inside a checkpoint) has another `format` tag or
-    /// `format_version`.
+    /// An embedded record (for example inside a checkpoint) carries `format` /
+    /// `format_version` tags other than those of a legacy version-1 record of its kind.
     #[error(
-        "record has format {format:?} version {version}, expected format {expected:?} version {}",
-        crate::persist::FORMAT_VERSION
+        "embedded record has format {format:?} version {version}; only legacy version-1 \
+         {expected:?} records carry tags (current records are untagged)"
     )]
     RecordTag {
         /// The tag that was expected.
         expected: &'static str,
-        /// The tag found.
+        /// The tag found (empty if missing).
         format: String,
-        /// The version found.
+        /// The version found (0 if missing).
         version: u32,
     },
     /// A validity bound of the head could not be evaluated (for example `h(x_0) <= 0`: a
@@ -86,7 +149,15 @@ pub enum AlphaNetError {
         /// The error raised by `ecbf`.
         source: ecbf::Error,
     },
-    /// Reading, writing, syncing or renaming a file failed.
+    /// A payload could not be serialised (for example a network with a NaN parameter).
+    #[error("cannot serialise the {format} payload: {source}")]
+    Serialize {
+        /// The `format` tag of the file being written.
+        format: String,
+        /// The serialiser's error.
+        source: serde_json::Error,
+    },
+    /// Reading, writing, syncing, renaming or removing a file failed.
     #[error("cannot {op} {path}: {source}")]
     Io {
         /// What was attempted ("read", "write", "rename", ...).
@@ -120,19 +191,33 @@ pub enum AlphaNetError {
         /// The file concerned.
         path: PathBuf,
         /// The `format` tag that was expected.
-        expected: &'static str,
+        expected: String,
         /// What was found instead.
         detail: String,
     },
     /// The file has the right kind but a format version this build cannot read.
-    #[error("{path} has format_version {found}, this build reads format_version {expected}")]
+    #[error("{path} has format_version {found}, this build reads format_version {expected:?}")]
     FormatVersion {
         /// The file concerned.
         path: PathBuf,
         /// The version in the file, as written there.
         found: String,
-        /// The version this build reads and writes.
-        expected: u32,
+        /// The versions this build reads for this kind of file.
+        expected: Vec<u32>,
+    },
+    /// The payload does not hash to the checksum recorded in the file: the file was
+    /// edited or corrupted after it was written.
+    #[error(
+        "{path}: checksum mismatch: the file records {expected}, its payload hashes to \
+         {found} (the file was modified or corrupted after it was written)"
+    )]
+    ChecksumMismatch {
+        /// The file concerned.
+        path: PathBuf,
+        /// The checksum recorded in the file.
+        expected: String,
+        /// The checksum of the payload as found.
+        found: String,
     },
     /// The file has the right kind and version but a field is missing or mistyped.
     #[error("{path} is a malformed {expected} file: {detail}")]
@@ -140,7 +225,7 @@ pub enum AlphaNetError {
         /// The file concerned.
         path: PathBuf,
         /// The `format` tag of the file.
-        expected: &'static str,
+        expected: String,
         /// The deserialiser's message, naming the field.
         detail: String,
     },
@@ -179,6 +264,19 @@ pub(crate) fn check_len(what: &'static str, expected: usize, found: usize) -> Re
             what,
             expected,
             found,
+        })
+    }
+}
+
+/// `Err(TooLarge)` if `value > limit`.
+pub(crate) fn check_limit(what: impl FnOnce() -> String, value: usize, limit: usize) -> Result<()> {
+    if value <= limit {
+        Ok(())
+    } else {
+        Err(AlphaNetError::TooLarge {
+            what: what(),
+            value,
+            limit,
         })
     }
 }

@@ -1,14 +1,25 @@
-//! The bounded head of the alpha-net (DESIGN 2.4): network outputs `o` to valid poles `p`.
+//! The bounded head of the alpha-net: network outputs `o` to valid poles `p` (the paper's
+//! `p_i = ReLU(o_i - b_i) + b_i`).
 //!
 //! ```text
 //! p_i = max(o_i, b_i(x_0, p_1..p_{i-1})) = ReLU(o_i - b_i) + b_i,   i = 1..r,
 //! ```
 //!
-//! applied **sequentially**: `b_i` is computed from the final `p_1..p_{i-1}`. The bounds are
-//! those of DESIGN 2.3, `b_i = max(-v_{i-1}'(x_0) / v_{i-1}(x_0), 0) + eps` for `i < r` and
-//! `b_r = eps`, evaluated by [`ecbf::validity_bound`] from `eta0 = [h, h', ..., h^(r-1)]`
-//! at `x_0`. Every `p` it returns therefore has `p_i >= b_i > 0` and
-//! `v_i(x_0) >= eps v_{i-1}(x_0) > 0` for `i < r`, so `K_alpha(p)` is a valid ECBF gain.
+//! applied **sequentially**: `b_i` is computed from the final `p_1..p_{i-1}`. With the
+//! family `v_0 = h`, `v_i = v_{i-1}' + p_i v_{i-1}` (the ECBF `L_f^r h + L_g L_f^(r-1) h u
+//! >= -K_alpha eta` is `v_r >= 0`, `K_alpha` the coefficients of `prod_i (s + p_i)`), the
+//! bounds are
+//!
+//! ```text
+//! b_i = max(-v_{i-1}'(x_0) / v_{i-1}(x_0), 0) + eps   (i < r),      b_r = eps,
+//! ```
+//!
+//! evaluated by [`ecbf::validity_bound`] from `eta0 = [h, h', ..., h^(r-1)]` at `x_0`.
+//! Every `p` it returns therefore has `p_i >= b_i > 0` and
+//! `v_i(x_0) >= eps v_{i-1}(x_0) > 0` for `i < r`: `x_0` lies in every set
+//! `{v_i >= 0}`, so enforcing `v_r >= 0` keeps `h(x(t)) >= 0` (Nguyen & Sreenath 2016).
+//! The margin `eps` (rather than the paper's `max(., eps)`) keeps `v_i(x_0) > 0`, so the
+//! next bound never divides by zero.
 //!
 //! Backward (reverse over `i = r..1`, `p̄` accumulated as it goes):
 //!
@@ -23,9 +34,10 @@
 //!
 //! The same head clamps any candidate poles to the validity bounds: passing scaled poles
 //! `c p` as `o` returns `max(c p_i, b_i)`, with [`HeadTape::bound_active`] telling which
-//! entries were clamped (DESIGN 2.8, ablation 2).
+//! entries were clamped (the paper's ablation with scaled poles).
 
-use crate::error::{AlphaNetError, Result, check_finite, check_len};
+use crate::error::{AlphaNetError, Result, check_finite, check_len, check_limit};
+use crate::limits::MAX_ORDER;
 
 /// What [`head_backward`] needs from one [`head_forward`], plus its scratch buffers. Build
 /// once per system order with [`HeadTape::new`] and reuse (no allocation per call).
@@ -47,7 +59,8 @@ impl HeadTape {
     /// A tape for system order `r` (number of poles).
     ///
     /// # Errors
-    /// [`AlphaNetError::ZeroDimension`] if `r == 0`.
+    /// [`AlphaNetError::ZeroDimension`] if `r == 0`, [`AlphaNetError::TooLarge`] if
+    /// `r > MAX_ORDER` (the bounds are defined up to that order).
     ///
     /// # Example
     /// ```
@@ -66,10 +79,11 @@ impl HeadTape {
                 what: "system order r".into(),
             });
         }
+        check_limit(|| "system order r".into(), r, MAX_ORDER)?;
         Ok(Self::alloc(r))
     }
 
-    /// A tape for order `r >= 1` (the caller guarantees it).
+    /// A tape for order `1 <= r <= MAX_ORDER` (the caller guarantees it).
     pub(crate) fn alloc(r: usize) -> Self {
         Self {
             eps: 0.0,
@@ -118,7 +132,7 @@ impl HeadTape {
 /// records the branches in `tape`. Allocation-free. On error the tape holds no forward.
 ///
 /// `o`, `eta0` (`[h, h', ..., h^(r-1)]` at `x_0`) and `p_out` all have length `r`; `eps`
-/// is the margin of DESIGN 2.3.
+/// is the margin of the bounds (module docs), finite and positive.
 ///
 /// # Errors
 /// [`AlphaNetError::LengthMismatch`], [`AlphaNetError::NonFinite`] (`o`, `eta0`),

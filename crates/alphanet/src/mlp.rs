@@ -1,6 +1,6 @@
 //! A multilayer perceptron with ReLU hidden layers, a linear output layer and a
-//! hand-written backward pass (DESIGN 2.4: the alpha-net's body; two hidden layers of 100
-//! by default).
+//! hand-written backward pass: the alpha-net's body (the paper uses two hidden layers of
+//! 100, the default here).
 //!
 //! With layer sizes `s_0 (input), s_1, ..., s_L (output)` and `a_0 = input`,
 //!
@@ -27,10 +27,15 @@
 //! allocated once per architecture and reused. The backward *accumulates* into the
 //! caller's gradient slice, so a trainer can sum episodes in a fixed order.
 //!
-//! Initialisation (the paper's choice, DESIGN 3): every weight and bias uniform in
-//! `(0, init_scale)` (open interval), drawn in flat-layout order from a
-//! `Xoshiro256PlusPlus` seeded with `seed_from_u64(seed)`, so a seed fixes the network on
-//! every platform.
+//! Initialisation (the paper initialises with positive random numbers): every weight and
+//! bias uniform in `(0, init_scale)` (open interval, default `0.04`), drawn in flat-layout
+//! order from a `Xoshiro256PlusPlus` seeded with `seed_from_u64(seed)`, so a seed fixes the
+//! network on every platform.
+//!
+//! Sizes are bounded ([`crate::limits`]): every layer at most
+//! [`MAX_LAYER_SIZE`], at most [`MAX_LAYERS`] affine layers and
+//! [`MAX_PARAMS`] parameters, checked (with exact arithmetic) before anything is
+//! allocated, by the constructors and on load.
 
 use std::ops::Range;
 
@@ -38,14 +43,16 @@ use rand::SeedableRng;
 use rand::distr::Open01;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{Rng, RngExt};
-use serde::{Deserialize, Serialize};
+use serde::ser::Error as _;
+use serde::{Deserialize, Serialize, Serializer};
 
-use crate::error::{AlphaNetError, Result, check_finite, check_len};
-use crate::persist::MlpRecord;
+use crate::error::{AlphaNetError, Result, check_finite, check_len, check_limit};
+use crate::limits::{MAX_LAYER_SIZE, MAX_LAYERS, MAX_PARAMS};
+use crate::persist::{MlpRecord, MlpRecordRef};
 
 /// Default hidden layer sizes (the paper's two layers of 100).
 pub const DEFAULT_HIDDEN: [usize; 2] = [100, 100];
-/// Default initialisation scale: parameters uniform in `(0, 0.04)` (DESIGN 3).
+/// Default initialisation scale: parameters uniform in `(0, 0.04)`.
 pub const DEFAULT_INIT_SCALE: f64 = 0.04;
 
 /// Architecture and initialisation choices of an [`Mlp`] (input and output dimensions are
@@ -53,8 +60,8 @@ pub const DEFAULT_INIT_SCALE: f64 = 0.04;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MlpConfig {
-    /// Sizes of the hidden layers, input side first; each must be at least 1. May be
-    /// empty (a single affine layer).
+    /// Sizes of the hidden layers, input side first; each in `1..=MAX_LAYER_SIZE`, at most
+    /// `MAX_LAYERS - 1` of them ([`crate::limits`]). May be empty (a single affine layer).
     pub hidden: Vec<usize>,
     /// Weights and biases are drawn uniform in `(0, init_scale)`; must be finite and
     /// positive.
@@ -73,14 +80,17 @@ impl Default for MlpConfig {
 /// A ReLU MLP with a linear output layer and all parameters in one flat vector (layout in
 /// the [module docs](self)).
 ///
-/// Serde (de)serialises it as the same self-describing record that [`Mlp::save_json`]
-/// writes (with `format` and `format_version`), validated on the way in, so it can be
-/// embedded in a checkpoint.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "MlpRecord", into = "MlpRecord")]
+/// Serde (de)serialises it as the payload that [`Mlp::save_json`] writes,
+/// `{"input_dim", "hidden", "output_dim", "params"}`, validated on the way in (a legacy
+/// version-1 record with `format` / `format_version` tags is accepted too), so it can be
+/// embedded in a checkpoint. Serialising a network with a non-finite parameter is an
+/// error (JSON has no NaN; it would otherwise become `null`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(try_from = "MlpRecord")]
 pub struct Mlp {
-    /// `[s_0, s_1, ..., s_L]`; always at least two entries, all non-zero (checked by the
-    /// constructors), which the indexing below relies on.
+    /// `[s_0, s_1, ..., s_L]`; always at least two entries, all in `1..=MAX_LAYER_SIZE`,
+    /// at most `MAX_LAYERS + 1` of them (checked by the constructors), which the indexing
+    /// below relies on.
     sizes: Vec<usize>,
     /// `offsets[l]` is where layer `l`'s block (`W` then `b`) starts; `offsets[L]` is the
     /// total parameter count.
@@ -93,7 +103,8 @@ impl Mlp {
     /// uniform in `(0, config.init_scale)` from `Xoshiro256PlusPlus::seed_from_u64(seed)`.
     ///
     /// # Errors
-    /// [`AlphaNetError::ZeroDimension`] if any layer size is 0,
+    /// [`AlphaNetError::ZeroDimension`] if any layer size is 0, the size errors of
+    /// [`Mlp::param_count`] above the [limits](crate::limits),
     /// [`AlphaNetError::InvalidInitScale`] if the scale is not finite and positive.
     ///
     /// # Example
@@ -110,8 +121,7 @@ impl Mlp {
         if !(scale.is_finite() && scale > 0.0) {
             return Err(AlphaNetError::InvalidInitScale(scale));
         }
-        let sizes = layer_sizes(input_dim, &config.hidden, output_dim)?;
-        let offsets = layer_offsets(&sizes);
+        let (sizes, offsets) = architecture(input_dim, &config.hidden, output_dim)?;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let params = (0..offsets[offsets.len() - 1])
             .map(|_| scale * uniform_open01(&mut rng))
@@ -127,8 +137,8 @@ impl Mlp {
     /// [module docs](self)).
     ///
     /// # Errors
-    /// [`AlphaNetError::ZeroDimension`] if a layer size is 0,
-    /// [`AlphaNetError::LengthMismatch`] if `params` does not have
+    /// [`AlphaNetError::ZeroDimension`] if a layer size is 0, the size errors of
+    /// [`Mlp::param_count`], [`AlphaNetError::LengthMismatch`] if `params` does not have
     /// the architecture's length, [`AlphaNetError::NonFinite`] if an entry is NaN/infinite.
     ///
     /// # Example
@@ -146,8 +156,7 @@ impl Mlp {
         output_dim: usize,
         params: Vec<f64>,
     ) -> Result<Self> {
-        let sizes = layer_sizes(input_dim, hidden, output_dim)?;
-        let offsets = layer_offsets(&sizes);
+        let (sizes, offsets) = architecture(input_dim, hidden, output_dim)?;
         check_len("params", offsets[offsets.len() - 1], params.len())?;
         check_finite("params", &params)?;
         Ok(Self {
@@ -155,6 +164,29 @@ impl Mlp {
             offsets,
             params,
         })
+    }
+
+    /// The number of parameters of the architecture `input_dim -> hidden... -> output_dim`,
+    /// `sum_l s_l (s_{l-1} + 1)`, after checking every size against the
+    /// [limits](crate::limits); allocates nothing proportional to the sizes, so a caller can
+    /// validate a configuration before building anything.
+    ///
+    /// # Errors
+    /// [`AlphaNetError::ZeroDimension`] for a zero size, [`AlphaNetError::TooLarge`] for a
+    /// layer above [`MAX_LAYER_SIZE`] or more than [`MAX_LAYERS`] layers,
+    /// [`AlphaNetError::TooManyParameters`] above [`MAX_PARAMS`].
+    ///
+    /// # Example
+    /// ```
+    /// use alphanet::{AlphaNetError, Mlp};
+    /// assert_eq!(Mlp::param_count(9, &[100, 100], 2)?, 11_302);
+    /// let err = Mlp::param_count(9, &[1 << 40], 2).unwrap_err();
+    /// assert_eq!(err.to_string(), "hidden[0] = 1099511627776 exceeds the limit 65536");
+    /// # Ok::<(), AlphaNetError>(())
+    /// ```
+    pub fn param_count(input_dim: usize, hidden: &[usize], output_dim: usize) -> Result<usize> {
+        let (_, offsets) = architecture(input_dim, hidden, output_dim)?;
+        Ok(offsets[offsets.len() - 1])
     }
 
     /// A workspace sized for this architecture, to pass to [`Mlp::forward`] and
@@ -349,9 +381,21 @@ impl Mlp {
         }
     }
 
-    /// Parts for serialisation: `(sizes, params)`.
-    pub(crate) fn into_parts(self) -> (Vec<usize>, Vec<f64>) {
-        (self.sizes, self.params)
+    /// The borrowed serialisation record.
+    pub(crate) fn record(&self) -> MlpRecordRef<'_> {
+        MlpRecordRef {
+            input_dim: self.input_dim(),
+            hidden: self.hidden_sizes(),
+            output_dim: self.output_dim(),
+            params: &self.params,
+        }
+    }
+}
+
+impl Serialize for Mlp {
+    fn serialize<S: Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
+        check_finite("params", &self.params).map_err(S::Error::custom)?;
+        self.record().serialize(serializer)
     }
 }
 
@@ -384,6 +428,8 @@ impl MlpWorkspace {
     #[must_use]
     pub fn new(mlp: &Mlp) -> Self {
         let sizes = mlp.sizes.clone();
+        // Plain sums cannot overflow: the constructors bound every size by MAX_LAYER_SIZE
+        // and their number by MAX_LAYERS + 1.
         let mut act_offsets = Vec::with_capacity(sizes.len() + 1);
         let mut total = 0;
         for &s in &sizes {
@@ -431,40 +477,56 @@ impl MlpWorkspace {
     }
 }
 
-/// `[input_dim, hidden..., output_dim]`, rejecting zero sizes.
-fn layer_sizes(input_dim: usize, hidden: &[usize], output_dim: usize) -> Result<Vec<usize>> {
-    if input_dim == 0 {
-        return Err(AlphaNetError::ZeroDimension {
-            what: "input_dim".into(),
+/// The layer sizes `[input_dim, hidden..., output_dim]` and the start of each layer's
+/// `(W, b)` block (plus the total count at the end), after checking every size against
+/// the limits. Nothing proportional to a size is allocated before the checks pass.
+fn architecture(
+    input_dim: usize,
+    hidden: &[usize],
+    output_dim: usize,
+) -> Result<(Vec<usize>, Vec<usize>)> {
+    let check = |what: &dyn Fn() -> String, s: usize| {
+        if s == 0 {
+            return Err(AlphaNetError::ZeroDimension { what: what() });
+        }
+        check_limit(what, s, MAX_LAYER_SIZE)
+    };
+    check(&|| "input_dim".into(), input_dim)?;
+    check_limit(
+        || "number of layers (hidden.len() + 1)".into(),
+        hidden.len().saturating_add(1),
+        MAX_LAYERS,
+    )?;
+    for (i, &h) in hidden.iter().enumerate() {
+        check(&|| format!("hidden[{i}]"), h)?;
+    }
+    check(&|| "output_dim".into(), output_dim)?;
+    let sizes: Vec<usize> = std::iter::once(input_dim)
+        .chain(hidden.iter().copied())
+        .chain(std::iter::once(output_dim))
+        .collect();
+    // Exact in u64: at most MAX_LAYERS terms of at most MAX_LAYER_SIZE * (MAX_LAYER_SIZE + 1)
+    // is below 2^39; saturation would only make an impossible overflow a rejection.
+    let count = sizes.windows(2).fold(0u64, |acc, w| {
+        let (n_in, n_out) = (w[0] as u64, w[1] as u64);
+        acc.saturating_add(n_out.saturating_mul(n_in.saturating_add(1)))
+    });
+    if count > MAX_PARAMS as u64 {
+        return Err(AlphaNetError::TooManyParameters {
+            sizes,
+            count,
+            limit: MAX_PARAMS,
         });
     }
-    if let Some(i) = hidden.iter().position(|&h| h == 0) {
-        return Err(AlphaNetError::ZeroDimension {
-            what: format!("hidden[{i}]"),
-        });
-    }
-    if output_dim == 0 {
-        return Err(AlphaNetError::ZeroDimension {
-            what: "output_dim".into(),
-        });
-    }
-    let mut sizes = Vec::with_capacity(hidden.len() + 2);
-    sizes.push(input_dim);
-    sizes.extend_from_slice(hidden);
-    sizes.push(output_dim);
-    Ok(sizes)
-}
-
-/// Start of each layer's `(W, b)` block, plus the total count.
-fn layer_offsets(sizes: &[usize]) -> Vec<usize> {
+    // Every partial sum is at most `count <= MAX_PARAMS`, so the usize arithmetic is exact.
     let mut offsets = Vec::with_capacity(sizes.len());
     let mut total = 0;
     offsets.push(0);
     for pair in sizes.windows(2) {
-        total += pair[0] * pair[1] + pair[1];
+        total += pair[1] * (pair[0] + 1);
         offsets.push(total);
     }
-    offsets
+    Ok((sizes, offsets))
 }
 
 fn uniform_open01<R: Rng>(rng: &mut R) -> f64 {

@@ -1,28 +1,42 @@
-//! Save and load of networks and optimiser state as self-describing JSON, written
-//! atomically.
+//! Save and load of networks and optimiser state, written atomically in the checksummed
+//! envelope of [`crate::envelope`].
 //!
-//! Every file is one JSON object with a `format` tag (`"alphanet.mlp"`, `"alphanet.adam"`)
-//! and a `format_version` ([`FORMAT_VERSION`]), then the architecture and the flat
-//! parameters, e.g.
+//! | kind | `format` | payload |
+//! |---|---|---|
+//! | [`AlphaNet`] | `"alphanet.net"` | `layout`, `hidden`, `order`, `input_offset`, `input_scale`, `params` |
+//! | [`Mlp`] | `"alphanet.mlp"` | `input_dim`, `hidden`, `output_dim`, `params` |
+//! | [`Adam`] | `"alphanet.adam"` | `lr`, `beta1`, `beta2`, `eps`, `t`, `m`, `v` |
+//!
+//! all at `format_version` [`FORMAT_VERSION`] (2), for example (keys sorted, as written)
 //!
 //! ```text
-//! {"format":"alphanet.mlp","format_version":1,"input_dim":9,"hidden":[100,100],
-//!  "output_dim":2,"params":[...]}
+//! {"format":"alphanet.net","format_version":2,"checksum":"fnv1a64:…","payload":{
+//!  "hidden":[100,100],"input_offset":[0.0,…],"input_scale":[1.0,…],
+//!  "layout":{"context_dim":0,"env_dim":5,"state_dim":4},"order":2,"params":[…]}}
 //! ```
 //!
-//! Floats round-trip bit-exactly (serde_json prints the shortest representation that
-//! parses back to the same `f64`, and this crate enables its exact parser).
+//! `params` is the flat parameter vector of [`crate::mlp`]; the input dimension of an
+//! alpha-net is `env_dim + state_dim + context_dim`.
+//!
+//! **Version 1** files (no checksum, the fields at the top level beside `format` and
+//! `format_version`) still load: `alphanet.mlp` and `alphanet.adam` files as such, and an
+//! `alphanet.mlp` file of input dimension `5 + n` as an alpha-net
+//! ([`AlphaNet::from_legacy_mlp`]: `env_dim = 5`, `context_dim = 0`, identity
+//! normalisation), since version 1 saved alpha-nets as bare MLPs. The same holds for
+//! records embedded in a checkpoint: the serde forms are the untagged payloads, and a
+//! legacy record tagged `{"format": ..., "format_version": 1}` is accepted too.
 //!
 //! Loading distinguishes, with the path in every message: an unreadable file
-//! ([`AlphaNetError::Io`]), a truncated one ([`AlphaNetError::Truncated`]), non-JSON
-//! ([`AlphaNetError::Json`]), JSON of another kind ([`AlphaNetError::Foreign`]), an
-//! unknown version ([`AlphaNetError::FormatVersion`]), a missing or mistyped field
-//! ([`AlphaNetError::Malformed`]) and content that fails validation such as a params
-//! vector of the wrong length ([`AlphaNetError::InvalidContent`]).
+//! ([`AlphaNetError::Io`]), then the envelope's errors (truncated, not JSON, foreign,
+//! unknown version, checksum mismatch, malformed; see [`crate::envelope`]), then content
+//! that fails validation, such as a params vector of the wrong length or a layer above
+//! the [limits](crate::limits) ([`AlphaNetError::InvalidContent`]).
 //!
-//! Writing goes to a temporary file in the destination's directory, which is flushed and
-//! synced, then renamed over the destination (and the directory synced), so a crash
-//! leaves either the old file or the new one, never a torn file.
+//! Writing goes to a temporary file `.<name>.alphanet-tmp.<pid>.<n>` in the destination's
+//! directory, which is flushed and synced, then renamed over the destination (and the
+//! directory synced), so a crash leaves either the old file or the new one, never a torn
+//! file; a process killed mid-write leaves its temporary file behind, which
+//! [`cleanup_stale_temps`] removes.
 
 use std::fs::{self, File};
 use std::io::Write;
@@ -33,57 +47,72 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::adam::{Adam, AdamConfig};
+use crate::envelope::{
+    expect_format, foreign, format_of, open_envelope, parse_object, to_checked_json, version_in,
+};
 use crate::error::{AlphaNetError, Result, check_finite};
+use crate::layout::InputLayout;
 use crate::mlp::Mlp;
+use crate::net::AlphaNet;
 
-/// The format version this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
-/// `format` tag of a saved [`Mlp`].
+/// The format version this build writes (and the newest it reads).
+pub const FORMAT_VERSION: u32 = 2;
+/// The previous, unchecksummed version, still read.
+pub const LEGACY_FORMAT_VERSION: u32 = 1;
+/// `format` tag of a saved [`AlphaNet`].
+pub const NET_FORMAT: &str = "alphanet.net";
+/// `format` tag of a saved [`Mlp`] (and of version-1 alpha-nets).
 pub const MLP_FORMAT: &str = "alphanet.mlp";
 /// `format` tag of a saved [`Adam`] state.
 pub const ADAM_FORMAT: &str = "alphanet.adam";
 
-/// On-disk (and serde) form of an [`Mlp`].
-#[derive(Serialize, Deserialize)]
+/// Infix of this crate's temporary files, `.<name>.alphanet-tmp.<pid>.<n>`.
+const TEMP_INFIX: &str = ".alphanet-tmp.";
+
+/// Serde form of an [`Mlp`] (the payload of its file).
+#[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct MlpRecord {
-    format: String,
-    format_version: u32,
+    /// Only in legacy version-1 records.
+    #[serde(default)]
+    format: Option<String>,
+    /// Only in legacy version-1 records.
+    #[serde(default)]
+    format_version: Option<u32>,
     input_dim: usize,
     hidden: Vec<usize>,
     output_dim: usize,
     params: Vec<f64>,
 }
 
-impl From<Mlp> for MlpRecord {
-    fn from(mlp: Mlp) -> Self {
-        let (sizes, params) = mlp.into_parts();
-        Self {
-            format: MLP_FORMAT.into(),
-            format_version: FORMAT_VERSION,
-            input_dim: sizes[0],
-            hidden: sizes[1..sizes.len() - 1].to_vec(),
-            output_dim: sizes[sizes.len() - 1],
-            params,
-        }
-    }
+/// Borrowed serde form of an [`Mlp`].
+#[derive(Serialize)]
+pub(crate) struct MlpRecordRef<'a> {
+    pub(crate) input_dim: usize,
+    pub(crate) hidden: &'a [usize],
+    pub(crate) output_dim: usize,
+    pub(crate) params: &'a [f64],
 }
 
 impl TryFrom<MlpRecord> for Mlp {
     type Error = AlphaNetError;
 
     fn try_from(r: MlpRecord) -> Result<Self> {
-        check_tag(&r.format, r.format_version, MLP_FORMAT)?;
+        check_legacy_tags(r.format, r.format_version, MLP_FORMAT)?;
         Mlp::from_params(r.input_dim, &r.hidden, r.output_dim, r.params)
     }
 }
 
-/// On-disk (and serde) form of an [`Adam`] state.
-#[derive(Serialize, Deserialize)]
+/// Serde form of an [`Adam`] state (the payload of its file).
+#[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct AdamRecord {
-    format: String,
-    format_version: u32,
+    /// Only in legacy version-1 records.
+    #[serde(default)]
+    format: Option<String>,
+    /// Only in legacy version-1 records.
+    #[serde(default)]
+    format_version: Option<u32>,
     lr: f64,
     beta1: f64,
     beta2: f64,
@@ -93,28 +122,23 @@ pub(crate) struct AdamRecord {
     v: Vec<f64>,
 }
 
-impl From<Adam> for AdamRecord {
-    fn from(adam: Adam) -> Self {
-        let (config, t, m, v) = adam.into_parts();
-        Self {
-            format: ADAM_FORMAT.into(),
-            format_version: FORMAT_VERSION,
-            lr: config.lr,
-            beta1: config.beta1,
-            beta2: config.beta2,
-            eps: config.eps,
-            t,
-            m,
-            v,
-        }
-    }
+/// Borrowed serde form of an [`Adam`] state.
+#[derive(Serialize)]
+pub(crate) struct AdamRecordRef<'a> {
+    pub(crate) lr: f64,
+    pub(crate) beta1: f64,
+    pub(crate) beta2: f64,
+    pub(crate) eps: f64,
+    pub(crate) t: u64,
+    pub(crate) m: &'a [f64],
+    pub(crate) v: &'a [f64],
 }
 
 impl TryFrom<AdamRecord> for Adam {
     type Error = AlphaNetError;
 
     fn try_from(r: AdamRecord) -> Result<Self> {
-        check_tag(&r.format, r.format_version, ADAM_FORMAT)?;
+        check_legacy_tags(r.format, r.format_version, ADAM_FORMAT)?;
         let config = AdamConfig {
             lr: r.lr,
             beta1: r.beta1,
@@ -125,23 +149,50 @@ impl TryFrom<AdamRecord> for Adam {
     }
 }
 
-/// Rejects a record of another kind or version. Files are checked earlier, with their
-/// path, by [`read_tagged`]; this catches records embedded elsewhere (a checkpoint).
-fn check_tag(format: &str, version: u32, expected: &'static str) -> Result<()> {
-    if format == expected && version == FORMAT_VERSION {
-        Ok(())
-    } else {
-        Err(AlphaNetError::RecordTag {
+/// Serde form of an [`AlphaNet`] (the payload of its file).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct AlphaNetRecord {
+    pub(crate) layout: InputLayout,
+    pub(crate) hidden: Vec<usize>,
+    pub(crate) order: usize,
+    pub(crate) input_offset: Vec<f64>,
+    pub(crate) input_scale: Vec<f64>,
+    pub(crate) params: Vec<f64>,
+}
+
+/// Borrowed serde form of an [`AlphaNet`].
+#[derive(Serialize)]
+pub(crate) struct AlphaNetRecordRef<'a> {
+    pub(crate) layout: InputLayout,
+    pub(crate) hidden: &'a [usize],
+    pub(crate) order: usize,
+    pub(crate) input_offset: &'a [f64],
+    pub(crate) input_scale: &'a [f64],
+    pub(crate) params: &'a [f64],
+}
+
+/// Current records are untagged; a tagged one must be a legacy version-1 record of the
+/// right kind.
+fn check_legacy_tags(
+    format: Option<String>,
+    version: Option<u32>,
+    expected: &'static str,
+) -> Result<()> {
+    match (format, version) {
+        (None, None) => Ok(()),
+        (Some(f), Some(LEGACY_FORMAT_VERSION)) if f == expected => Ok(()),
+        (format, version) => Err(AlphaNetError::RecordTag {
             expected,
-            format: format.to_owned(),
-            version,
-        })
+            format: format.unwrap_or_default(),
+            version: version.unwrap_or(0),
+        }),
     }
 }
 
 impl Mlp {
-    /// Writes the network to `path` as JSON (format in the [module docs](crate::persist)),
-    /// atomically.
+    /// Writes the network to `path` as an `alphanet.mlp` file (format in the
+    /// [module docs](crate::persist)), atomically.
     ///
     /// # Errors
     /// [`AlphaNetError::NonFinite`] if a parameter is NaN or infinite (JSON cannot hold
@@ -159,41 +210,193 @@ impl Mlp {
     /// ```
     pub fn save_json(&self, path: impl AsRef<Path>) -> Result<()> {
         check_finite("params", self.params())?;
-        write_json_atomic(path.as_ref(), self)
+        save_checked_json(path.as_ref(), MLP_FORMAT, FORMAT_VERSION, &self.record())
     }
 
-    /// Reads a network written by [`Mlp::save_json`].
+    /// Reads a network written by [`Mlp::save_json`] (version 2, or a version-1 file).
     ///
     /// # Errors
     /// One typed error per failure mode, naming the path (see the
     /// [module docs](crate::persist)).
     pub fn load_json(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let record: MlpRecord = read_tagged(path, MLP_FORMAT)?;
+        let record: MlpRecord = load_versioned(path, MLP_FORMAT)?;
         Mlp::try_from(record).map_err(|e| in_file(path, e))
     }
 }
 
 impl Adam {
-    /// Writes the optimiser state (hyperparameters, step count, moments) to `path` as
-    /// JSON, atomically. Loading it back resumes bit-identically.
+    /// Writes the optimiser state (hyperparameters, step count, moments) to `path` as an
+    /// `alphanet.adam` file, atomically. Loading it back resumes bit-identically.
     ///
     /// # Errors
     /// [`AlphaNetError::Io`] if the file cannot be written.
     pub fn save_json(&self, path: impl AsRef<Path>) -> Result<()> {
-        write_json_atomic(path.as_ref(), self)
+        save_checked_json(path.as_ref(), ADAM_FORMAT, FORMAT_VERSION, &self.record())
     }
 
-    /// Reads a state written by [`Adam::save_json`].
+    /// Reads a state written by [`Adam::save_json`] (version 2, or a version-1 file).
     ///
     /// # Errors
     /// One typed error per failure mode, naming the path (see the
     /// [module docs](crate::persist)).
     pub fn load_json(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let record: AdamRecord = read_tagged(path, ADAM_FORMAT)?;
+        let record: AdamRecord = load_versioned(path, ADAM_FORMAT)?;
         Adam::try_from(record).map_err(|e| in_file(path, e))
     }
+}
+
+impl AlphaNet {
+    /// Writes the net (layout, normalisation, architecture, parameters) to `path` as an
+    /// `alphanet.net` file (format in the [module docs](crate::persist)), atomically.
+    ///
+    /// # Errors
+    /// [`AlphaNetError::NonFinite`] if a parameter is NaN or infinite,
+    /// [`AlphaNetError::Io`] if the file cannot be written.
+    ///
+    /// # Example
+    /// ```
+    /// use alphanet::{AlphaNet, InputLayout, MlpConfig};
+    /// let layout = InputLayout { env_dim: 5, state_dim: 4, context_dim: 5 };
+    /// let cfg = MlpConfig { hidden: vec![8], ..MlpConfig::default() };
+    /// let net = AlphaNet::new(layout, 2, &cfg, 1)?.with_normalization(vec![0.5; 14], vec![2.0; 14])?;
+    /// let path = std::env::temp_dir().join(format!("alphanet-net-doc-{}.json", std::process::id()));
+    /// net.save_json(&path)?;
+    /// assert_eq!(AlphaNet::load_json(&path)?, net);
+    /// # std::fs::remove_file(&path).ok();
+    /// # Ok::<(), alphanet::AlphaNetError>(())
+    /// ```
+    pub fn save_json(&self, path: impl AsRef<Path>) -> Result<()> {
+        check_finite("params", self.params())?;
+        save_checked_json(path.as_ref(), NET_FORMAT, FORMAT_VERSION, &self.record())
+    }
+
+    /// Reads a net written by [`AlphaNet::save_json`], or a version-1 alpha-net file (an
+    /// `alphanet.mlp` file of input dimension `5 + n`, read as
+    /// [`AlphaNet::from_legacy_mlp`]).
+    ///
+    /// # Errors
+    /// One typed error per failure mode, naming the path (see the
+    /// [module docs](crate::persist)); [`AlphaNetError::Foreign`] for a version-2
+    /// `alphanet.mlp` file (a bare MLP has no input layout: load it with
+    /// [`Mlp::load_json`] and wrap it with [`AlphaNet::from_mlp`]).
+    pub fn load_json(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = read_text(path, NET_FORMAT)?;
+        let map = parse_object(&text, NET_FORMAT, path)?;
+        if format_of(&map, NET_FORMAT, path)? == MLP_FORMAT {
+            if version_in(&map, MLP_FORMAT, &[LEGACY_FORMAT_VERSION, FORMAT_VERSION], path)?
+                != LEGACY_FORMAT_VERSION
+            {
+                return Err(foreign(
+                    path,
+                    NET_FORMAT,
+                    format!(
+                        "it is an {MLP_FORMAT} file of version {FORMAT_VERSION}, a bare MLP \
+                         without an input layout (load it with Mlp::load_json and wrap it \
+                         with AlphaNet::from_mlp)"
+                    ),
+                ));
+            }
+            let record: MlpRecord = legacy_record(map, MLP_FORMAT, path)?;
+            return Mlp::try_from(record)
+                .and_then(AlphaNet::from_legacy_mlp)
+                .map_err(|e| in_file(path, e));
+        }
+        expect_format(&map, NET_FORMAT, path)?;
+        version_in(&map, NET_FORMAT, &[FORMAT_VERSION], path)?;
+        let record: AlphaNetRecord = open_envelope(&text, NET_FORMAT, path)?;
+        AlphaNet::from_record(record).map_err(|e| in_file(path, e))
+    }
+}
+
+/// Writes `payload` to `path` atomically in the checksummed envelope of
+/// [`to_checked_json`] (for a trainer's checkpoint: the same mechanism as this crate's
+/// files).
+///
+/// # Errors
+/// [`AlphaNetError::Serialize`] if `payload` cannot be serialised, [`AlphaNetError::Io`]
+/// on any file-system failure.
+pub fn save_checked_json<T: Serialize + ?Sized>(
+    path: &Path,
+    format: &str,
+    version: u32,
+    payload: &T,
+) -> Result<()> {
+    let text = to_checked_json(format, version, payload)?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// Reads a file written by [`save_checked_json`]: see
+/// [`from_checked_json`](crate::envelope::from_checked_json). Returns the file's version
+/// and the payload.
+///
+/// # Errors
+/// [`AlphaNetError::Io`] if the file cannot be read, [`AlphaNetError::Foreign`] if it is
+/// not UTF-8, and the envelope's errors.
+///
+/// # Example
+/// ```
+/// use alphanet::{load_checked_json, save_checked_json};
+/// #[derive(serde::Serialize, serde::Deserialize, PartialEq, Debug)]
+/// struct Run { iteration: usize, loss: f64 }
+/// let path = std::env::temp_dir().join(format!("alphanet-ckpt-doc-{}.json", std::process::id()));
+/// save_checked_json(&path, "demo.run", 4, &Run { iteration: 7, loss: 0.25 })?;
+/// let (version, run): (u32, Run) = load_checked_json(&path, "demo.run", &[4])?;
+/// assert_eq!((version, run), (4, Run { iteration: 7, loss: 0.25 }));
+/// # std::fs::remove_file(&path).ok();
+/// # Ok::<(), alphanet::AlphaNetError>(())
+/// ```
+pub fn load_checked_json<T: DeserializeOwned>(
+    path: &Path,
+    format: &str,
+    versions: &[u32],
+) -> Result<(u32, T)> {
+    let text = read_text(path, format)?;
+    crate::envelope::from_checked_json(&text, format, versions, path)
+}
+
+/// The record of a version-2 envelope or of a legacy version-1 file of kind `format`.
+fn load_versioned<T: DeserializeOwned>(path: &Path, format: &'static str) -> Result<T> {
+    let text = read_text(path, format)?;
+    let map = parse_object(&text, format, path)?;
+    expect_format(&map, format, path)?;
+    match version_in(&map, format, &[LEGACY_FORMAT_VERSION, FORMAT_VERSION], path)? {
+        LEGACY_FORMAT_VERSION => legacy_record(map, format, path),
+        _ => open_envelope(&text, format, path),
+    }
+}
+
+/// A version-1 file: the record's fields beside its tags, no checksum.
+fn legacy_record<T: DeserializeOwned>(
+    map: serde_json::Map<String, serde_json::Value>,
+    format: &str,
+    path: &Path,
+) -> Result<T> {
+    serde_json::from_value(serde_json::Value::Object(map)).map_err(|e| AlphaNetError::Malformed {
+        path: path.to_path_buf(),
+        expected: format.to_owned(),
+        detail: e.to_string(),
+    })
+}
+
+fn read_text(path: &Path, expected: &str) -> Result<String> {
+    let bytes = fs::read(path).map_err(|source| AlphaNetError::Io {
+        op: "read",
+        path: path.to_path_buf(),
+        source,
+    })?;
+    String::from_utf8(bytes).map_err(|e| {
+        foreign(
+            path,
+            expected,
+            format!(
+                "it is not UTF-8 text (invalid byte at offset {})",
+                e.utf8_error().valid_up_to()
+            ),
+        )
+    })
 }
 
 fn in_file(path: &Path, e: AlphaNetError) -> AlphaNetError {
@@ -203,23 +406,9 @@ fn in_file(path: &Path, e: AlphaNetError) -> AlphaNetError {
     }
 }
 
-/// Serialises `value` as JSON and writes it to `path` atomically (see
-/// [`write_atomic`]).
-///
-/// # Errors
-/// [`AlphaNetError::Io`] on any file-system failure; [`AlphaNetError::Json`] if `value`
-/// cannot be serialised (for example a map with non-string keys).
-pub fn write_json_atomic<T: Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
-    let bytes = serde_json::to_vec(value).map_err(|source| AlphaNetError::Json {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    write_atomic(path, &bytes)
-}
-
-/// Writes `bytes` to `path` atomically: a temporary file in the same directory is
-/// written, flushed and synced, then renamed over `path`, and the directory is synced.
-/// On failure the temporary file is removed and `path` is untouched.
+/// Writes `bytes` to `path` atomically: a temporary file `.<name>.alphanet-tmp.<pid>.<n>`
+/// in the same directory is written, flushed and synced, then renamed over `path`, and the
+/// directory is synced. On failure the temporary file is removed and `path` is untouched.
 ///
 /// # Errors
 /// [`AlphaNetError::Io`] naming the operation and the file.
@@ -249,7 +438,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     // a temporary file.
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp = dir.join(format!(".{file_name}.tmp.{}.{n}", std::process::id()));
+    let tmp = dir.join(format!(
+        ".{file_name}{TEMP_INFIX}{}.{n}",
+        std::process::id()
+    ));
     let result = (|| {
         let mut file = File::create(&tmp).map_err(io("create", &tmp))?;
         file.write_all(bytes).map_err(io("write", &tmp))?;
@@ -266,6 +458,72 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     sync_dir(&dir).map_err(io("sync directory", &dir))
 }
 
+/// Removes the temporary files that [`write_atomic`] left in `dir` when its process was
+/// killed mid-write: regular files named `.<name>.alphanet-tmp.<pid>.<n>` (`pid`, `n`
+/// decimal). Those of the calling process are kept (another of its threads may be writing
+/// one); other files, subdirectories and other processes' names are never touched. Call it
+/// when no other process writes into `dir`, for example when a training run starts.
+/// Returns the removed paths, sorted.
+///
+/// # Errors
+/// [`AlphaNetError::Io`] if `dir` cannot be listed or a stale file cannot be removed (one
+/// that vanished meanwhile is not an error).
+///
+/// # Example
+/// ```
+/// use alphanet::cleanup_stale_temps;
+/// let dir = std::env::temp_dir().join(format!("alphanet-cleanup-doc-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir).unwrap();
+/// std::fs::write(dir.join(".model.json.alphanet-tmp.4000000000.3"), "{\"form").unwrap();
+/// std::fs::write(dir.join("model.json"), "{}").unwrap();
+/// let removed = cleanup_stale_temps(&dir)?;
+/// assert_eq!(removed, vec![dir.join(".model.json.alphanet-tmp.4000000000.3")]);
+/// assert!(dir.join("model.json").exists());
+/// # std::fs::remove_dir_all(&dir).ok();
+/// # Ok::<(), alphanet::AlphaNetError>(())
+/// ```
+pub fn cleanup_stale_temps(dir: &Path) -> Result<Vec<PathBuf>> {
+    let io = |op: &'static str, p: &Path| {
+        let p = p.to_path_buf();
+        move |source| AlphaNetError::Io {
+            op,
+            path: p,
+            source,
+        }
+    };
+    let own_pid = std::process::id();
+    let mut removed = Vec::new();
+    for entry in fs::read_dir(dir).map_err(io("list", dir))? {
+        let entry = entry.map_err(io("list", dir))?;
+        let name = entry.file_name();
+        let Some(pid) = name.to_str().and_then(temp_file_pid) else {
+            continue;
+        };
+        let path = entry.path();
+        if pid == own_pid || !entry.file_type().map_err(io("inspect", &path))?.is_file() {
+            continue;
+        }
+        match fs::remove_file(&path) {
+            Ok(()) => removed.push(path),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io("remove", &path)(e)),
+        }
+    }
+    removed.sort();
+    Ok(removed)
+}
+
+/// The writer's pid if `name` is `.<name>.alphanet-tmp.<pid>.<n>`.
+fn temp_file_pid(name: &str) -> Option<u32> {
+    let rest = name.strip_prefix('.')?;
+    let (target, tail) = rest.rsplit_once(TEMP_INFIX)?;
+    let (pid, n) = tail.split_once('.')?;
+    let decimal = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    (!target.is_empty() && decimal(n) && decimal(pid))
+        .then(|| pid.parse().ok())
+        .flatten()
+}
+
 #[cfg(unix)]
 fn sync_dir(dir: &Path) -> std::io::Result<()> {
     File::open(dir)?.sync_all()
@@ -275,69 +533,4 @@ fn sync_dir(dir: &Path) -> std::io::Result<()> {
 fn sync_dir(_dir: &Path) -> std::io::Result<()> {
     // Directories cannot be opened for syncing here; the rename is still atomic.
     Ok(())
-}
-
-/// Reads `path`, checks that it is a complete JSON object tagged `format = expected`
-/// with the current version, and deserialises it.
-fn read_tagged<T: DeserializeOwned>(path: &Path, expected: &'static str) -> Result<T> {
-    let p = || path.to_path_buf();
-    let bytes = fs::read(path).map_err(|source| AlphaNetError::Io {
-        op: "read",
-        path: p(),
-        source,
-    })?;
-    let value: serde_json::Value = serde_json::from_slice(&bytes).map_err(|source| {
-        if source.is_eof() {
-            AlphaNetError::Truncated {
-                path: p(),
-                line: source.line(),
-                column: source.column(),
-            }
-        } else {
-            AlphaNetError::Json { path: p(), source }
-        }
-    })?;
-    let foreign = |detail: String| AlphaNetError::Foreign {
-        path: p(),
-        expected,
-        detail,
-    };
-    let serde_json::Value::Object(map) = &value else {
-        return Err(foreign(format!(
-            "the top level is {}, not an object",
-            kind(&value)
-        )));
-    };
-    match map.get("format") {
-        None => return Err(foreign("it has no \"format\" field".into())),
-        Some(serde_json::Value::String(s)) if s == expected => {}
-        Some(other) => return Err(foreign(format!("its \"format\" is {other}"))),
-    }
-    match map.get("format_version") {
-        None => return Err(foreign("it has no \"format_version\" field".into())),
-        Some(v) if v.as_u64() == Some(u64::from(FORMAT_VERSION)) => {}
-        Some(v) => {
-            return Err(AlphaNetError::FormatVersion {
-                path: p(),
-                found: v.to_string(),
-                expected: FORMAT_VERSION,
-            });
-        }
-    }
-    serde_json::from_value(value).map_err(|e| AlphaNetError::Malformed {
-        path: p(),
-        expected,
-        detail: e.to_string(),
-    })
-}
-
-fn kind(v: &serde_json::Value) -> &'static str {
-    match v {
-        serde_json::Value::Null => "null",
-        serde_json::Value::Bool(_) => "a boolean",
-        serde_json::Value::Number(_) => "a number",
-        serde_json::Value::String(_) => "a string",
-        serde_json::Value::Array(_) => "an array",
-        serde_json::Value::Object(_) => "an object",
-    }
 }
