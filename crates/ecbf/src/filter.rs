@@ -238,6 +238,19 @@ where
         Ok(())
     }
 
+    /// Switches between the hard and the slack QP.
+    ///
+    /// # Errors
+    /// [`Error::Qp`] for a non-positive or non-finite `zeta`; the filter is unchanged.
+    pub fn set_mode(&mut self, mode: FilterMode) -> Result<()> {
+        match mode {
+            FilterMode::Hard { fallback_zeta } => check_zeta(fallback_zeta)?,
+            FilterMode::Slack { zeta } => check_zeta(zeta)?,
+        }
+        self.config.mode = mode;
+        Ok(())
+    }
+
     /// Replaces barrier `j` (same position dimension). Allocation-free.
     ///
     /// # Errors

@@ -2,87 +2,261 @@
 //! `deny_unknown_fields` into [`RawConfig`], then validated once into [`Config`], a type
 //! that cannot hold an invalid value. Every error names the field and the value.
 //!
-//! The defaults are those of DESIGN section 3 (goal `(1, 0)`, start box
-//! `[-1.2, -0.8] x [-0.2, 0.2]`, `dt = 0.02`, horizon 8 s, `zeta = 1e3`,
-//! `lambda_delta = 1e2`, `eps = 0.1`, 100 iterations x 30 environments, Adam 1e-3).
+//! Sections (every one but `[system]` may be omitted; the defaults are the paper
+//! reproduction's: the planar double integrator, goal `(1, 0)`, start box
+//! `[-1.2, -0.8] x [-0.2, 0.2]`, `dt = 0.02`, horizon 8 s, one ellipse, `zeta = 1e3`,
+//! `lambda_delta = 1e2`, `eps = 0.1`, 100 iterations x 30 environments, Adam 1e-3):
+//!
+//! * `[system]`: `kind = "integrator"` (a chain of `order` integrators in `dim` dimensions,
+//!   exact zero-order hold), `"unicycle"` (`[px, py, theta, v]`, input `[a, omega]`) or
+//!   `"drag"` (a point mass with drag in `dim` dimensions); `substeps` (RK4 substeps of the
+//!   nonlinear systems); optional input limits `u_min`, `u_max`.
+//! * `[controller]`: the performance controller (`"lqr"` for the integrator and drag
+//!   systems, `"unicycle"` for the unicycle, with its gains).
+//! * `[task]`: goal position, start box (of the position, or of the whole state), time grid,
+//!   LQR weights, loss weights.
+//! * `[env]`: the obstacle distributions (one table per obstacle; `shape` picks the barrier).
+//! * `[ecbf]`, `[net]`, `[train]`, `[eval]`.
+//!
+//! Sizes are bounded (documented constants below) so that no file can make the programs
+//! allocate without limit or loop forever.
 
 use std::path::Path;
 
+use ecbf::ShapeKind;
 use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
 
-/// The system: a planar chain of integrators of order `order` (DESIGN 2.1).
+/// Largest chain order accepted.
+pub const MAX_ORDER: usize = 8;
+/// Largest number of control steps per episode.
+pub const MAX_STEPS: usize = 1_000_000;
+/// Largest number of obstacles per episode.
+pub const MAX_OBSTACLES: usize = diffqp::M_MAX;
+/// Largest `steps x obstacles` (the tape of one rollout).
+pub const MAX_TAPE: usize = 4_000_000;
+/// Largest `train.iterations`.
+pub const MAX_ITERATIONS: usize = 10_000_000;
+/// Largest `train.envs`.
+pub const MAX_ENVS: usize = 100_000;
+/// Largest `eval.experiments`.
+pub const MAX_EXPERIMENTS: usize = 1_000_000;
+/// Largest `env.max_rejections`.
+pub const MAX_REJECTIONS: usize = 1_000_000;
+
+/// Which system.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SystemKind {
+    /// A chain of integrators (`order`, `dim`), stepped exactly.
+    #[default]
+    Integrator,
+    /// The dynamically extended unicycle.
+    Unicycle,
+    /// A point mass with drag in `dim` dimensions.
+    Drag,
+}
+
+/// Drag coefficients of the `"drag"` system.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DragConfig {
+    /// Linear coefficient `c_lin` (1/s).
+    pub c_lin: f64,
+    /// Quadratic coefficient `c_quad` (1/m).
+    pub c_quad: f64,
+    /// Smoothing speed `sigma` (m/s).
+    pub sigma: f64,
+}
+
+impl Default for DragConfig {
+    fn default() -> Self {
+        let d = dynamics::Drag::default();
+        Self {
+            c_lin: d.c_lin,
+            c_quad: d.c_quad,
+            sigma: d.sigma,
+        }
+    }
+}
+
+/// `[system]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SystemConfig {
-    /// Order `r` of the chain (2: double integrator, 4: quadruple integrator).
-    pub order: usize,
+    /// The system kind.
+    #[serde(default)]
+    pub kind: SystemKind,
+    /// Order `r` of an integrator chain (2: double, 4: quadruple integrator).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub order: Option<usize>,
+    /// Spatial dimension of the integrator chain or the drag point mass (2 or 3; chains
+    /// also 1).
+    #[serde(default = "default_dim")]
+    pub dim: usize,
+    /// RK4 substeps per control period (nonlinear systems).
+    #[serde(default = "default_substeps")]
+    pub substeps: usize,
+    /// Lower input limits (length = input dimension; `-inf` allowed); with `u_max`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_min: Option<Vec<f64>>,
+    /// Upper input limits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_max: Option<Vec<f64>>,
+    /// Drag coefficients (`kind = "drag"`).
+    #[serde(default)]
+    pub drag: DragConfig,
 }
 
-/// The task: goal, start distribution, time grid and cost weights.
+fn default_dim() -> usize {
+    2
+}
+
+fn default_substeps() -> usize {
+    1
+}
+
+/// Which performance controller.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// Continuous-time LQR of the linearisation at the goal.
+    Lqr,
+    /// The unicycle's go-to-goal law.
+    Unicycle,
+}
+
+/// `[controller]`: the kind (default: LQR, or the go-to-goal law for the unicycle) and the
+/// unicycle law's gains.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// The kind; omitted: the system's default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kind: Option<ControllerKind>,
+    /// Unicycle: speed gain `k_v` (1/s).
+    pub k_v: f64,
+    /// Unicycle: speed tracking gain `k_a` (1/s).
+    pub k_a: f64,
+    /// Unicycle: heading gain `k_omega` (1/s).
+    pub k_omega: f64,
+    /// Unicycle: speed limit of the desired speed (m/s).
+    pub v_max: f64,
+    /// Unicycle: smoothing distance of the heading law (m).
+    pub rho: f64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        let g = dynamics::UnicycleGains::default();
+        Self {
+            kind: None,
+            k_v: g.k_v,
+            k_a: g.k_a,
+            k_omega: g.k_omega,
+            v_max: g.v_max,
+            rho: g.rho,
+        }
+    }
+}
+
+/// `[task]`: goal, start distribution, time grid and cost weights.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TaskConfig {
-    /// Goal position; higher derivatives of the goal are zero.
-    pub goal: [f64; 2],
-    /// Lower corner of the uniform start box for the position (higher derivatives zero).
-    pub start_low: [f64; 2],
-    /// Upper corner of the uniform start box.
-    pub start_high: [f64; 2],
-    /// Control period and integration step `dt` in seconds.
+    /// Goal position (length = position dimension); the rest of the goal state is zero.
+    pub goal: Vec<f64>,
+    /// Lower corner of the uniform start box: of the position (the rest of the state
+    /// starts at zero), or of the whole state (length = state dimension).
+    pub start_low: Vec<f64>,
+    /// Upper corner of the start box (same length as `start_low`).
+    pub start_high: Vec<f64>,
+    /// Control period `dt` in seconds.
     pub dt: f64,
     /// Episode length in seconds; the episode has `round(horizon / dt)` steps.
     pub horizon: f64,
-    /// Reference step of the loss normalisation `dt / dt_ref` (DESIGN 2.7).
+    /// Reference step of the loss normalisation `dt / dt_ref`.
     pub dt_ref: f64,
-    /// Diagonal of the LQR state weight `Q_lqr` (a single value is broadcast).
+    /// Diagonal of the LQR state weight (one value is broadcast).
     pub q_lqr: Vec<f64>,
-    /// Diagonal of the LQR input weight `R_lqr` (a single value is broadcast).
+    /// Diagonal of the LQR input weight (one value is broadcast).
     pub r_lqr: Vec<f64>,
+    /// Diagonal weights `w` of the loss `sum_i w_i (x_i - x_goal,i)^2` (one value is
+    /// broadcast; e.g. zero on a unicycle's heading).
+    pub loss_weights: Vec<f64>,
 }
 
 impl Default for TaskConfig {
     fn default() -> Self {
         Self {
-            goal: [1.0, 0.0],
-            start_low: [-1.2, -0.2],
-            start_high: [-0.8, 0.2],
+            goal: vec![1.0, 0.0],
+            start_low: vec![-1.2, -0.2],
+            start_high: vec![-0.8, 0.2],
             dt: 0.02,
             horizon: 8.0,
             dt_ref: 0.1,
             q_lqr: vec![1.0],
             r_lqr: vec![1.0],
+            loss_weights: vec![1.0],
         }
     }
 }
 
-/// The distribution `P_e` of one ellipse obstacle (DESIGN 3).
+/// The distribution of one obstacle. Which fields are read depends on `shape`:
+///
+/// | shape | parameters drawn |
+/// |---|---|
+/// | `ellipse` | centre `~ N(center_mean, center_std^2 I)`, `l1, l2 ~ N(l_mean, l_std^2)` truncated to `[l_min, l_max]`, `theta ~ N(theta_mean, theta_std^2)` |
+/// | `ellipsoid` | centre, `l1, l2, l3` as above |
+/// | `circle`, `sphere` | centre, radius `~ N(radius_mean, radius_std^2)` truncated to `[radius_min, radius_max]` |
+/// | `half_plane`, `half_space` | normal `normal` (fixed), offset `~ N(offset_mean, offset_std^2)` |
+/// | `polygon` | `vertices` (relative to the centre, counter-clockwise) shifted by the centre |
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObstacleConfig {
-    /// Mean of the centre.
-    pub center_mean: [f64; 2],
+    /// Barrier shape (`ellipse`, `ellipsoid`, `circle`, `sphere`, `half_plane`,
+    /// `half_space`, `polygon`).
+    pub shape: String,
+    /// Mean of the centre (length = position dimension).
+    pub center_mean: Vec<f64>,
     /// Standard deviation of each centre coordinate.
     pub center_std: f64,
-    /// Mean of `l1` and `l2` (`l_i = 1 / a_i^2` for semi-axes `a_i`).
+    /// Mean of the weights `l_i = 1 / a_i^2` (ellipse, ellipsoid).
     pub l_mean: f64,
-    /// Standard deviation of `l1` and `l2`.
+    /// Standard deviation of the weights.
     pub l_std: f64,
-    /// Lower truncation of `l1`, `l2`.
+    /// Lower truncation of the weights.
     pub l_min: f64,
-    /// Upper truncation of `l1`, `l2`.
+    /// Upper truncation of the weights.
     pub l_max: f64,
-    /// Mean of the orientation `theta` (radians).
+    /// Mean of the orientation `theta` (ellipse, radians).
     pub theta_mean: f64,
     /// Standard deviation of `theta`.
     pub theta_std: f64,
+    /// Mean radius (circle, sphere).
+    pub radius_mean: f64,
+    /// Standard deviation of the radius.
+    pub radius_std: f64,
+    /// Lower truncation of the radius.
+    pub radius_min: f64,
+    /// Upper truncation of the radius.
+    pub radius_max: f64,
+    /// Normal of a wall (half-plane, half-space), pointing to the safe side.
+    pub normal: Vec<f64>,
+    /// Mean of the wall offset (safe side `n . y >= offset |n|`).
+    pub offset_mean: f64,
+    /// Standard deviation of the offset.
+    pub offset_std: f64,
+    /// Polygon vertices `[x0, y0, x1, y1, ...]` relative to the centre.
+    pub vertices: Vec<f64>,
 }
 
 impl Default for ObstacleConfig {
     fn default() -> Self {
         Self {
-            center_mean: [0.0, 0.0],
+            shape: "ellipse".to_owned(),
+            center_mean: vec![0.0, 0.0],
             center_std: 0.15,
             l_mean: 6.0,
             l_std: 1.5,
@@ -90,11 +264,19 @@ impl Default for ObstacleConfig {
             l_max: 12.0,
             theta_mean: 0.0,
             theta_std: std::f64::consts::FRAC_PI_4,
+            radius_mean: 0.4,
+            radius_std: 0.05,
+            radius_min: 0.2,
+            radius_max: 0.6,
+            normal: vec![0.0, 1.0],
+            offset_mean: -0.5,
+            offset_std: 0.0,
+            vertices: Vec::new(),
         }
     }
 }
 
-/// The environment sampler: obstacles and the rejection rule.
+/// `[env]`: the obstacles and the rejection rule.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvConfig {
@@ -116,16 +298,18 @@ impl Default for EnvConfig {
     }
 }
 
-/// ECBF and QP parameters (DESIGN 2.3, 2.5).
+/// `[ecbf]`: ECBF and QP parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EcbfConfig {
     /// Margin `eps` of the validity bounds `b_i`.
     pub eps: f64,
-    /// Margin on `h` for sampled-data safety: the filter enforces the ECBF condition on
-    /// `h - h_margin`, so that the held input cannot dip `h` below zero between samples.
+    /// The filter enforces the ECBF condition on `h - h_margin`.
     pub h_margin: f64,
-    /// Slack weight `zeta` of the training QP.
+    /// Merge the sampled-data row (integrator chains with convex barriers): `h >= 0`
+    /// between samples for any poles.
+    pub sampled_data: bool,
+    /// Slack weight `zeta` of the training QP (and of the test-time fallback).
     pub zeta: f64,
     /// Weight `lambda_delta` of the slack penalty in the loss.
     pub lambda_delta: f64,
@@ -136,13 +320,14 @@ impl Default for EcbfConfig {
         Self {
             eps: 0.1,
             h_margin: 1e-3,
+            sampled_data: true,
             zeta: 1e3,
             lambda_delta: 1e2,
         }
     }
 }
 
-/// The alpha-net architecture and initialisation (DESIGN 2.4).
+/// `[net]`: the alpha-net architecture and initialisation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetConfig {
@@ -161,7 +346,7 @@ impl Default for NetConfig {
     }
 }
 
-/// Algorithm 1.
+/// `[train]`: Algorithm 1.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
@@ -189,7 +374,7 @@ impl Default for TrainConfig {
     }
 }
 
-/// Evaluation protocol (DESIGN 2.8).
+/// `[eval]`: the evaluation protocol.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvalConfig {
@@ -220,6 +405,9 @@ impl Default for EvalConfig {
 pub struct RawConfig {
     /// `[system]`.
     pub system: SystemConfig,
+    /// `[controller]`.
+    #[serde(default)]
+    pub controller: ControllerConfig,
     /// `[task]`.
     #[serde(default)]
     pub task: TaskConfig,
@@ -240,19 +428,74 @@ pub struct RawConfig {
     pub eval: EvalConfig,
 }
 
+/// The validated system: what [`crate::problem`] builds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SystemSpec {
+    /// A chain of `order` integrators in `dim` dimensions.
+    Integrator {
+        /// Order `r`.
+        order: usize,
+        /// Dimension `d`.
+        dim: usize,
+    },
+    /// The unicycle.
+    Unicycle,
+    /// A point mass with drag in `dim` dimensions.
+    Drag {
+        /// Dimension `d`.
+        dim: usize,
+    },
+}
+
+impl SystemSpec {
+    /// State dimension `n`.
+    pub fn state_dim(self) -> usize {
+        match self {
+            SystemSpec::Integrator { order, dim } => order * dim,
+            SystemSpec::Unicycle => 4,
+            SystemSpec::Drag { dim } => 2 * dim,
+        }
+    }
+    /// Input dimension.
+    pub fn input_dim(self) -> usize {
+        match self {
+            SystemSpec::Integrator { dim, .. } | SystemSpec::Drag { dim } => dim,
+            SystemSpec::Unicycle => 2,
+        }
+    }
+    /// Position dimension (the leading state entries).
+    pub fn position_dim(self) -> usize {
+        match self {
+            SystemSpec::Integrator { dim, .. } | SystemSpec::Drag { dim } => dim,
+            SystemSpec::Unicycle => 2,
+        }
+    }
+    /// Relative degree of a barrier on the position.
+    pub fn order(self) -> usize {
+        match self {
+            SystemSpec::Integrator { order, .. } => order,
+            SystemSpec::Unicycle | SystemSpec::Drag { .. } => 2,
+        }
+    }
+}
+
 /// A validated configuration. Construct it with [`Config::from_toml_str`],
 /// [`Config::load`] or [`Config::validate`]; its fields cannot be changed afterwards
 /// without validating again ([`Config::with`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Config {
     raw: RawConfig,
+    spec: SystemSpec,
+    controller: ControllerKind,
     steps: usize,
     q_lqr: Vec<f64>,
     r_lqr: Vec<f64>,
+    loss_weights: Vec<f64>,
+    start_low: Vec<f64>,
+    start_high: Vec<f64>,
+    shapes: Vec<ShapeKind>,
+    limits: Option<(Vec<f64>, Vec<f64>)>,
 }
-
-/// Largest chain order accepted (the ECBF crate's stack buffers are sized for it).
-pub const MAX_ORDER: usize = 8;
 
 fn invalid(field: &str, value: impl std::fmt::Display, why: &str) -> Error {
     Error::Config {
@@ -288,6 +531,33 @@ fn non_negative(field: &str, v: f64) -> Result<f64> {
     }
 }
 
+fn at_most(field: &str, v: usize, max: usize) -> Result<()> {
+    if v <= max {
+        Ok(())
+    } else {
+        Err(invalid(field, v, &format!("must be at most {max}")))
+    }
+}
+
+fn exact_len(field: &str, v: &[f64], len: usize) -> Result<()> {
+    if v.len() == len {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("{v:?}"),
+            &format!("needs exactly {len} entries, got {}", v.len()),
+        ))
+    }
+}
+
+fn finite_all(field: &str, v: &[f64]) -> Result<()> {
+    for (i, &x) in v.iter().enumerate() {
+        finite(&format!("{field}[{i}]"), x)?;
+    }
+    Ok(())
+}
+
 fn diag(field: &str, v: &[f64], len: usize, allow_zero: bool) -> Result<Vec<f64>> {
     let out = match v.len() {
         1 => vec![v[0]; len],
@@ -311,14 +581,123 @@ fn diag(field: &str, v: &[f64], len: usize, allow_zero: bool) -> Result<Vec<f64>
     Ok(out)
 }
 
+fn system_spec(s: &SystemConfig) -> Result<SystemSpec> {
+    match s.kind {
+        SystemKind::Integrator => {
+            let Some(order) = s.order else {
+                return Err(invalid("system.order", "missing", "an integrator chain needs its order"));
+            };
+            if !(1..=MAX_ORDER).contains(&order) {
+                return Err(invalid("system.order", order, &format!("must be in 1..={MAX_ORDER}")));
+            }
+            let max_order = if s.dim == 2 { MAX_ORDER } else { 4 };
+            if !(1..=3).contains(&s.dim) {
+                return Err(invalid("system.dim", s.dim, "integrator chains support dim 1, 2 or 3"));
+            }
+            if order > max_order {
+                return Err(invalid(
+                    "system.order",
+                    order,
+                    &format!("chains in {} dimensions support orders 1..={max_order}", s.dim),
+                ));
+            }
+            Ok(SystemSpec::Integrator { order, dim: s.dim })
+        }
+        SystemKind::Unicycle => {
+            if let Some(order) = s.order {
+                return Err(invalid("system.order", order, "the unicycle has no order to set"));
+            }
+            if s.dim != 2 {
+                return Err(invalid("system.dim", s.dim, "the unicycle is planar (dim = 2)"));
+            }
+            Ok(SystemSpec::Unicycle)
+        }
+        SystemKind::Drag => {
+            if let Some(order) = s.order {
+                return Err(invalid("system.order", order, "the drag point mass has no order to set"));
+            }
+            if !(2..=3).contains(&s.dim) {
+                return Err(invalid("system.dim", s.dim, "the drag point mass supports dim 2 or 3"));
+            }
+            Ok(SystemSpec::Drag { dim: s.dim })
+        }
+    }
+}
+
+fn check_obstacle(j: usize, o: &ObstacleConfig, pos_dim: usize) -> Result<ShapeKind> {
+    let f = |s: &str| format!("env.obstacles[{j}].{s}");
+    let kind = ShapeKind::parse(&o.shape).map_err(|e| invalid(&f("shape"), &o.shape, &e.to_string()))?;
+    if kind.dim() != pos_dim {
+        return Err(invalid(
+            &f("shape"),
+            &o.shape,
+            &format!(
+                "a {}-dimensional shape on a system whose position has {pos_dim} entries",
+                kind.dim()
+            ),
+        ));
+    }
+    exact_len(&f("center_mean"), &o.center_mean, pos_dim)?;
+    finite_all(&f("center_mean"), &o.center_mean)?;
+    non_negative(&f("center_std"), o.center_std)?;
+    match kind {
+        ShapeKind::Ellipse | ShapeKind::Ellipsoid => {
+            finite(&f("l_mean"), o.l_mean)?;
+            non_negative(&f("l_std"), o.l_std)?;
+            positive(&f("l_min"), o.l_min)?;
+            positive(&f("l_max"), o.l_max)?;
+            if o.l_min > o.l_max {
+                return Err(invalid(&f("l_max"), o.l_max, &format!("must be >= l_min = {}", o.l_min)));
+            }
+            finite(&f("theta_mean"), o.theta_mean)?;
+            non_negative(&f("theta_std"), o.theta_std)?;
+        }
+        ShapeKind::Circle | ShapeKind::Sphere => {
+            finite(&f("radius_mean"), o.radius_mean)?;
+            non_negative(&f("radius_std"), o.radius_std)?;
+            positive(&f("radius_min"), o.radius_min)?;
+            positive(&f("radius_max"), o.radius_max)?;
+            if o.radius_min > o.radius_max {
+                return Err(invalid(
+                    &f("radius_max"),
+                    o.radius_max,
+                    &format!("must be >= radius_min = {}", o.radius_min),
+                ));
+            }
+        }
+        ShapeKind::HalfPlane | ShapeKind::HalfSpace => {
+            exact_len(&f("normal"), &o.normal, pos_dim)?;
+            finite_all(&f("normal"), &o.normal)?;
+            if o.normal.iter().all(|v| *v == 0.0) {
+                return Err(invalid(&f("normal"), format!("{:?}", o.normal), "must not be zero"));
+            }
+            finite(&f("offset_mean"), o.offset_mean)?;
+            non_negative(&f("offset_std"), o.offset_std)?;
+        }
+        ShapeKind::Polygon => {
+            finite_all(&f("vertices"), &o.vertices)?;
+            ecbf::ConvexPolygon::new(&o.vertices, ecbf::DEFAULT_KAPPA)
+                .map_err(|e| invalid(&f("vertices"), format!("{:?}", o.vertices), &e.to_string()))?;
+        }
+        _ => {
+            return Err(invalid(&f("shape"), &o.shape, "this shape cannot be sampled"));
+        }
+    }
+    Ok(kind)
+}
+
 impl Config {
     /// Parses and validates a TOML document.
     ///
+    /// # Errors
+    /// [`Error::Toml`] for a malformed document or an unknown key, [`Error::Config`] for an
+    /// invalid value (naming the field).
+    ///
     /// # Example
     /// ```
-    /// let cfg = trainer::Config::from_toml_str("[system]\norder = 2\n").unwrap();
-    /// assert_eq!(cfg.order(), 2);
-    /// assert_eq!(cfg.steps(), 400);
+    /// let cfg = trainer::Config::from_toml_str("[system]\norder = 2\n")?;
+    /// assert_eq!((cfg.order(), cfg.state_dim(), cfg.steps()), (2, 4, 400));
+    /// # Ok::<(), trainer::Error>(())
     /// ```
     pub fn from_toml_str(text: &str) -> Result<Self> {
         let raw: RawConfig = toml::from_str(text).map_err(|e| Error::Toml(e.to_string()))?;
@@ -326,6 +705,9 @@ impl Config {
     }
 
     /// Reads, parses and validates a TOML file.
+    ///
+    /// # Errors
+    /// [`Error::Io`], and those of [`Config::from_toml_str`] (with the path).
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
             path: path.display().to_string(),
@@ -338,20 +720,83 @@ impl Config {
     }
 
     /// Validates a parsed file.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first invalid field.
     pub fn validate(raw: RawConfig) -> Result<Self> {
-        let r = raw.system.order;
-        if r == 0 || r > MAX_ORDER {
+        let spec = system_spec(&raw.system)?;
+        let (n, m, k) = (spec.state_dim(), spec.input_dim(), spec.position_dim());
+        let s = &raw.system;
+        if !(1..=dynamics::MAX_SUBSTEPS).contains(&s.substeps) {
             return Err(invalid(
-                "system.order",
-                r,
-                &format!("must be in 1..={MAX_ORDER}"),
+                "system.substeps",
+                s.substeps,
+                &format!("must be in 1..={}", dynamics::MAX_SUBSTEPS),
             ));
         }
-        let t = &raw.task;
-        for (i, v) in t.goal.iter().enumerate() {
-            finite(&format!("task.goal[{i}]"), *v)?;
+        let limits = match (&s.u_min, &s.u_max) {
+            (None, None) => None,
+            (Some(_), None) => return Err(invalid("system.u_max", "missing", "u_min needs u_max")),
+            (None, Some(_)) => return Err(invalid("system.u_min", "missing", "u_max needs u_min")),
+            (Some(lo), Some(hi)) => {
+                exact_len("system.u_min", lo, m)?;
+                exact_len("system.u_max", hi, m)?;
+                for i in 0..m {
+                    if lo[i].is_nan() || hi[i].is_nan() || lo[i] == f64::INFINITY || hi[i] == f64::NEG_INFINITY {
+                        return Err(invalid(&format!("system.u_min[{i}]"), lo[i], "limits must be numbers, u_min < +inf, u_max > -inf"));
+                    }
+                    if lo[i] > hi[i] {
+                        return Err(invalid(
+                            &format!("system.u_max[{i}]"),
+                            hi[i],
+                            &format!("must be >= system.u_min[{i}] = {}", lo[i]),
+                        ));
+                    }
+                }
+                Some((lo.clone(), hi.clone()))
+            }
+        };
+        let d = &raw.system.drag;
+        if spec == (SystemSpec::Drag { dim: s.dim }) {
+            non_negative("system.drag.c_lin", d.c_lin)?;
+            non_negative("system.drag.c_quad", d.c_quad)?;
+            positive("system.drag.sigma", d.sigma)?;
         }
-        for i in 0..2 {
+        let controller = match (raw.controller.kind, spec) {
+            (None, SystemSpec::Unicycle) | (Some(ControllerKind::Unicycle), SystemSpec::Unicycle) => {
+                ControllerKind::Unicycle
+            }
+            (None, _) | (Some(ControllerKind::Lqr), SystemSpec::Integrator { .. } | SystemSpec::Drag { .. }) => {
+                ControllerKind::Lqr
+            }
+            (Some(kind), _) => {
+                return Err(invalid(
+                    "controller.kind",
+                    format!("{kind:?}").to_lowercase(),
+                    "lqr needs a linearisable system (integrator, drag); unicycle only drives the unicycle",
+                ));
+            }
+        };
+        if controller == ControllerKind::Unicycle {
+            let c = &raw.controller;
+            for (name, v) in [("k_v", c.k_v), ("k_a", c.k_a), ("k_omega", c.k_omega), ("v_max", c.v_max), ("rho", c.rho)] {
+                positive(&format!("controller.{name}"), v)?;
+            }
+        }
+
+        let t = &raw.task;
+        exact_len("task.goal", &t.goal, k)?;
+        finite_all("task.goal", &t.goal)?;
+        let box_len = t.start_low.len();
+        if box_len != k && box_len != n {
+            return Err(invalid(
+                "task.start_low",
+                format!("{:?}", t.start_low),
+                &format!("needs {k} (position) or {n} (whole state) entries, got {box_len}"),
+            ));
+        }
+        exact_len("task.start_high", &t.start_high, box_len)?;
+        for i in 0..box_len {
             finite(&format!("task.start_low[{i}]"), t.start_low[i])?;
             finite(&format!("task.start_high[{i}]"), t.start_high[i])?;
             if t.start_low[i] > t.start_high[i] {
@@ -362,52 +807,57 @@ impl Config {
                 ));
             }
         }
+        let mut start_low = vec![0.0; n];
+        let mut start_high = vec![0.0; n];
+        start_low[..box_len].copy_from_slice(&t.start_low);
+        start_high[..box_len].copy_from_slice(&t.start_high);
         positive("task.dt", t.dt)?;
         positive("task.horizon", t.horizon)?;
         positive("task.dt_ref", t.dt_ref)?;
         let steps_f = (t.horizon / t.dt).round();
-        if !(1.0..=1e7).contains(&steps_f) {
+        if !(1.0..=MAX_STEPS as f64).contains(&steps_f) {
             return Err(invalid(
                 "task.horizon",
                 t.horizon,
-                &format!("gives {steps_f} steps of dt = {}; need 1..=1e7", t.dt),
+                &format!("gives {steps_f} steps of dt = {}; need 1..={MAX_STEPS}", t.dt),
             ));
         }
-        let n = 2 * r;
+        let steps = steps_f as usize;
         let q_lqr = diag("task.q_lqr", &t.q_lqr, n, true)?;
-        let r_lqr = diag("task.r_lqr", &t.r_lqr, 2, false)?;
+        let r_lqr = diag("task.r_lqr", &t.r_lqr, m, false)?;
+        let loss_weights = diag("task.loss_weights", &t.loss_weights, n, true)?;
 
         let e = &raw.env;
         if e.obstacles.is_empty() {
+            return Err(invalid("env.obstacles", "[]", "needs at least one obstacle"));
+        }
+        at_most("env.obstacles", e.obstacles.len(), MAX_OBSTACLES)?;
+        if steps * e.obstacles.len() > MAX_TAPE {
             return Err(invalid(
-                "env.obstacles",
-                "[]",
-                "needs at least one obstacle",
+                "task.horizon",
+                t.horizon,
+                &format!(
+                    "{steps} steps x {} obstacles exceed the tape limit {MAX_TAPE}",
+                    e.obstacles.len()
+                ),
             ));
         }
+        let mut shapes = Vec::with_capacity(e.obstacles.len());
         for (j, o) in e.obstacles.iter().enumerate() {
-            let f = |s: &str| format!("env.obstacles[{j}].{s}");
-            finite(&f("center_mean[0]"), o.center_mean[0])?;
-            finite(&f("center_mean[1]"), o.center_mean[1])?;
-            non_negative(&f("center_std"), o.center_std)?;
-            finite(&f("l_mean"), o.l_mean)?;
-            non_negative(&f("l_std"), o.l_std)?;
-            positive(&f("l_min"), o.l_min)?;
-            positive(&f("l_max"), o.l_max)?;
-            if o.l_min > o.l_max {
-                return Err(invalid(
-                    &f("l_max"),
-                    o.l_max,
-                    &format!("must be >= l_min = {}", o.l_min),
-                ));
-            }
-            finite(&f("theta_mean"), o.theta_mean)?;
-            non_negative(&f("theta_std"), o.theta_std)?;
+            shapes.push(check_obstacle(j, o, k)?);
+        }
+        if let Some(i) = (1..shapes.len()).find(|&i| param_len(shapes[i], &e.obstacles[i]) != param_len(shapes[0], &e.obstacles[0])) {
+            return Err(invalid(
+                &format!("env.obstacles[{i}].shape"),
+                &e.obstacles[i].shape,
+                "one alpha-net serves every obstacle, so all obstacles need parameter vectors of the same length",
+            ));
         }
         non_negative("env.min_h_start_goal", e.min_h_start_goal)?;
         if e.max_rejections == 0 {
             return Err(invalid("env.max_rejections", 0, "must be at least 1"));
         }
+        at_most("env.max_rejections", e.max_rejections, MAX_REJECTIONS)?;
 
         let c = &raw.ecbf;
         positive("ecbf.eps", c.eps)?;
@@ -427,11 +877,11 @@ impl Config {
 
         let net = &raw.net;
         if let Some(i) = net.hidden.iter().position(|&h| h == 0) {
-            return Err(invalid(
-                &format!("net.hidden[{i}]"),
-                0,
-                "must be at least 1",
-            ));
+            return Err(invalid(&format!("net.hidden[{i}]"), 0, "must be at least 1"));
+        }
+        at_most("net.hidden", net.hidden.len(), alphanet::MAX_LAYERS)?;
+        for (i, &h) in net.hidden.iter().enumerate() {
+            at_most(&format!("net.hidden[{i}]"), h, alphanet::MAX_LAYER_SIZE)?;
         }
         positive("net.init_scale", net.init_scale)?;
 
@@ -439,6 +889,8 @@ impl Config {
         if tr.envs == 0 {
             return Err(invalid("train.envs", 0, "must be at least 1"));
         }
+        at_most("train.envs", tr.envs, MAX_ENVS)?;
+        at_most("train.iterations", tr.iterations, MAX_ITERATIONS)?;
         positive("train.learning_rate", tr.learning_rate)?;
         if tr.checkpoint_every == 0 {
             return Err(invalid("train.checkpoint_every", 0, "must be at least 1"));
@@ -448,14 +900,12 @@ impl Config {
         if ev.subtasks == 0 {
             return Err(invalid("eval.subtasks", 0, "must be at least 1"));
         }
+        at_most("eval.experiments", ev.experiments, MAX_EXPERIMENTS)?;
         if ev.experiments == 0 || !ev.experiments.is_multiple_of(ev.subtasks) {
             return Err(invalid(
                 "eval.experiments",
                 ev.experiments,
-                &format!(
-                    "must be a positive multiple of eval.subtasks = {}",
-                    ev.subtasks
-                ),
+                &format!("must be a positive multiple of eval.subtasks = {}", ev.subtasks),
             ));
         }
         if ev.seed == tr.seed {
@@ -468,15 +918,25 @@ impl Config {
         non_negative("eval.random_width", ev.random_width)?;
 
         Ok(Self {
-            steps: steps_f as usize,
+            raw,
+            spec,
+            controller,
+            steps,
             q_lqr,
             r_lqr,
-            raw,
+            loss_weights,
+            start_low,
+            start_high,
+            shapes,
+            limits,
         })
     }
 
     /// Applies `edit` to a copy of the raw configuration and validates the result (used for
     /// command-line overrides such as `--iterations`).
+    ///
+    /// # Errors
+    /// Those of [`Config::validate`].
     pub fn with(&self, edit: impl FnOnce(&mut RawConfig)) -> Result<Self> {
         let mut raw = self.raw.clone();
         edit(&mut raw);
@@ -491,17 +951,33 @@ impl Config {
     /// The resolved configuration as TOML, every default written out.
     pub fn to_toml(&self) -> String {
         // Invariant: RawConfig holds only TOML-representable values (no maps with
-        // non-string keys, no NaN after validation).
+        // non-string keys, no NaN after validation; infinite limits are written as inf).
         toml::to_string_pretty(&self.raw).expect("a validated config serialises")
     }
 
-    /// Chain order `r`.
-    pub fn order(&self) -> usize {
-        self.raw.system.order
+    /// The system.
+    pub fn system(&self) -> SystemSpec {
+        self.spec
     }
-    /// State dimension `n = 2 r`.
+    /// The performance controller.
+    pub fn controller(&self) -> ControllerKind {
+        self.controller
+    }
+    /// Relative degree `r` of the barriers (the chain order for chains).
+    pub fn order(&self) -> usize {
+        self.spec.order()
+    }
+    /// State dimension `n`.
     pub fn state_dim(&self) -> usize {
-        2 * self.raw.system.order
+        self.spec.state_dim()
+    }
+    /// Input dimension.
+    pub fn input_dim(&self) -> usize {
+        self.spec.input_dim()
+    }
+    /// Position dimension.
+    pub fn position_dim(&self) -> usize {
+        self.spec.position_dim()
     }
     /// Number of control steps per episode.
     pub fn steps(&self) -> usize {
@@ -515,13 +991,37 @@ impl Config {
     pub fn q_lqr(&self) -> &[f64] {
         &self.q_lqr
     }
-    /// Diagonal of `R_lqr`, length 2.
+    /// Diagonal of `R_lqr`, length `m`.
     pub fn r_lqr(&self) -> &[f64] {
         &self.r_lqr
+    }
+    /// Loss weights, length `n`.
+    pub fn loss_weights(&self) -> &[f64] {
+        &self.loss_weights
+    }
+    /// Lower corner of the start box of the whole state.
+    pub fn start_low(&self) -> &[f64] {
+        &self.start_low
+    }
+    /// Upper corner of the start box of the whole state.
+    pub fn start_high(&self) -> &[f64] {
+        &self.start_high
+    }
+    /// The shape of every obstacle.
+    pub fn shapes(&self) -> &[ShapeKind] {
+        &self.shapes
+    }
+    /// Input limits `(u_min, u_max)`, if any.
+    pub fn limits(&self) -> Option<(&[f64], &[f64])> {
+        self.limits.as_ref().map(|(a, b)| (a.as_slice(), b.as_slice()))
     }
     /// The task section.
     pub fn task(&self) -> &TaskConfig {
         &self.raw.task
+    }
+    /// The controller section.
+    pub fn controller_config(&self) -> &ControllerConfig {
+        &self.raw.controller
     }
     /// The environment section.
     pub fn env(&self) -> &EnvConfig {
@@ -543,10 +1043,26 @@ impl Config {
     pub fn eval(&self) -> &EvalConfig {
         &self.raw.eval
     }
-    /// The goal state `x_goal` (position from the config, higher derivatives zero).
+    /// The goal state `x_goal` (position from the config, the rest zero).
     pub fn x_goal(&self) -> Vec<f64> {
         let mut x = vec![0.0; self.state_dim()];
-        x[..2].copy_from_slice(&self.raw.task.goal);
+        x[..self.position_dim()].copy_from_slice(&self.raw.task.goal);
         x
+    }
+    /// Length of every obstacle's parameter vector (the alpha-net's `env_dim`).
+    pub fn env_dim(&self) -> usize {
+        param_len(self.shapes[0], &self.raw.env.obstacles[0])
+    }
+}
+
+/// Number of parameters of a sampled obstacle of `kind`.
+fn param_len(kind: ShapeKind, o: &ObstacleConfig) -> usize {
+    match kind {
+        ShapeKind::Ellipse => 5,
+        ShapeKind::Ellipsoid => 6,
+        ShapeKind::Circle | ShapeKind::HalfPlane => 3,
+        ShapeKind::Sphere | ShapeKind::HalfSpace => 4,
+        ShapeKind::Polygon => o.vertices.len(),
+        _ => 0,
     }
 }

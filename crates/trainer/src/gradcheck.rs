@@ -1,15 +1,19 @@
 //! Gradient check of the whole BPTT pipeline: the analytic `dL/dtheta` (alpha-net, head,
-//! rollout, QP adjoint) against central finite differences of the episode loss along
-//! random unit directions in parameter space, on several sampled episodes.
+//! rollout, QP adjoint, system adjoint) against central finite differences of the episode
+//! loss along random unit directions in parameter space, on several sampled episodes.
+//!
+//! The episodes come from the configuration's own distributions (so moving starts, limits
+//! and nonlinear systems are checked wherever a config has them).
 
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::Result;
 use crate::config::Config;
-use crate::rollout::{Plant, QpKind};
+use crate::problem::problem;
+use crate::rollout::QpKind;
 use crate::sampler::{Stream, episode_rng, sample_episodes};
-use crate::train::{Scratch, TrainState, episode_loss_grad};
+use crate::train::{TrainState, episode_loss_grad};
 
 /// Settings of [`gradcheck`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -53,29 +57,22 @@ pub struct DirectionCheck {
 
 /// Checks the BPTT gradient of `state`'s network under `cfg`. Returns every direction's
 /// result; the caller compares the largest relative error with its tolerance.
-pub fn gradcheck(
-    cfg: &Config,
-    state: &TrainState,
-    opts: &GradcheckOptions,
-) -> Result<Vec<DirectionCheck>> {
-    let plant = Plant::new(cfg)?;
+///
+/// # Errors
+/// Those of the sampler, the rollout and the net.
+pub fn gradcheck(cfg: &Config, state: &TrainState, opts: &GradcheckOptions) -> Result<Vec<DirectionCheck>> {
+    state.check_fits(cfg)?;
+    let problem = problem(cfg)?;
     let episodes = sample_episodes(cfg, opts.seed, Stream::Other(1), opts.episodes)?;
     let m = cfg.env().obstacles.len();
-    let mut scratch = Scratch::new(&plant, &state.net, m)?;
+    let mut ws: Vec<_> = (0..m).map(|_| state.net.workspace()).collect();
     let np = state.net.num_params();
     let mut rng = episode_rng(opts.seed, Stream::Other(2), 0);
     let mut out = Vec::new();
     let mut net = state.net.clone();
     for (i, ep) in episodes.iter().enumerate() {
         let mut grad = vec![0.0; np];
-        episode_loss_grad(
-            &plant,
-            &state.net,
-            ep,
-            opts.kind,
-            &mut scratch,
-            Some(&mut grad),
-        )?;
+        episode_loss_grad(&*problem, &state.net, ep, opts.kind, &mut ws, Some(&mut grad))?;
         for _ in 0..opts.directions {
             let mut v: Vec<f64> = (0..np).map(|_| StandardNormal.sample(&mut rng)).collect();
             // Mix in a sparse component so single large-gradient weights are exercised too.
@@ -88,7 +85,7 @@ pub fn gradcheck(
                 for ((p, p0), d) in net.params_mut().iter_mut().zip(state.net.params()).zip(&v) {
                     *p = p0 + sign * opts.step * d;
                 }
-                Ok(episode_loss_grad(&plant, &net, ep, opts.kind, &mut scratch, None)?.loss)
+                Ok(episode_loss_grad(&*problem, &net, ep, opts.kind, &mut ws, None)?.loss)
             };
             let fd = (loss_at(1.0)? - loss_at(-1.0)?) / (2.0 * opts.step);
             let rel = (analytic - fd).abs() / analytic.abs().max(fd.abs()).max(1e-8);

@@ -1,10 +1,13 @@
-//! Seeded samplers for the environment distribution `P_e` and the start distribution `P_0`
-//! (DESIGN 3), with rejection of draws where the start or the goal is too close to an
-//! obstacle (`h < env.min_h_start_goal`).
+//! Seeded samplers for the environment distribution `P_e` and the start distribution `P_0`,
+//! with rejection of draws where the start or the goal is too close to an obstacle
+//! (`h < env.min_h_start_goal`).
 //!
 //! Every episode has its own generator, derived from `(seed, stream, index)` by a
 //! SplitMix64 mix, so a sample never depends on how episodes are spread over threads.
+//! Rejection gives up with an error after `env.max_rejections` draws in a row (bounded by
+//! the config validation), so an unsatisfiable distribution cannot hang.
 
+use ecbf::{Shape, ShapeKind};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -12,12 +15,13 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::config::{Config, ObstacleConfig};
 use crate::{Error, Result};
 
-/// One episode's environment and start: `e_j = [cx, cy, l1, l2, theta]` per obstacle and
-/// the initial state `x_0` (position from the start box, higher derivatives zero).
+/// One episode's environment and start: the parameter vector of every obstacle (its
+/// barrier's `theta`, e.g. `[cx, cy, l1, l2, theta]` for an ellipse) and the initial
+/// state `x_0`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Episode {
-    /// Environment vectors, one per obstacle.
-    pub envs: Vec<[f64; 5]>,
+    /// Obstacle parameters, one vector per obstacle.
+    pub envs: Vec<Vec<f64>>,
     /// Initial state, length `n`.
     pub x0: Vec<f64>,
 }
@@ -71,58 +75,111 @@ fn truncated_normal(
         .find(|v| (lo..=hi).contains(v))
 }
 
+fn truncation_error(which: usize, field: &str, mean: f64, std: f64, lo: f64, hi: f64, tries: usize) -> Error {
+    Error::Config {
+        field: format!("env.obstacles[{which}].{field}"),
+        value: mean.to_string(),
+        reason: format!("N({mean}, {std}^2) truncated to [{lo}, {hi}] rejected {tries} draws in a row"),
+    }
+}
+
 fn sample_obstacle(
     rng: &mut Xoshiro256PlusPlus,
+    kind: ShapeKind,
     o: &ObstacleConfig,
     tries: usize,
     which: usize,
-) -> Result<[f64; 5]> {
-    let cx = normal(rng, o.center_mean[0], o.center_std);
-    let cy = normal(rng, o.center_mean[1], o.center_std);
-    let mut l = [0.0; 2];
-    for li in &mut l {
-        *li =
-            truncated_normal(rng, o.l_mean, o.l_std, o.l_min, o.l_max, tries).ok_or_else(|| {
-                Error::Config {
-                    field: format!("env.obstacles[{which}].l_mean"),
-                    value: o.l_mean.to_string(),
-                    reason: format!(
-                        "N({}, {}^2) truncated to [{}, {}] rejected {tries} draws in a row",
-                        o.l_mean, o.l_std, o.l_min, o.l_max
-                    ),
-                }
-            })?;
-    }
-    let theta = normal(rng, o.theta_mean, o.theta_std);
-    Ok([cx, cy, l[0], l[1], theta])
+) -> Result<Vec<f64>> {
+    let center: Vec<f64> = o.center_mean.iter().map(|&m| normal(rng, m, o.center_std)).collect();
+    let weight = |rng: &mut Xoshiro256PlusPlus| {
+        truncated_normal(rng, o.l_mean, o.l_std, o.l_min, o.l_max, tries)
+            .ok_or_else(|| truncation_error(which, "l_mean", o.l_mean, o.l_std, o.l_min, o.l_max, tries))
+    };
+    Ok(match kind {
+        ShapeKind::Ellipse => {
+            let l1 = weight(rng)?;
+            let l2 = weight(rng)?;
+            let theta = normal(rng, o.theta_mean, o.theta_std);
+            vec![center[0], center[1], l1, l2, theta]
+        }
+        ShapeKind::Ellipsoid => {
+            let mut e = center;
+            for _ in 0..3 {
+                e.push(weight(rng)?);
+            }
+            e
+        }
+        ShapeKind::Circle | ShapeKind::Sphere => {
+            let r = truncated_normal(rng, o.radius_mean, o.radius_std, o.radius_min, o.radius_max, tries)
+                .ok_or_else(|| {
+                    truncation_error(which, "radius_mean", o.radius_mean, o.radius_std, o.radius_min, o.radius_max, tries)
+                })?;
+            let mut e = center;
+            e.push(r);
+            e
+        }
+        ShapeKind::HalfPlane | ShapeKind::HalfSpace => {
+            let mut e = o.normal.clone();
+            e.push(normal(rng, o.offset_mean, o.offset_std));
+            e
+        }
+        _ => o
+            .vertices
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + center[i % 2])
+            .collect(),
+    })
 }
 
-/// `h(y) = (y - c)^T Q (y - c) - 1` of an environment vector (DESIGN 2.2); `-inf` for an
-/// invalid one (non-positive or non-finite axes), so that it is always rejected.
-pub fn h_at(e: &[f64; 5], y: [f64; 2]) -> f64 {
-    ecbf::Ellipse::new(*e, 1).map_or(f64::NEG_INFINITY, |el| el.h_at(y))
+/// The barrier of obstacle `j` of `cfg` with parameters `env`.
+///
+/// # Errors
+/// The shape's validation error (for example a non-positive axis).
+pub fn barrier(cfg: &Config, j: usize, env: &[f64]) -> Result<Shape> {
+    let kind = *cfg.shapes().get(j).ok_or_else(|| Error::Shape(format!(
+        "obstacle {j} of a config with {} obstacles",
+        cfg.shapes().len()
+    )))?;
+    Ok(Shape::new(kind, env)?)
+}
+
+/// `h` (no margin) of obstacle `j` with parameters `env` at the position `y` (the leading
+/// entries of a state); `-inf` for invalid parameters, so that such a draw is rejected.
+pub fn h_at(cfg: &Config, j: usize, env: &[f64], y: &[f64]) -> f64 {
+    let Ok(b) = barrier(cfg, j, env) else {
+        return f64::NEG_INFINITY;
+    };
+    let mut x = [0.0; ecbf::MAX_POS_DIM];
+    let k = y.len().min(ecbf::MAX_POS_DIM);
+    x[..k].copy_from_slice(&y[..k]);
+    ecbf::Barrier::<{ ecbf::MAX_POS_DIM }>::h(&b, &x)
 }
 
 /// Draws one episode from `P_e x P_0` with rejection.
+///
+/// # Errors
+/// [`Error::Config`] when `env.max_rejections` draws in a row are rejected.
 pub fn sample_episode(cfg: &Config, rng: &mut Xoshiro256PlusPlus) -> Result<Episode> {
     let env = cfg.env();
-    let task = cfg.task();
+    let goal = &cfg.task().goal;
+    let (lo, hi) = (cfg.start_low(), cfg.start_high());
+    let k = cfg.position_dim();
     let tries = env.max_rejections;
     for _ in 0..tries {
-        let y0 = [
-            rng.random_range(task.start_low[0]..=task.start_high[0]),
-            rng.random_range(task.start_low[1]..=task.start_high[1]),
-        ];
+        let x0: Vec<f64> = lo
+            .iter()
+            .zip(hi)
+            .map(|(&a, &b)| if a == b { a } else { rng.random_range(a..=b) })
+            .collect();
         let mut envs = Vec::with_capacity(env.obstacles.len());
-        for (j, o) in env.obstacles.iter().enumerate() {
-            envs.push(sample_obstacle(rng, o, tries, j)?);
+        for (j, (o, &kind)) in env.obstacles.iter().zip(cfg.shapes()).enumerate() {
+            envs.push(sample_obstacle(rng, kind, o, tries, j)?);
         }
-        let ok = envs.iter().all(|e| {
-            h_at(e, y0) >= env.min_h_start_goal && h_at(e, task.goal) >= env.min_h_start_goal
+        let ok = envs.iter().enumerate().all(|(j, e)| {
+            h_at(cfg, j, e, &x0[..k]) >= env.min_h_start_goal && h_at(cfg, j, e, goal) >= env.min_h_start_goal
         });
         if ok {
-            let mut x0 = vec![0.0; cfg.state_dim()];
-            x0[..2].copy_from_slice(&y0);
             return Ok(Episode { envs, x0 });
         }
     }
@@ -136,12 +193,10 @@ pub fn sample_episode(cfg: &Config, rng: &mut Xoshiro256PlusPlus) -> Result<Epis
 }
 
 /// Draws episodes `0..count` of `stream`, each from its own generator.
-pub fn sample_episodes(
-    cfg: &Config,
-    seed: u64,
-    stream: Stream,
-    count: usize,
-) -> Result<Vec<Episode>> {
+///
+/// # Errors
+/// Those of [`sample_episode`].
+pub fn sample_episodes(cfg: &Config, seed: u64, stream: Stream, count: usize) -> Result<Vec<Episode>> {
     (0..count as u64)
         .map(|i| sample_episode(cfg, &mut episode_rng(seed, stream, i)))
         .collect()

@@ -1,0 +1,397 @@
+//! From a configuration to a running problem: the one place where the runtime
+//! configuration (system kind, order, dimension) picks the compile-time types
+//! (`Rollout<Sys, Ctrl, N, M>`), behind the object-safe [`Problem`] and [`DynRollout`].
+//!
+//! Everything above (training, evaluation, the command line, the Python bindings) talks to
+//! a [`Problem`]; every hot loop below runs monomorphised for the concrete system, so the
+//! integrator chain keeps its unrolled fast path.
+
+use std::sync::Arc;
+
+use alphanet::{AlphaNet, AlphaNetWorkspace};
+use dynamics::{
+    Controller, Drag, IntegratorChain, LinearFeedback, PointMassDrag, System, Unicycle, UnicycleGains,
+    UnicycleGoal, lqr_feedback,
+};
+use ecbf::RowOptions;
+use rayon::prelude::*;
+
+use crate::config::{Config, ControllerKind, SystemSpec};
+use crate::rollout::{Audit, Outcome, Plant, PlantSettings, QpKind, Rollout};
+use crate::sampler::Episode;
+use crate::{Error, Result};
+
+/// One episode's recorded trajectory, flattened row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trajectory {
+    /// States `x_0..x_T`, `(T + 1) x n`.
+    pub states: Vec<f64>,
+    /// Performance inputs, `T x M`.
+    pub u_perf: Vec<f64>,
+    /// Filtered inputs, `T x M`.
+    pub u: Vec<f64>,
+    /// Slacks, `T x m`.
+    pub delta: Vec<f64>,
+    /// The true `h` of every obstacle at every sample, `(T + 1) x m`.
+    pub h: Vec<f64>,
+    /// State dimension `n`.
+    pub n: usize,
+    /// Input dimension `M`.
+    pub inputs: usize,
+    /// Number of obstacles `m`.
+    pub obstacles: usize,
+}
+
+/// A rollout of some system behind a trait object (a [`Rollout`] with its plant).
+pub trait DynRollout: Send {
+    /// Runs one episode with poles `p` (`m x r`); see [`Rollout::forward`].
+    ///
+    /// # Errors
+    /// Those of [`Rollout::forward`].
+    fn forward(&mut self, episode: &Episode, p: &[f64], kind: QpKind) -> Result<Outcome>;
+    /// BPTT of the last forward; see [`Rollout::backward`].
+    ///
+    /// # Errors
+    /// Those of [`Rollout::backward`].
+    fn backward(&mut self, p_bar: &mut [f64], x0_bar: &mut [f64]) -> Result<()>;
+    /// The continuous-time audit of the last forward; see [`Rollout::audit`].
+    ///
+    /// # Errors
+    /// Those of [`Rollout::audit`].
+    fn audit(&self) -> Result<Audit>;
+    /// The recorded trajectory of the last forward.
+    fn trajectory(&self) -> Trajectory;
+    /// `dt sum_t |u_t - u_perf,t|^2` of the last forward.
+    fn filter_effort(&self) -> f64;
+    /// The final state `x_T` of the last forward.
+    fn final_state(&self) -> Vec<f64>;
+}
+
+/// A configured problem: system, controller, obstacles, loss (object-safe).
+pub trait Problem: Send + Sync {
+    /// The configuration it was built from.
+    fn config(&self) -> &Config;
+    /// Fresh rollout buffers.
+    ///
+    /// # Errors
+    /// Those of [`Rollout::new`].
+    fn rollout(&self) -> Result<Box<dyn DynRollout>>;
+    /// `eta0 = [h, ..., h^(r-1)]` of the filter barrier of obstacle `j` (parameters `env`)
+    /// at `x0`.
+    ///
+    /// # Errors
+    /// The barrier's and the Lie derivatives' errors, [`Error::Shape`].
+    fn eta0(&self, j: usize, env: &[f64], x0: &[f64]) -> Result<Vec<f64>>;
+    /// Mean loss and mean gradient of `net` over `episodes` (parallel, reduced in episode
+    /// order: bit-identical for any thread count).
+    ///
+    /// # Errors
+    /// Those of the net, the rollouts and the sampler.
+    fn batch_loss_grad(&self, net: &AlphaNet, episodes: &[Episode], kind: QpKind) -> Result<Batch>;
+}
+
+/// One episode's result inside a [`Batch`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeSummary {
+    /// Loss terms and infeasibility count.
+    pub outcome: Outcome,
+    /// Smallest pole of the episode.
+    pub p_min: f64,
+    /// Largest pole of the episode.
+    pub p_max: f64,
+}
+
+/// Losses of a batch of episodes and their mean gradient.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Batch {
+    /// Per-episode results, in episode order.
+    pub episodes: Vec<EpisodeSummary>,
+    /// Mean of the episodes' `dL/dtheta`.
+    pub grad: Vec<f64>,
+}
+
+/// The alpha-net's poles for every obstacle of `episode` (`m x r` into `p`), one
+/// workspace per obstacle (`ws`).
+///
+/// # Errors
+/// [`Error::Shape`] for buffers of the wrong size, and those of [`Problem::eta0`] and the
+/// net.
+pub fn net_poles(
+    problem: &dyn Problem,
+    net: &AlphaNet,
+    episode: &Episode,
+    ws: &mut [AlphaNetWorkspace],
+    p: &mut [f64],
+) -> Result<()> {
+    let cfg = problem.config();
+    let r = cfg.order();
+    if ws.len() < episode.envs.len() || p.len() != episode.envs.len() * r {
+        return Err(Error::Shape(format!(
+            "episode with {} obstacles for buffers of {} workspaces and {} poles",
+            episode.envs.len(),
+            ws.len(),
+            p.len()
+        )));
+    }
+    for (j, e) in episode.envs.iter().enumerate() {
+        let eta0 = problem.eta0(j, e, &episode.x0)?;
+        net.poles(
+            e,
+            &episode.x0,
+            &[],
+            &eta0,
+            cfg.ecbf().eps,
+            &mut ws[j],
+            &mut p[j * r..(j + 1) * r],
+        )?;
+    }
+    Ok(())
+}
+
+struct Typed<Sys, Ctrl, const N: usize, const M: usize> {
+    cfg: Config,
+    plant: Arc<Plant<Sys, Ctrl, N, M>>,
+}
+
+struct TypedRollout<Sys, Ctrl, const N: usize, const M: usize> {
+    plant: Arc<Plant<Sys, Ctrl, N, M>>,
+    rollout: Rollout<Sys, Ctrl, N, M>,
+}
+
+impl<Sys, Ctrl, const N: usize, const M: usize> DynRollout for TypedRollout<Sys, Ctrl, N, M>
+where
+    Sys: System<N, M> + Clone + 'static,
+    Ctrl: Controller<N, M> + 'static,
+{
+    fn forward(&mut self, episode: &Episode, p: &[f64], kind: QpKind) -> Result<Outcome> {
+        self.rollout.forward(&self.plant, &episode.envs, &episode.x0, p, kind)
+    }
+
+    fn backward(&mut self, p_bar: &mut [f64], x0_bar: &mut [f64]) -> Result<()> {
+        self.rollout.backward(&self.plant, p_bar, x0_bar)
+    }
+
+    fn audit(&self) -> Result<Audit> {
+        self.rollout.audit(&self.plant)
+    }
+
+    fn trajectory(&self) -> Trajectory {
+        let r = &self.rollout;
+        let m = r.obstacles();
+        let states: Vec<f64> = r.states().iter().flatten().copied().collect();
+        let u_perf: Vec<f64> = r.u_perf().iter().flatten().copied().collect();
+        let u: Vec<f64> = r.solutions().iter().flat_map(|s| s.u().to_vec()).collect();
+        let delta: Vec<f64> = r.solutions().iter().flat_map(|s| s.delta().to_vec()).collect();
+        let mut h = Vec::with_capacity(r.states().len() * m);
+        for x in r.states() {
+            for b in r.filter().barriers() {
+                h.push(ecbf::Barrier::<N>::h(b, x));
+            }
+        }
+        Trajectory {
+            states,
+            u_perf,
+            u,
+            delta,
+            h,
+            n: N,
+            inputs: M,
+            obstacles: m,
+        }
+    }
+
+    fn filter_effort(&self) -> f64 {
+        let r = &self.rollout;
+        let dt = self.plant.system.dt();
+        dt * r
+            .solutions()
+            .iter()
+            .zip(r.u_perf())
+            .map(|(s, up)| s.u().iter().zip(up).map(|(u, v)| (u - v) * (u - v)).sum::<f64>())
+            .sum::<f64>()
+    }
+
+    fn final_state(&self) -> Vec<f64> {
+        self.rollout.states().last().map_or_else(Vec::new, |x| x.to_vec())
+    }
+}
+
+impl<Sys, Ctrl, const N: usize, const M: usize> Problem for Typed<Sys, Ctrl, N, M>
+where
+    Sys: System<N, M> + Clone + 'static,
+    Ctrl: Controller<N, M> + Clone + 'static,
+{
+    fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    fn rollout(&self) -> Result<Box<dyn DynRollout>> {
+        Ok(Box::new(TypedRollout {
+            plant: Arc::clone(&self.plant),
+            rollout: Rollout::new(&self.plant)?,
+        }))
+    }
+
+    fn eta0(&self, j: usize, env: &[f64], x0: &[f64]) -> Result<Vec<f64>> {
+        let x0 = dynamics::check_state::<N>("x0", x0)?;
+        Ok(self.plant.eta0(j, env, &x0)?.eta().to_vec())
+    }
+
+    fn batch_loss_grad(&self, net: &AlphaNet, episodes: &[Episode], kind: QpKind) -> Result<Batch> {
+        let m = self.plant.shapes().len();
+        let r = self.plant.order();
+        let plant = &*self.plant;
+        let mut tapes: Vec<(Vec<AlphaNetWorkspace>, Vec<f64>)> = episodes
+            .iter()
+            .map(|_| ((0..m).map(|_| net.workspace()).collect(), vec![0.0; m * r]))
+            .collect();
+        let per: Vec<Result<EpisodeSummary>> = episodes
+            .par_iter()
+            .zip(tapes.par_iter_mut())
+            .map_init(
+                || (Rollout::new(plant), vec![0.0; m * r], vec![0.0; N]),
+                |(rollout, p, x0_bar), (ep, (ws, p_bar))| {
+                    let rollout = rollout.as_mut().map_err(|e| Error::Shape(e.to_string()))?;
+                    if ep.envs.len() != m {
+                        return Err(Error::Shape(format!(
+                            "batch of {m}-obstacle episodes holds one with {}",
+                            ep.envs.len()
+                        )));
+                    }
+                    net_poles(self, net, ep, ws, p)?;
+                    let outcome = rollout.forward(plant, &ep.envs, &ep.x0, p, kind)?;
+                    rollout.backward(plant, p_bar, x0_bar)?;
+                    Ok(EpisodeSummary {
+                        outcome,
+                        p_min: p.iter().copied().fold(f64::INFINITY, f64::min),
+                        p_max: p.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                    })
+                },
+            )
+            .collect();
+        let mut grad = vec![0.0; net.num_params()];
+        let mut summaries = Vec::with_capacity(episodes.len());
+        let inv = 1.0 / episodes.len().max(1) as f64;
+        for (item, (ws, p_bar)) in per.into_iter().zip(&mut tapes) {
+            summaries.push(item?);
+            p_bar.iter_mut().for_each(|g| *g *= inv);
+            for (j, w) in ws.iter_mut().enumerate() {
+                net.poles_backward(w, &p_bar[j * r..(j + 1) * r], &mut grad, None)?;
+            }
+        }
+        Ok(Batch {
+            episodes: summaries,
+            grad,
+        })
+    }
+}
+
+fn settings<const N: usize>(cfg: &Config) -> PlantSettings<N> {
+    let mut x_goal = [0.0; N];
+    x_goal.copy_from_slice(&cfg.x_goal());
+    let mut weights = [0.0; N];
+    weights.copy_from_slice(cfg.loss_weights());
+    PlantSettings {
+        x_goal,
+        weights,
+        steps: cfg.steps(),
+        state_weight: cfg.dt() / cfg.task().dt_ref,
+        lambda_delta: cfg.ecbf().lambda_delta,
+        zeta: cfg.ecbf().zeta,
+        eps: cfg.ecbf().eps,
+        r: cfg.order(),
+        rows: RowOptions {
+            margin: cfg.ecbf().h_margin,
+            sampled_data: cfg.ecbf().sampled_data,
+        },
+        shapes: cfg.shapes().to_vec(),
+    }
+}
+
+fn typed<Sys, Ctrl, const N: usize, const M: usize>(cfg: &Config, system: Sys, controller: Ctrl) -> Arc<dyn Problem>
+where
+    Sys: System<N, M> + Clone + 'static,
+    Ctrl: Controller<N, M> + Clone + 'static,
+{
+    Arc::new(Typed {
+        cfg: cfg.clone(),
+        plant: Arc::new(Plant::new(system, controller, settings::<N>(cfg))),
+    })
+}
+
+fn lqr<Sys, const N: usize, const M: usize>(cfg: &Config, sys: Sys) -> Result<Arc<dyn Problem>>
+where
+    Sys: System<N, M> + Clone + 'static,
+{
+    let mut x_goal = [0.0; N];
+    x_goal.copy_from_slice(&cfg.x_goal());
+    let mut q = [0.0; N];
+    q.copy_from_slice(cfg.q_lqr());
+    let mut r = [0.0; M];
+    r.copy_from_slice(cfg.r_lqr());
+    let (k, _): (LinearFeedback<N, M>, _) = lqr_feedback(&sys, &x_goal, &[0.0; M], &q, &r)?;
+    Ok(typed(cfg, sys, k))
+}
+
+macro_rules! chains {
+    ($cfg:expr, $order:expr, $dim:expr; $(($r:literal, $d:literal, $n:literal)),* $(,)?) => {
+        match ($order, $dim) {
+            $(($r, $d) => lqr::<_, $n, $d>($cfg, IntegratorChain::<$n, $d>::new($cfg.dt())?),)*
+            (r, d) => Err(Error::Config {
+                field: "system.order".to_owned(),
+                value: r.to_string(),
+                reason: format!("no integrator chain of order {r} in {d} dimensions is built in"),
+            }),
+        }
+    };
+}
+
+/// The problem of a validated configuration (solves the LQR design once).
+///
+/// # Errors
+/// [`Error::Dynamics`] from the system constructors or the Riccati solve, [`Error::Config`]
+/// for a system that is not built in.
+///
+/// # Example
+/// ```
+/// let cfg = trainer::Config::from_toml_str("[system]\norder = 2\n")?;
+/// let problem = trainer::problem::problem(&cfg)?;
+/// assert_eq!(problem.config().state_dim(), 4);
+/// # Ok::<(), trainer::Error>(())
+/// ```
+pub fn problem(cfg: &Config) -> Result<Arc<dyn Problem>> {
+    let substeps = cfg.raw().system.substeps;
+    match (cfg.system(), cfg.controller()) {
+        (SystemSpec::Integrator { order, dim }, _) => chains!(cfg, order, dim;
+            (1, 1, 1), (2, 1, 2), (3, 1, 3), (4, 1, 4),
+            (1, 2, 2), (2, 2, 4), (3, 2, 6), (4, 2, 8), (5, 2, 10), (6, 2, 12), (7, 2, 14), (8, 2, 16),
+            (1, 3, 3), (2, 3, 6), (3, 3, 9), (4, 3, 12),
+        ),
+        (SystemSpec::Unicycle, _) => {
+            let c = cfg.controller_config();
+            let goal = [cfg.task().goal[0], cfg.task().goal[1]];
+            let gains = UnicycleGains {
+                k_v: c.k_v,
+                k_a: c.k_a,
+                k_omega: c.k_omega,
+                v_max: c.v_max,
+                rho: c.rho,
+            };
+            let ctrl = UnicycleGoal::new(goal, gains)?;
+            debug_assert_eq!(cfg.controller(), ControllerKind::Unicycle);
+            Ok(typed::<_, _, 4, 2>(cfg, Unicycle::new(cfg.dt(), substeps)?, ctrl))
+        }
+        (SystemSpec::Drag { dim }, _) => {
+            let d = cfg.raw().system.drag;
+            let drag = Drag {
+                c_lin: d.c_lin,
+                c_quad: d.c_quad,
+                sigma: d.sigma,
+            };
+            match dim {
+                2 => lqr::<_, 4, 2>(cfg, PointMassDrag::<4, 2>::new(drag, cfg.dt(), substeps)?),
+                _ => lqr::<_, 6, 3>(cfg, PointMassDrag::<6, 3>::new(drag, cfg.dt(), substeps)?),
+            }
+        }
+    }
+}
