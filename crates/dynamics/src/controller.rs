@@ -56,9 +56,7 @@ impl<const N: usize, const M: usize> LinearFeedback<N, M> {
     /// # Errors
     /// [`Error::NonFinite`] in any entry.
     pub fn new(gain: [[f64; N]; M], x_ref: [f64; N], u_ref: [f64; M]) -> Result<Self> {
-        for row in &gain {
-            check_finite("gain", row)?;
-        }
+        check_finite("gain", gain.as_flattened())?;
         check_finite("x_ref", &x_ref)?;
         check_finite("u_ref", &u_ref)?;
         Ok(Self { gain, x_ref, u_ref })
@@ -80,8 +78,8 @@ impl<const N: usize, const M: usize> Controller<N, M> for LinearFeedback<N, M> {
     fn control<S: Scalar>(&self, x: &[S; N]) -> [S; M] {
         std::array::from_fn(|i| {
             let mut acc = S::zero();
-            for k in 0..N {
-                acc += (x[k] - self.x_ref[k]) * self.gain[i][k];
+            for ((xk, rk), gk) in x.iter().zip(&self.x_ref).zip(&self.gain[i]) {
+                acc += (*xk - *rk) * *gk;
             }
             -acc + self.u_ref[i]
         })

@@ -6,9 +6,11 @@
 //! ```
 //!
 //! a nonlinear drift with a constant input matrix `g = [0; I]`. `|v|_s` is a smooth stand-in
-//! for the speed `|v|` (within `sigma / 2` of it, exact as `|v| -> infinity`, and smooth at
-//! rest, so the Lie derivatives of every order exist). The position is `p`; a barrier on it
-//! has relative degree 2. The held input is integrated with RK4 ([`System::step`]'s default).
+//! for the speed `|v|`: `|v| - sigma < |v|_s <= |v|`, both vanish at rest, the gap
+//! `|v| - |v|_s` grows to `sigma` and the ratio `|v|_s / |v|` tends to 1 as `|v| -> infinity`,
+//! and it is smooth at rest (`|v|_s ~ |v|^2 / (2 sigma)`), so the Lie derivatives of every
+//! order exist. The position is `p`; a barrier on it has relative degree 2. The held input
+//! is integrated with RK4 ([`System::step`]'s default).
 
 use crate::ad::Scalar;
 use crate::system::{MAX_SUBSTEPS, System};
@@ -106,8 +108,8 @@ impl<const N: usize, const D: usize> System<N, D> for PointMassDrag<N, D> {
     #[inline]
     fn drift<S: Scalar>(&self, x: &[S; N]) -> [S; N] {
         let mut v2 = S::zero();
-        for i in D..N {
-            v2 += x[i] * x[i];
+        for xi in &x[D..] {
+            v2 += *xi * *xi;
         }
         let sigma = self.drag.sigma;
         let speed = (v2 + sigma * sigma).sqrt() - sigma;

@@ -1,4 +1,4 @@
-//! Continuous-time LQR from the algebraic Riccati equation (DESIGN 2.6).
+//! Continuous-time LQR from the algebraic Riccati equation.
 //!
 //! For `x' = A x + B u` and the cost `int x^T Q x + u^T R u dt`, the optimal feedback is
 //! `u = -K x` with `K = R^{-1} B^T P` and `P` the stabilising solution of

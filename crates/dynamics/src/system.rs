@@ -124,7 +124,9 @@ pub trait System<const N: usize, const M: usize>: Send + Sync {
         if s <= 0.0 {
             return *x;
         }
-        let k = ((self.substeps() as f64) * s / self.dt()).ceil().max(1.0) as usize;
+        // `s / dt` first: it is exactly 1 at `s = dt`, so the end of the step takes the
+        // step's own substeps (`substeps * dt / dt` can round above `substeps`).
+        let k = ((self.substeps() as f64) * (s / self.dt())).ceil().max(1.0) as usize;
         rk4(self, x, u, s, k)
     }
 }

@@ -126,8 +126,8 @@ impl<S: Scalar, const K: usize> Div for Taylor<S, K> {
         let mut q = [S::zero(); K];
         for k in 0..K {
             let mut acc = self.c[k];
-            for j in 0..k {
-                acc -= q[j] * rhs.c[k - j];
+            for (j, qj) in q.iter().enumerate().take(k) {
+                acc -= *qj * rhs.c[k - j];
             }
             q[k] = acc * inv;
         }
@@ -292,8 +292,8 @@ impl<S: Scalar, const K: usize> Scalar for Taylor<S, K> {
         let a = &self.c;
         let mut t = [S::zero(); K];
         t[0] = a[0].atan();
-        for k in 1..K {
-            t[k] = Self::dconv(a, &r.c, k);
+        for (k, tk) in t.iter_mut().enumerate().skip(1) {
+            *tk = Self::dconv(a, &r.c, k);
         }
         Self { c: t }
     }
