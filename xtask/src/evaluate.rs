@@ -1,11 +1,13 @@
 //! `cargo xtask eval --config FILE --model FILE [--out DIR]`: evaluates a trained alpha-net
-//! on a scenario config's test set (DESIGN 2.8): Ours, Random valid gains and the
-//! per-environment optimum (settings from the embedded `configs/table1.toml`), with the
-//! continuous-time safety audit. Writes `eval.json`, `eval.md`, `episodes.json`,
-//! `config.toml` and `figures/ours_vs_optimum.svg` under `--out` (default
-//! `results/eval`) and prints the table. A config with several obstacles evaluates the
-//! net once per obstacle constraint. Exit status 2 for a bad flag, config or model file,
-//! 1 if the evaluation fails.
+//! on a scenario config's test set: Ours, the best constant poles (trained here on the
+//! config's training distribution), random valid gains and the global per-environment
+//! optimum (settings from the embedded `configs/table1.toml`), with the continuous-time
+//! safety audit. Writes `eval.json`, `eval.md`, `episodes.json`, `constant.json`,
+//! `config.toml` and `figures/ours_vs_optimum.svg` under `--out` (default `results/eval`)
+//! and prints the table. A config with several obstacles evaluates the net once per
+//! obstacle constraint. Exit status 2 for a bad flag, config or model file (or an `--out`
+//! that contains them), 1 if the evaluation fails, 3 when the audit finds `h < 0` in any
+//! method's episode (the reports are written, stderr says where).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -13,6 +15,7 @@ use std::process::ExitCode;
 use alphanet::AlphaNet;
 
 use crate::reproduce::{on_progress, progress_bar};
+use crate::util::{EXIT_VIOLATION, check_out};
 
 /// Arguments of `cargo xtask eval`.
 #[derive(clap::Args)]
@@ -30,6 +33,15 @@ pub struct EvalArgs {
 
 /// Runs `cargo xtask eval`.
 pub fn run(args: &EvalArgs) -> ExitCode {
+    if let Err(e) = check_out(
+        "--out",
+        &args.out,
+        true,
+        &[("--config", args.config.as_path()), ("--model", args.model.as_path())],
+    ) {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let cfg = match trainer::Config::load(&args.config) {
         Ok(c) => c,
         Err(e) => {
@@ -44,8 +56,8 @@ pub fn run(args: &EvalArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let optimum = match eval::Table1Config::embedded() {
-        Ok(t) => *t.optimum(),
+    let (optimum, constant) = match eval::Table1Config::embedded() {
+        Ok(t) => (*t.optimum(), *t.constant()),
         Err(e) => {
             eprintln!("error: embedded table1 config: {e}");
             return ExitCode::FAILURE;
@@ -58,20 +70,28 @@ pub fn run(args: &EvalArgs) -> ExitCode {
     let bar = progress_bar();
     let result = {
         let mut cb = on_progress(&bar);
-        eval::evaluate(&name, &cfg, &net, &optimum, &args.out, &mut cb)
+        eval::evaluate(&name, &cfg, &net, &optimum, &constant, &args.out, &mut cb)
     };
     bar.finish_and_clear();
     match result {
         Ok(report) => {
+            let violations = report.safety.violations;
             let table = eval::Table1 {
                 scenarios: vec![report],
                 wall_seconds: 0.0,
             };
             println!("{}", table.markdown_body());
             println!(
-                "Wrote eval.json, eval.md, episodes.json, config.toml, figures/ under {}",
+                "Wrote eval.json, eval.md, episodes.json, constant.json, config.toml, figures/ under {}",
                 args.out.display()
             );
+            if violations > 0 {
+                eprintln!(
+                    "error: safety violation: {violations} episodes with h < 0 over continuous time (min h {:.6e}); episodes.json has the step, time and obstacle of each",
+                    table.scenarios[0].safety.min_h
+                );
+                return ExitCode::from(EXIT_VIOLATION);
+            }
             ExitCode::SUCCESS
         }
         Err(e @ (eval::Error::NetMismatch { .. } | eval::Error::Io { .. })) => {

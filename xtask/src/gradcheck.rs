@@ -42,6 +42,12 @@ pub fn run(args: &GradcheckArgs) -> ExitCode {
     if args.episodes == 0 || args.directions == 0 {
         return fail("--episodes and --directions must be at least 1");
     }
+    if args.episodes > 10_000 || args.directions > 10_000 {
+        return fail("--episodes and --directions must be at most 10000");
+    }
+    if !(args.tolerance.is_finite() && args.tolerance > 0.0) {
+        return fail(format!("--tolerance must be finite and positive, got {}", args.tolerance));
+    }
     let cfg = match Config::load(&args.config) {
         Ok(c) => c,
         Err(e) => return fail(e),
@@ -52,20 +58,11 @@ pub fn run(args: &GradcheckArgs) -> ExitCode {
     };
     if let Some(path) = &args.model {
         match AlphaNet::load_json(path) {
-            Ok(net) if net.state_dim() == cfg.state_dim() && net.order() == cfg.order() => {
-                state.net = net;
-            }
-            Ok(net) => {
-                return fail(format!(
-                    "{}: network for n = {}, r = {}, config has n = {}, r = {}",
-                    path.display(),
-                    net.state_dim(),
-                    net.order(),
-                    cfg.state_dim(),
-                    cfg.order()
-                ));
-            }
+            Ok(net) => state.net = net,
             Err(e) => return fail(e),
+        }
+        if let Err(e) = state.check_fits(&cfg) {
+            return fail(format!("{}: {e}", path.display()));
         }
     }
     let opts = GradcheckOptions {

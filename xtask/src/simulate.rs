@@ -1,22 +1,30 @@
-//! `cargo xtask simulate`: one test-time episode to CSV.
+//! `cargo xtask simulate`: one test-time episode to CSV, for any system of the config.
 //!
-//! Header `t,x0..x{n-1},u_perf0..u_perf{d-1},u0..u{d-1},delta0..delta{m-1},h0..h{m-1}`;
-//! one row per sample `t = 0..T`. The control on a row is the one applied from that sample
-//! to the next; the last row carries the final state with empty control fields. `h_j` is
-//! the true barrier (without the filter's margin) at the sample.
+//! Header `t,x0..x{n-1},u_perf0..u_perf{M-1},u0..u{M-1},delta0..delta{m-1},h0..h{m-1}`
+//! (`n` states in the system's layout, `M` inputs, `m` obstacles); one row per sample
+//! `t = 0..T`. The control on a row is the one applied from that sample to the next; the
+//! last row carries the final state with empty control fields. `h_j` is the true barrier
+//! (without the filter's margin) at the sample.
+//!
+//! Obstacles: one `--env` per obstacle, the parameter vector of the config's shape (e.g.
+//! `CX,CY,L1,L2,THETA` for an ellipse). With as many `--env` as the config has obstacles,
+//! obstacle `j` has the config's shape `j`; otherwise every obstacle has the shape of the
+//! config's first obstacle.
+//!
+//! Exit status: 0 on success, 2 for a bad flag, file or value (nothing is written), 3 when
+//! the continuous-time safety audit finds `h < 0` (the CSV is written, stderr says where).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use alphanet::AlphaNet;
-use ecbf::Ellipse;
 use trainer::Config;
-use trainer::rollout::{D, Plant, QpKind};
+use trainer::problem::{Problem, net_poles, problem};
+use trainer::rollout::QpKind;
 use trainer::sampler::Episode;
-use trainer::train::{Scratch, net_poles};
 
-use crate::util::{fail, parse_list};
+use crate::util::{EXIT_VIOLATION, check_out, fail, parse_list};
 
 /// Flags of `cargo xtask simulate`.
 #[derive(clap::Args, Debug)]
@@ -28,10 +36,11 @@ pub struct SimulateArgs {
     /// Trained alpha-net (`model.json`): poles from the network, per obstacle.
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Poles `P1,..,Pr` applied to every obstacle (must satisfy the validity bounds).
+    /// Poles `P1,..,Pr` applied to every obstacle (finite, positive and at or above the
+    /// validity bounds at the start).
     #[arg(long, allow_hyphen_values = true)]
     p: Option<String>,
-    /// Obstacle `CX,CY,L1,L2,THETA`; repeat for several obstacles.
+    /// Obstacle parameters (the shape's parameter vector); repeat for several obstacles.
     #[arg(long = "env", required = true, allow_hyphen_values = true)]
     envs: Vec<String>,
     /// Initial state `X1,..,Xn`.
@@ -45,6 +54,17 @@ pub struct SimulateArgs {
     out: PathBuf,
 }
 
+enum Failure {
+    Input(String),
+    Violation(String, String),
+}
+
+impl From<String> for Failure {
+    fn from(s: String) -> Self {
+        Failure::Input(s)
+    }
+}
+
 /// Runs the command.
 pub fn run(args: &SimulateArgs) -> ExitCode {
     match simulate(args) {
@@ -52,86 +72,59 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
             println!("{msg}");
             ExitCode::SUCCESS
         }
-        Err(e) => fail(e),
+        Err(Failure::Input(e)) => fail(e),
+        Err(Failure::Violation(summary, e)) => {
+            println!("{summary}");
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_VIOLATION)
+        }
     }
 }
 
-fn simulate(args: &SimulateArgs) -> Result<String, String> {
-    let cfg = Config::load(&args.config).map_err(|e| e.to_string())?;
-    let (n, r) = (cfg.state_dim(), cfg.order());
-    let plant = Plant::new(&cfg).map_err(|e| e.to_string())?;
-    let mut envs = Vec::new();
-    for (j, text) in args.envs.iter().enumerate() {
-        let v = parse_list(&format!("--env #{}", j + 1), text)?;
-        let e: [f64; 5] = v.as_slice().try_into().map_err(|_| {
-            format!(
-                "--env #{}: needs 5 numbers CX,CY,L1,L2,THETA, got {} in `{text}`",
-                j + 1,
-                v.len()
-            )
-        })?;
-        Ellipse::new(e, r).map_err(|err| format!("--env #{}: {err}", j + 1))?;
-        envs.push(e);
+/// The config with `m` obstacles (module docs).
+fn with_obstacles(cfg: &Config, m: usize) -> Result<Config, String> {
+    if m == cfg.env().obstacles.len() {
+        return Ok(cfg.clone());
     }
-    if envs.len() > diffqp::M_MAX {
-        return Err(format!(
-            "at most {} obstacles, got {}",
-            diffqp::M_MAX,
-            envs.len()
-        ));
-    }
-    let x0 = parse_list("--x0", &args.x0)?;
-    if x0.len() != n {
-        return Err(format!(
-            "--x0: the config's system has n = {n} states, got {} in `{}`",
-            x0.len(),
-            args.x0
-        ));
-    }
-    for (j, e) in envs.iter().enumerate() {
-        let h = Ellipse::new(*e, r)
-            .map_err(|err| err.to_string())?
-            .h_at([x0[0], x0[1]]);
-        if h <= plant.h_margin() {
-            return Err(format!(
-                "--x0 starts inside or on obstacle #{} (h = {h:.6} <= margin {})",
-                j + 1,
-                plant.h_margin()
-            ));
-        }
-    }
-    let episode = Episode {
-        envs: envs.clone(),
-        x0: x0.clone(),
-    };
-    let m = envs.len();
-    let poles: Vec<f64> = match (&args.model, &args.p) {
+    cfg.with(|raw| {
+        let first = raw.env.obstacles[0].clone();
+        raw.env.obstacles = vec![first; m];
+    })
+    .map_err(|e| format!("--env: {m} obstacles: {e}"))
+}
+
+fn poles(args: &SimulateArgs, problem: &dyn Problem, episode: &Episode) -> Result<Vec<f64>, String> {
+    let cfg = problem.config();
+    let (r, m) = (cfg.order(), episode.envs.len());
+    match (&args.model, &args.p) {
         (Some(path), _) => {
             let net = AlphaNet::load_json(path).map_err(|e| e.to_string())?;
-            if net.state_dim() != n || net.order() != r {
+            let want = trainer::train::layout(cfg);
+            if net.layout() != want || net.order() != r {
                 return Err(format!(
-                    "{}: network for n = {}, r = {}, config has n = {n}, r = {r}",
+                    "{}: network with layout {:?} and order {}, the config needs layout {want:?} and order {r}",
                     path.display(),
-                    net.state_dim(),
+                    net.layout(),
                     net.order()
                 ));
             }
-            let mut scratch = Scratch::new(&plant, &net, m).map_err(|e| e.to_string())?;
-            net_poles(&plant, &net, &episode, &mut scratch).map_err(|e| e.to_string())?;
-            scratch.poles().to_vec()
+            let mut ws: Vec<_> = (0..m).map(|_| net.workspace()).collect();
+            let mut p = vec![0.0; m * r];
+            net_poles(problem, &net, episode, &mut ws, &mut p).map_err(|e| e.to_string())?;
+            Ok(p)
         }
         (None, Some(text)) => {
             let p = parse_list("--p", text)?;
             if p.len() != r {
-                return Err(format!(
-                    "--p: the system has order r = {r}, got {} poles in `{text}`",
-                    p.len()
-                ));
+                return Err(format!("--p: the system has relative degree r = {r}, got {} poles in `{text}`", p.len()));
             }
-            for (j, e) in envs.iter().enumerate() {
-                let eta0 = plant.eta0(e, &x0).map_err(|e| e.to_string())?;
+            if let Some(v) = p.iter().find(|v| **v <= 0.0) {
+                return Err(format!("--p: poles must be positive, got {v} in `{text}`"));
+            }
+            for (j, e) in episode.envs.iter().enumerate() {
+                let eta0 = problem.eta0(j, e, &episode.x0).map_err(|e| e.to_string())?;
                 for i in 1..=r {
-                    let b = ecbf::validity_bound(i, &eta0[..r], &p, plant.eps())
+                    let b = ecbf::validity_bound(i, &eta0, &p, cfg.ecbf().eps)
                         .map_err(|err| format!("--p for obstacle #{}: {err}", j + 1))?;
                     if p[i - 1] < b {
                         return Err(format!(
@@ -142,36 +135,60 @@ fn simulate(args: &SimulateArgs) -> Result<String, String> {
                     }
                 }
             }
-            p.repeat(m)
+            Ok(p.repeat(m))
         }
-        (None, None) => return Err("give --model FILE or --p P1,..,Pr".to_owned()),
-    };
-    let mut rollout = trainer::rollout::Rollout::new(&plant, m).map_err(|e| e.to_string())?;
-    let kind = if args.slack {
-        QpKind::Slack
-    } else {
-        QpKind::Hard
-    };
-    let out = rollout
-        .forward(&plant, &envs, &x0, &poles, kind)
-        .map_err(|e| e.to_string())?;
-    let min_h = rollout
-        .min_h_continuous(&plant)
-        .map_err(|e| e.to_string())?;
+        (None, None) => Err("give --model FILE or --p P1,..,Pr".to_owned()),
+    }
+}
 
-    let truth: Vec<Ellipse> = envs
-        .iter()
-        .map(|e| Ellipse::new(*e, r))
-        .collect::<Result<_, _>>()
-        .map_err(|e| e.to_string())?;
+fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
+    let mut inputs = vec![("--config", args.config.as_path())];
+    if let Some(m) = &args.model {
+        inputs.push(("--model", m.as_path()));
+    }
+    check_out("--out", &args.out, false, &inputs)?;
+    let cfg = Config::load(&args.config).map_err(|e| e.to_string())?;
+    let cfg = with_obstacles(&cfg, args.envs.len())?;
+    let (n, r) = (cfg.state_dim(), cfg.order());
+    let problem = problem(&cfg).map_err(|e| e.to_string())?;
+    let mut envs = Vec::new();
+    for (j, text) in args.envs.iter().enumerate() {
+        let v = parse_list(&format!("--env #{}", j + 1), text)?;
+        trainer::sampler::barrier(&cfg, j, &v).map_err(|err| format!("--env #{} `{text}`: {err}", j + 1))?;
+        envs.push(v);
+    }
+    let x0 = parse_list("--x0", &args.x0)?;
+    if x0.len() != n {
+        return Err(format!("--x0: the config's system has n = {n} states, got {} in `{}`", x0.len(), args.x0).into());
+    }
+    let margin = cfg.ecbf().h_margin;
+    for (j, e) in envs.iter().enumerate() {
+        let eta0 = problem.eta0(j, e, &x0).map_err(|e| e.to_string())?;
+        if eta0[0] <= 0.0 {
+            return Err(format!(
+                "--x0 starts inside or on obstacle #{} (h = {:.6} <= margin {margin})",
+                j + 1,
+                eta0[0] + margin
+            )
+            .into());
+        }
+    }
+    let episode = Episode { envs, x0 };
+    let poles = poles(args, &*problem, &episode)?;
+    let mut rollout = problem.rollout().map_err(|e| e.to_string())?;
+    let kind = if args.slack { QpKind::Slack } else { QpKind::Hard };
+    let out = rollout.forward(&episode, &poles, kind).map_err(|e| e.to_string())?;
+    let audit = rollout.audit().map_err(|e| e.to_string())?;
+    let tr = rollout.trajectory();
+    let (mi, m) = (tr.inputs, tr.obstacles);
     let mut csv = String::from("t");
     for i in 0..n {
         let _ = write!(csv, ",x{i}");
     }
-    for i in 0..D {
+    for i in 0..mi {
         let _ = write!(csv, ",u_perf{i}");
     }
-    for i in 0..D {
+    for i in 0..mi {
         let _ = write!(csv, ",u{i}");
     }
     for j in 0..m {
@@ -181,30 +198,24 @@ fn simulate(args: &SimulateArgs) -> Result<String, String> {
         let _ = write!(csv, ",h{j}");
     }
     csv.push('\n');
-    let steps = plant.steps();
-    let xs = rollout.states();
+    let steps = cfg.steps();
     for t in 0..=steps {
-        let x = &xs[t * n..(t + 1) * n];
         let _ = write!(csv, "{}", t as f64 * cfg.dt());
-        for v in x {
+        for v in &tr.states[t * n..(t + 1) * n] {
             let _ = write!(csv, ",{v}");
         }
         if t < steps {
-            let sol = &rollout.solutions()[t];
-            for v in &rollout.u_perf()[t * D..(t + 1) * D] {
+            for v in tr.u_perf[t * mi..(t + 1) * mi].iter().chain(&tr.u[t * mi..(t + 1) * mi]) {
                 let _ = write!(csv, ",{v}");
             }
-            for v in sol.u() {
-                let _ = write!(csv, ",{v}");
-            }
-            for v in sol.delta() {
+            for v in &tr.delta[t * m..(t + 1) * m] {
                 let _ = write!(csv, ",{v}");
             }
         } else {
-            csv.push_str(&",".repeat(2 * D + m));
+            csv.push_str(&",".repeat(2 * mi + m));
         }
-        for b in &truth {
-            let _ = write!(csv, ",{}", b.h_at([x[0], x[1]]));
+        for v in &tr.h[t * m..(t + 1) * m] {
+            let _ = write!(csv, ",{v}");
         }
         csv.push('\n');
     }
@@ -213,13 +224,27 @@ fn simulate(args: &SimulateArgs) -> Result<String, String> {
     }
     alphanet::write_atomic(&args.out, csv.as_bytes()).map_err(|e| e.to_string())?;
     let p_text: Vec<String> = poles.chunks(r).map(|c| format!("{c:.4?}")).collect();
-    Ok(format!(
-        "wrote {} ({} samples): loss {:.4}, poles {}, min h over continuous time {:.4e}, infeasible hard-QP steps {}",
+    let method = if audit.exact { "exact" } else { "sampled estimate" };
+    let summary = format!(
+        "wrote {} ({} samples): loss {:.4}, poles {}, min h over continuous time {:.4e} ({method}), infeasible hard-QP steps {}",
         args.out.display(),
         steps + 1,
         out.loss,
         p_text.join(" "),
-        min_h,
+        audit.min_h,
         out.infeasible_steps
-    ))
+    );
+    if audit.min_h < 0.0 {
+        return Err(Failure::Violation(
+            summary,
+            format!(
+                "safety violation: h = {:.6e} < 0 for obstacle #{} in step {} (t = {:.6} s)",
+                audit.min_h,
+                audit.obstacle + 1,
+                audit.step,
+                audit.time
+            ),
+        ));
+    }
+    Ok(summary)
 }

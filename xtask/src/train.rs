@@ -1,4 +1,14 @@
 //! `cargo xtask train`: Algorithm 1 from a config, with checkpoints and resume.
+//!
+//! * `train --config FILE --out DIR`: a new run. `DIR` must not hold a run already (use
+//!   `--resume DIR`, or `--force` to replace it) and must not contain the config file.
+//! * `train --resume DIR [--iterations N]`: continues the run from its checkpoint, with the
+//!   configuration stored in the checkpoint; `--config FILE` is accepted only if it is that
+//!   configuration (apart from `train.iterations`).
+//!
+//! Everything is read and checked before anything is written, so a refused command leaves
+//! the directory untouched. Exit status 2 for bad flags, files or values, 1 if training
+//! fails (e.g. a diverging step, which is refused before the checkpoint is replaced).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -6,66 +16,108 @@ use std::process::ExitCode;
 use trainer::Config;
 use trainer::train::{Checkpoint, RunFiles, TrainState, train};
 
-use crate::util::{fail, progress_bar};
+use crate::util::{check_out, fail, progress_bar};
 
 /// Flags of `cargo xtask train`.
 #[derive(clap::Args, Debug)]
 pub struct TrainArgs {
-    /// Training configuration (TOML). With `--resume`, defaults to the run's `config.toml`.
+    /// Training configuration (TOML). With `--resume`, only to confirm the run's own.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Override `train.iterations` (the total, counting iterations already done).
     #[arg(long)]
     iterations: Option<usize>,
-    /// Override `train.envs`.
+    /// Override `train.envs` (new runs only).
     #[arg(long)]
     envs: Option<usize>,
-    /// Override `train.seed`.
+    /// Override `train.seed` (new runs only).
     #[arg(long)]
     seed: Option<u64>,
     /// Output directory: `model.json`, `checkpoint.json`, `log.jsonl`, `config.toml`.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the run in this directory from its `checkpoint.json`.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "out")]
     resume: Option<PathBuf>,
+    /// Replace an existing run in `--out`.
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
+}
+
+/// `cfg` with `train.iterations` set to `n`, for comparing configs up to it.
+fn normalised(cfg: &Config, n: usize) -> Result<String, String> {
+    Ok(cfg
+        .with(|r| r.train.iterations = n)
+        .map_err(|e| e.to_string())?
+        .to_toml())
+}
+
+fn prepare(args: &TrainArgs) -> Result<(Config, TrainState, PathBuf), String> {
+    if let Some(dir) = &args.resume {
+        if args.envs.is_some() || args.seed.is_some() {
+            return Err("--envs and --seed cannot change a run being resumed".to_owned());
+        }
+        let files = RunFiles::in_dir(dir);
+        let (state, ck_cfg) = Checkpoint::load(&files.checkpoint).map_err(|e| e.to_string())?;
+        if let Some(path) = &args.config {
+            let given = Config::load(path).map_err(|e| e.to_string())?;
+            if normalised(&given, 0)? != normalised(&ck_cfg, 0)? {
+                return Err(format!(
+                    "--config {} is not the configuration of the run in {} (only --iterations may change on resume; start a new run with --out to train another configuration)",
+                    path.display(),
+                    dir.display()
+                ));
+            }
+        }
+        let cfg = match args.iterations {
+            Some(n) => ck_cfg.with(|r| r.train.iterations = n).map_err(|e| e.to_string())?,
+            None => ck_cfg,
+        };
+        state.check_fits(&cfg).map_err(|e| e.to_string())?;
+        return Ok((cfg, state, dir.clone()));
+    }
+    let Some(out) = args.out.clone() else {
+        return Err("train needs --out DIR (or --resume DIR)".to_owned());
+    };
+    let Some(config) = &args.config else {
+        return Err("train needs --config FILE".to_owned());
+    };
+    check_out("--out", &out, true, &[("--config", config.as_path())])?;
+    let files = RunFiles::in_dir(&out);
+    if !args.force
+        && let Some(existing) = files.all().into_iter().find(|p| p.exists())
+    {
+        return Err(format!(
+            "{} already holds a training run ({} exists): continue it with --resume {}, or replace it with --force",
+            out.display(),
+            existing.display(),
+            out.display()
+        ));
+    }
+    let cfg = Config::load(config)
+        .and_then(|c| {
+            c.with(|r| {
+                if let Some(n) = args.iterations {
+                    r.train.iterations = n;
+                }
+                if let Some(n) = args.envs {
+                    r.train.envs = n;
+                }
+                if let Some(s) = args.seed {
+                    r.train.seed = s;
+                }
+            })
+        })
+        .map_err(|e| e.to_string())?;
+    let state = TrainState::new(&cfg).map_err(|e| e.to_string())?;
+    Ok((cfg, state, out))
 }
 
 /// Runs the command.
 pub fn run(args: &TrainArgs) -> ExitCode {
-    let Some(out) = args.out.clone().or_else(|| args.resume.clone()) else {
-        return fail("train needs --out DIR (or --resume DIR)");
-    };
-    let config_path = match (&args.config, &args.resume) {
-        (Some(c), _) => c.clone(),
-        (None, Some(dir)) => RunFiles::in_dir(dir).config,
-        (None, None) => return fail("train needs --config FILE"),
-    };
-    let cfg = match Config::load(&config_path).and_then(|c| {
-        c.with(|r| {
-            if let Some(n) = args.iterations {
-                r.train.iterations = n;
-            }
-            if let Some(n) = args.envs {
-                r.train.envs = n;
-            }
-            if let Some(s) = args.seed {
-                r.train.seed = s;
-            }
-        })
-    }) {
-        Ok(c) => c,
+    let (cfg, state, out) = match prepare(args) {
+        Ok(v) => v,
         Err(e) => return fail(e),
-    };
-    let state = match &args.resume {
-        Some(dir) => match Checkpoint::load(&RunFiles::in_dir(dir).checkpoint) {
-            Ok(s) => s,
-            Err(e) => return fail(e),
-        },
-        None => match TrainState::new(&cfg) {
-            Ok(s) => s,
-            Err(e) => return fail(e),
-        },
     };
     let total = cfg.train().iterations;
     let bar = progress_bar(total as u64, "train");
@@ -78,8 +130,7 @@ pub fn run(args: &TrainArgs) -> ExitCode {
     bar.finish_and_clear();
     match result {
         Ok((state, reports)) => {
-            if let Some(last) = reports.last() {
-                let first = &reports[0];
+            if let (Some(first), Some(last)) = (reports.first(), reports.last()) {
                 println!(
                     "trained {} iterations ({} -> {}) in {:.2} s: loss {:.4} -> {:.4}",
                     reports.len(),
@@ -90,14 +141,14 @@ pub fn run(args: &TrainArgs) -> ExitCode {
                     last.loss
                 );
             } else {
-                println!(
-                    "nothing to do: {} of {total} iterations already done",
-                    state.iteration
-                );
+                println!("nothing to do: {} of {total} iterations already done", state.iteration);
             }
             println!("wrote {}", RunFiles::in_dir(&out).model.display());
             ExitCode::SUCCESS
         }
-        Err(e) => fail(e),
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
     }
 }

@@ -42,3 +42,60 @@ pub fn progress_bar(len: u64, prefix: &str) -> ProgressBar {
     bar.set_prefix(prefix.to_owned());
     bar
 }
+
+/// Exit status of a run whose continuous-time safety audit found `h < 0`.
+pub const EXIT_VIOLATION: u8 = 3;
+
+/// An absolute, normalised form of `p` (symlinks resolved where the path exists), for
+/// comparing paths.
+fn normalise(p: &std::path::Path) -> std::path::PathBuf {
+    if let Ok(c) = p.canonicalize() {
+        return c;
+    }
+    // A path that does not exist yet: canonicalise its deepest existing ancestor.
+    let abs = if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        std::env::current_dir().map_or_else(|_| p.to_path_buf(), |d| d.join(p))
+    };
+    let mut tail = Vec::new();
+    let mut cur = abs.as_path();
+    loop {
+        if let Ok(c) = cur.canonicalize() {
+            let mut out = c;
+            for t in tail.iter().rev() {
+                out.push(t);
+            }
+            return out;
+        }
+        match (cur.parent(), cur.file_name()) {
+            (Some(parent), Some(name)) => {
+                tail.push(name.to_owned());
+                cur = parent;
+            }
+            _ => return abs,
+        }
+    }
+}
+
+/// Refuses an output path (`flag` names it) that equals one of the `inputs` (as files) or,
+/// when `out_is_dir`, contains one of them: writing there could overwrite what was read.
+pub fn check_out(
+    flag: &str,
+    out: &std::path::Path,
+    out_is_dir: bool,
+    inputs: &[(&str, &std::path::Path)],
+) -> Result<(), String> {
+    let o = normalise(out);
+    for (name, input) in inputs {
+        let i = normalise(input);
+        if i == o || (out_is_dir && i.starts_with(&o)) {
+            return Err(format!(
+                "{flag} {} would overwrite the input {name} {} (choose another output)",
+                out.display(),
+                input.display()
+            ));
+        }
+    }
+    Ok(())
+}

@@ -9,17 +9,17 @@
 //!    ([`crate::methods::scaled_poles`]), and the clamps are counted.
 
 use alphanet::{AlphaNet, HeadTape};
-use trainer::rollout::{Plant, Rollout};
-use trainer::train::Scratch;
+use trainer::problem::problem;
 
 use crate::Result;
 use crate::methods::{EpisodeEval, ours_poles, run_episode, scaled_poles};
 use crate::progress::{Reporter, StageKind};
 use crate::protocol::{ScenarioEval, par_map_chunked, safety_of};
-use crate::report::{AblationReport, Stat, VariantReport};
+use crate::report::{AblationReport, Paired, Stat, VariantReport};
 
 /// The config of ablation 1: every obstacle distribution collapsed to its means
-/// (`center_std = l_std = theta_std = 0`), everything else as in `cfg`.
+/// (`center_std = l_std = theta_std = radius_std = offset_std = 0`), everything else as in
+/// `cfg`.
 ///
 /// # Example
 /// ```
@@ -34,6 +34,8 @@ pub fn fixed_obstacle_config(cfg: &trainer::Config) -> Result<trainer::Config> {
             o.center_std = 0.0;
             o.l_std = 0.0;
             o.theta_std = 0.0;
+            o.radius_std = 0.0;
+            o.offset_std = 0.0;
         }
     })?)
 }
@@ -58,18 +60,14 @@ fn variant(
     let k = base.report.subtasks;
     let losses: Vec<f64> = evals.iter().map(|e| e.loss).collect();
     let loss = Stat::of_subtasks(&losses, k);
-    let ours = base.report.ours.mean;
+    let ours: Vec<f64> = base.records.iter().map(|r| r.ours.loss).collect();
     VariantReport {
+        paired: Paired::of(&name, &ours, &losses),
         name,
         scale,
         loss,
-        vs_ours_percent: 100.0 * (loss.mean - ours) / ours,
-        better_than_ours: evals
-            .iter()
-            .zip(&base.records)
-            .filter(|(e, r)| e.loss < r.ours.loss)
-            .count(),
         safety: safety_of(&evals.iter().collect::<Vec<_>>()),
+        deadlocks: evals.iter().filter(|e| e.deadlocked()).count(),
         clamped_poles: clamps.iter().sum(),
         clamped_episodes: clamps.iter().filter(|&&c| c > 0).count(),
         final_train_loss,
@@ -86,7 +84,8 @@ pub(crate) fn run_ablations(
     scales: &[f64],
     reporter: &mut Reporter<'_>,
 ) -> Result<(AblationReport, AblationRuns)> {
-    let plant = Plant::new(cfg)?;
+    let problem = problem(cfg)?;
+    let problem = &*problem;
     let m = base.episodes.first().map_or(1, |e| e.envs.len());
     let n = base.episodes.len();
     reporter.start(
@@ -97,13 +96,10 @@ pub(crate) fn run_ablations(
     let fixed = par_map_chunked(
         &base.episodes,
         reporter,
-        (
-            Scratch::new(&plant, fixed_net, m)?,
-            Rollout::new(&plant, m)?,
-        ),
-        |(scratch, rollout), _, ep| {
-            let p = ours_poles(&plant, fixed_net, ep, scratch)?;
-            run_episode(&plant, rollout, ep, &p)
+        || Ok(((0..m).map(|_| fixed_net.workspace()).collect::<Vec<_>>(), problem.rollout()?)),
+        |(ws, rollout), _, ep| {
+            let p = ours_poles(problem, fixed_net, ep, ws)?;
+            run_episode(problem, &mut **rollout, ep, &p)
         },
     )?;
     let mut scaled = Vec::with_capacity(scales.len());
@@ -111,13 +107,10 @@ pub(crate) fn run_ablations(
         let runs: Vec<(EpisodeEval, usize)> = par_map_chunked(
             &base.records,
             reporter,
-            (Rollout::new(&plant, m)?, HeadTape::new(plant.order())?),
+            || Ok((problem.rollout()?, HeadTape::new(cfg.order())?)),
             |(rollout, tape), i, rec| {
-                let (p, clamped) = scaled_poles(&plant, &base.episodes[i], &rec.ours.p, c, tape)?;
-                Ok((
-                    run_episode(&plant, rollout, &base.episodes[i], &p)?,
-                    clamped,
-                ))
+                let (p, clamped) = scaled_poles(problem, &base.episodes[i], &rec.ours.p, c, tape)?;
+                Ok((run_episode(problem, &mut **rollout, &base.episodes[i], &p)?, clamped))
             },
         )?;
         let (evals, clamps): (Vec<EpisodeEval>, Vec<usize>) = runs.into_iter().unzip();
@@ -129,7 +122,7 @@ pub(crate) fn run_ablations(
         experiments: base.report.experiments,
         subtasks: base.report.subtasks,
         ours: base.report.ours,
-        ours_safety: base.report.safety,
+        ours_safety: base.report.safety_by_method.ours,
         fixed_obstacle: variant(
             "fixed_obstacle_net".to_owned(),
             None,

@@ -13,6 +13,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::constant::ConstantConfig;
+pub use crate::optimum::OptimumConfig;
 use crate::{Error, Result};
 
 /// The embedded `configs/table1.toml`.
@@ -162,35 +164,6 @@ impl Overrides {
     }
 }
 
-/// `[optimum]`: the per-environment optimum of `p` (DESIGN 2.8).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct OptimumConfig {
-    /// Number of starts: start 0 is Ours' `p`, the others random valid draws.
-    pub starts: usize,
-    /// Adam steps per start.
-    pub iterations: usize,
-    /// Adam learning rate on `z` (`p_i = b_i + softplus(z_i)`).
-    pub step_size: f64,
-    /// Stop a start after this many consecutive iterations without a relative improvement
-    /// of `tolerance` on its best loss (0: never stop early).
-    pub patience: usize,
-    /// Relative improvement that resets the patience counter.
-    pub tolerance: f64,
-}
-
-impl Default for OptimumConfig {
-    fn default() -> Self {
-        Self {
-            starts: 3,
-            iterations: 40,
-            step_size: 0.3,
-            patience: 8,
-            tolerance: 1e-4,
-        }
-    }
-}
-
 /// `[ablations]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -229,8 +202,10 @@ pub struct RawTable1Config {
     pub scenarios: ScenarioPaths,
     /// `[overrides]`.
     pub overrides: Overrides,
-    /// `[optimum]`.
+    /// `[optimum]`: the global per-environment optimum.
     pub optimum: OptimumConfig,
+    /// `[constant]`: the best constant poles.
+    pub constant: ConstantConfig,
     /// `[ablations]`.
     pub ablations: AblationConfig,
     /// `[figures]`.
@@ -253,6 +228,50 @@ fn invalid(field: &str, value: impl std::fmt::Display, reason: &str) -> Error {
     }
 }
 
+/// Checks the `[optimum]` and `[constant]` sections (shared with the benchmark config).
+///
+/// # Errors
+/// [`Error::Config`] naming the field.
+pub fn validate_search(o: &OptimumConfig, c: &ConstantConfig) -> Result<()> {
+    let positive = |field: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(invalid(field, v, "must be finite and positive"))
+        }
+    };
+    positive("optimum.grid_min", o.grid_min)?;
+    positive("optimum.grid_max", o.grid_max)?;
+    if o.grid_max < o.grid_min {
+        return Err(invalid("optimum.grid_max", o.grid_max, "must be >= optimum.grid_min"));
+    }
+    if !(1..=1000).contains(&o.grid_points) {
+        return Err(invalid("optimum.grid_points", o.grid_points, "must be in 1..=1000"));
+    }
+    if !(1..=1_000_000).contains(&o.max_combinations) {
+        return Err(invalid("optimum.max_combinations", o.max_combinations, "must be in 1..=1000000"));
+    }
+    if o.iterations > 100_000 {
+        return Err(invalid("optimum.iterations", o.iterations, "must be at most 100000"));
+    }
+    if o.refine_starts > 1000 {
+        return Err(invalid("optimum.refine_starts", o.refine_starts, "must be at most 1000"));
+    }
+    positive("optimum.step_size", o.step_size)?;
+    if !(o.tolerance.is_finite() && o.tolerance >= 0.0) {
+        return Err(invalid("optimum.tolerance", o.tolerance, "must be finite and non-negative"));
+    }
+    positive("constant.grid_min", c.grid_min)?;
+    positive("constant.grid_max", c.grid_max)?;
+    if c.grid_max < c.grid_min {
+        return Err(invalid("constant.grid_max", c.grid_max, "must be >= constant.grid_min"));
+    }
+    if !(1..=1000).contains(&c.grid_points) {
+        return Err(invalid("constant.grid_points", c.grid_points, "must be in 1..=1000"));
+    }
+    positive("constant.learning_rate", c.learning_rate)
+}
+
 impl Table1Config {
     /// The embedded defaults (`configs/table1.toml` and the three scenario configs, all
     /// compiled in).
@@ -260,7 +279,7 @@ impl Table1Config {
     /// # Example
     /// ```
     /// let cfg = eval::Table1Config::embedded()?;
-    /// assert_eq!(cfg.optimum().starts, 3);
+    /// assert_eq!(cfg.optimum().grid_points, 10);
     /// let di = cfg.scenario(eval::Scenario::DoubleIntegrator);
     /// assert_eq!((di.order(), di.eval().experiments), (2, 200));
     /// # Ok::<(), eval::Error>(())
@@ -298,24 +317,7 @@ impl Table1Config {
 
     /// Validates a parsed document (relative scenario paths against `base_dir`).
     pub fn validate(raw: RawTable1Config, base_dir: &Path) -> Result<Self> {
-        let o = &raw.optimum;
-        if o.starts == 0 {
-            return Err(invalid("optimum.starts", 0, "must be at least 1"));
-        }
-        if !(o.step_size.is_finite() && o.step_size > 0.0) {
-            return Err(invalid(
-                "optimum.step_size",
-                o.step_size,
-                "must be finite and positive",
-            ));
-        }
-        if !(o.tolerance.is_finite() && o.tolerance >= 0.0) {
-            return Err(invalid(
-                "optimum.tolerance",
-                o.tolerance,
-                "must be finite and non-negative",
-            ));
-        }
+        validate_search(&raw.optimum, &raw.constant)?;
         for (i, &s) in raw.ablations.scales.iter().enumerate() {
             if !(s.is_finite() && s > 0.0) {
                 return Err(invalid(
@@ -385,9 +387,14 @@ impl Table1Config {
         &self.scenarios[s.index()]
     }
 
-    /// The per-environment optimum's settings.
+    /// The global optimum's settings.
     pub fn optimum(&self) -> &OptimumConfig {
         &self.raw.optimum
+    }
+
+    /// The constant baseline's settings.
+    pub fn constant(&self) -> &ConstantConfig {
+        &self.raw.constant
     }
 
     /// Ablation 2's scales.

@@ -1,10 +1,13 @@
 //! SVG figures (plotters, SVG backend, no system fonts): trajectories in the plane with the
-//! ellipse obstacles `h(y) = 0` drawn, and the applied control inputs against time, for
+//! obstacles' boundaries `h(y) = 0` drawn, and the applied control inputs against time, for
 //! several labelled runs (the paper's Figures 1-5). A figure is a stack of rows
-//! ([`Panel`]s), each a trajectory chart beside its control-input chart.
+//! ([`Panel`]s), each a trajectory chart beside its control-input chart. Spatial systems
+//! are drawn projected on the `(x, y)` plane (ellipsoids and spheres by their central
+//! cross-section); walls as their boundary line.
 
 use std::path::Path;
 
+use ecbf::ShapeKind;
 use plotters::prelude::*;
 
 use crate::{Error, Result};
@@ -25,8 +28,8 @@ pub struct Series {
 pub struct Scene {
     /// Title above the row's trajectory chart.
     pub title: String,
-    /// Obstacles `e = [cx, cy, l1, l2, theta]`.
-    pub obstacles: Vec<[f64; 5]>,
+    /// Obstacles: shape and parameters.
+    pub obstacles: Vec<(ShapeKind, Vec<f64>)>,
     /// Goal position.
     pub goal: [f64; 2],
     /// Control period, for the time axis.
@@ -44,6 +47,34 @@ const COLORS: [RGBColor; 6] = [
 
 fn draw_err(e: impl std::fmt::Display) -> Error {
     Error::Plot(e.to_string())
+}
+
+/// The boundary of an obstacle in the `(x, y)` plane: a closed polygon, or for walls the
+/// line `n . y = offset |n|` (as two far points, `true` in the second field).
+pub fn shape_outline(kind: ShapeKind, e: &[f64], points: usize) -> (Vec<(f64, f64)>, bool) {
+    let circle = |cx: f64, cy: f64, a1: f64, a2: f64| {
+        ellipse_outline(&[cx, cy, 1.0 / (a1 * a1), 1.0 / (a2 * a2), 0.0], points)
+    };
+    match kind {
+        ShapeKind::Ellipse if e.len() == 5 => (ellipse_outline(&[e[0], e[1], e[2], e[3], e[4]], points), false),
+        ShapeKind::Ellipsoid if e.len() == 6 => (circle(e[0], e[1], 1.0 / e[3].sqrt(), 1.0 / e[4].sqrt()), false),
+        ShapeKind::Circle if e.len() == 3 => (circle(e[0], e[1], e[2], e[2]), false),
+        ShapeKind::Sphere if e.len() == 4 => (circle(e[0], e[1], e[3], e[3]), false),
+        ShapeKind::HalfPlane | ShapeKind::HalfSpace if e.len() >= 3 => {
+            let d = e.len() - 1;
+            let norm = e[..d].iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+            let (nx, ny) = (e[0] / norm, e[1] / norm);
+            let (px, py) = (e[d] * nx, e[d] * ny);
+            (vec![(px - 100.0 * ny, py + 100.0 * nx), (px + 100.0 * ny, py - 100.0 * nx)], true)
+        }
+        _ => {
+            let mut v: Vec<(f64, f64)> = e.chunks_exact(2).map(|c| (c[0], c[1])).collect();
+            if let Some(&f) = v.first() {
+                v.push(f);
+            }
+            (v, false)
+        }
+    }
 }
 
 /// Boundary of the ellipse `h = 0`: `y = c + R(theta)^T diag(1/sqrt(l)) [cos s, sin s]`.
@@ -125,12 +156,12 @@ where
         xs.extend(r.positions.iter().map(|p| p[0]));
         ys.extend(r.positions.iter().map(|p| p[1]));
     }
-    let outlines: Vec<Vec<(f64, f64)>> = scene
+    let outlines: Vec<(Vec<(f64, f64)>, bool)> = scene
         .obstacles
         .iter()
-        .map(|e| ellipse_outline(e, 120))
+        .map(|(k, e)| shape_outline(*k, e, 120))
         .collect();
-    for o in &outlines {
+    for (o, _) in outlines.iter().filter(|(_, line)| !line) {
         xs.extend(o.iter().map(|p| p.0));
         ys.extend(o.iter().map(|p| p.1));
     }
@@ -155,14 +186,16 @@ where
         .y_desc("position y")
         .draw()
         .map_err(draw_err)?;
-    for (j, o) in outlines.into_iter().enumerate() {
+    for (j, (o, line)) in outlines.into_iter().enumerate() {
         let label = format!("obstacle {}", j + 1);
-        chart
-            .draw_series(std::iter::once(Polygon::new(
-                o.clone(),
-                RGBColor(120, 160, 220).mix(0.35),
-            )))
-            .map_err(draw_err)?;
+        if !line {
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    o.clone(),
+                    RGBColor(120, 160, 220).mix(0.35),
+                )))
+                .map_err(draw_err)?;
+        }
         chart
             .draw_series(LineSeries::new(o, RGBColor(40, 70, 140).stroke_width(2)))
             .map_err(draw_err)?

@@ -27,6 +27,7 @@
 
 pub mod ablation;
 pub mod config;
+pub mod constant;
 pub mod figures;
 pub mod methods;
 pub mod optimum;
@@ -38,7 +39,7 @@ pub mod reproduce;
 
 pub use config::{OptimumConfig, RawTable1Config, Scenario, Table1Config};
 pub use progress::{Progress, StageKind, StageTime, Timing};
-pub use report::{AblationReport, Check, Safety, ScenarioReport, Stat, Table1};
+pub use report::{AblationReport, Check, Paired, PerMethod, Safety, ScenarioReport, Stat, Table1};
 pub use reproduce::{Reproduction, evaluate, reproduce_paper, reproduce_table1};
 
 /// Errors of the eval crate. Every variant names what is wrong and the value.
@@ -72,18 +73,12 @@ pub enum Error {
         source: trainer::Error,
     },
     /// A network does not fit the scenario it is evaluated on.
-    #[error(
-        "network with state dimension {net_n} and order {net_r} cannot run a config with n = {cfg_n}, r = {cfg_r}"
-    )]
+    #[error("network ({net}) cannot run a config that needs ({config})")]
     NetMismatch {
-        /// The net's state dimension.
-        net_n: usize,
-        /// The net's order.
-        net_r: usize,
-        /// The config's state dimension.
-        cfg_n: usize,
-        /// The config's order.
-        cfg_r: usize,
+        /// The net's input layout and order.
+        net: String,
+        /// What the config needs.
+        config: String,
     },
     /// Training, a rollout or a sampler failed.
     #[error(transparent)]

@@ -1,41 +1,100 @@
-//! The per-environment optimum ("optimal performance solution", DESIGN 2.8): the poles `p`
-//! optimised directly for one test episode `(e, x_0)` on the test objective (hard QP) by
-//! back-propagation through time.
+//! The global per-environment optimum: the poles optimised directly for one test episode
+//! `(e, x_0)` on the test objective (hard QP), with separate poles per obstacle, by a
+//! search that escapes local basins.
 //!
-//! Validity is kept by a parameterisation rather than a projection: for every obstacle and
-//! `i = 1..r` (sequentially),
+//! The loss is not convex in the poles: with an obstacle across the straight path, large
+//! poles let the robot run up to the boundary and stall there (a deadlock basin), small
+//! ones slide around it early; local gradients do not see across that basin boundary. So
+//! the search has two stages:
 //!
-//! `p_i = b_i(x_0, p_1..p_{i-1}) + softplus(z_i)`, `softplus(z) = ln(1 + e^z)`,
+//! 1. **Grid.** Every obstacle gets candidate poles `o = (v, ..., v)` for `v` on a
+//!    log-spaced grid (`grid_points` values from `grid_min` to `grid_max`), clamped to the
+//!    validity bounds by the alpha-net's head (`p_i = max(o_i, b_i)`). With `m` obstacles
+//!    all `grid_points^m` combinations are evaluated when that is at most
+//!    `max_combinations`; otherwise a common value for all obstacles is picked first, then
+//!    each obstacle's value is swept in turn with the others fixed (coordinate search).
+//! 2. **Local refinement.** From the `refine_starts` best distinct grid points, Ours' poles
+//!    and the best constant poles, Adam on `z` with `p_i = b_i(x_0, p_1..p_{i-1}) +
+//!    softplus(z_i)` (every iterate valid), the gradient through the bounds swept in
+//!    reverse (`g_i = dL/dp_i + sum_{k > i} g_k db_k/dp_i`, `dL/dz_i = g_i sigmoid(z_i)`,
+//!    [`ecbf::validity_bound_vjp`]), up to `iterations` steps, a start stopping early after
+//!    `patience` steps without a relative improvement of `tolerance`.
 //!
-//! so every iterate satisfies `p_i > b_i`. The gradient in `z` is the total derivative
-//! through the bounds, swept in reverse:
-//! `g_i = dL/dp_i + sum_{k > i} g_k db_k/dp_i`, `dL/dz_i = g_i sigmoid(z_i)`
-//! ([`ecbf::validity_bound_vjp`]), with `dL/dp` from [`Rollout::backward`].
-//!
-//! Adam (step size `optimum.step_size`) runs up to `optimum.iterations` steps from each of
-//! `optimum.starts` starts: start 0 is the alpha-net's own `p` (offsets below
-//! [`MIN_OFFSET`] are lifted to it, where `z` is finite), starts `1..` are random valid
-//! draws ([`crate::methods::random_poles`]) from their own per-episode generators. A start
-//! stops early after `optimum.patience` consecutive iterations that do not improve its own
-//! best loss by the relative `optimum.tolerance` (a rule on loss values only, so it is as
-//! deterministic as the rest). Every evaluated loss competes, Ours' exact loss included,
-//! so the result is never worse than Ours; it is an upper bound on the true optimum (the
-//! loss is not convex in `p`, and with two obstacles more starts still find lower
-//! minima).
+//! Every evaluated loss competes, Ours' and the constant's included, so the result is never
+//! worse than either; the number of rollouts is reported (`evaluations`). It is the best
+//! found, an upper bound on the true optimum.
 
-use alphanet::{Adam, AdamConfig};
-use trainer::rollout::{Plant, QpKind, Rollout};
-use trainer::sampler::{Episode, Stream, episode_rng};
+use alphanet::{Adam, AdamConfig, HeadTape};
+use serde::{Deserialize, Serialize};
+use trainer::problem::{DynRollout, Problem};
+use trainer::rollout::QpKind;
+use trainer::sampler::Episode;
 
 use crate::Result;
-use crate::config::OptimumConfig;
-use crate::methods::{EpisodeEval, random_poles, run_episode};
+use crate::methods::{EpisodeEval, clamp_to_bounds, run_episode};
 
-/// Smallest initial offset `p_i - b_i` of a start (so that `z = softplus^-1` is finite).
+/// Smallest initial offset `p_i - b_i` of a refinement start (so that `z` is finite).
 pub const MIN_OFFSET: f64 = 1e-3;
 
-/// Stream key of start `k >= 1`'s generator: `Stream::Other(OPTIMUM_STREAM + k)`.
-pub const OPTIMUM_STREAM: u64 = 1_000;
+/// Settings of the global search (`[optimum]` of the protocol configs).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimumConfig {
+    /// Smallest grid value.
+    pub grid_min: f64,
+    /// Largest grid value.
+    pub grid_max: f64,
+    /// Number of log-spaced grid values (at least 1).
+    pub grid_points: usize,
+    /// Largest number of grid combinations evaluated over all obstacles before the
+    /// coordinate search is used instead.
+    pub max_combinations: usize,
+    /// Number of best distinct grid points refined (besides Ours and the constant).
+    pub refine_starts: usize,
+    /// Adam steps per refinement start.
+    pub iterations: usize,
+    /// Adam learning rate on `z`.
+    pub step_size: f64,
+    /// Stop a start after this many steps without a relative improvement of `tolerance`
+    /// (0: never stop early).
+    pub patience: usize,
+    /// Relative improvement that resets the patience counter.
+    pub tolerance: f64,
+}
+
+impl Default for OptimumConfig {
+    fn default() -> Self {
+        Self {
+            grid_min: 0.5,
+            grid_max: 200.0,
+            grid_points: 10,
+            max_combinations: 100,
+            refine_starts: 2,
+            iterations: 30,
+            step_size: 0.3,
+            patience: 6,
+            tolerance: 1e-4,
+        }
+    }
+}
+
+impl OptimumConfig {
+    /// The grid values.
+    pub fn grid(&self) -> Vec<f64> {
+        log_grid(self.grid_min, self.grid_max, self.grid_points)
+    }
+}
+
+/// `k` log-spaced values from `lo` to `hi` (`lo` alone for `k = 1`).
+pub fn log_grid(lo: f64, hi: f64, k: usize) -> Vec<f64> {
+    if k <= 1 {
+        return vec![lo];
+    }
+    let (a, b) = (lo.ln(), hi.ln());
+    (0..k)
+        .map(|i| (a + (b - a) * i as f64 / (k - 1) as f64).exp())
+        .collect()
+}
 
 fn softplus(z: f64) -> f64 {
     z.max(0.0) + (-z.abs()).exp().ln_1p()
@@ -55,7 +114,7 @@ fn softplus_inv(y: f64) -> f64 {
 }
 
 /// Per-obstacle `eta0` at `x_0` and the reparameterisation `z <-> p`.
-struct Param {
+pub(crate) struct Param {
     r: usize,
     eps: f64,
     /// `eta0` of each obstacle, `m x r`.
@@ -63,21 +122,22 @@ struct Param {
 }
 
 impl Param {
-    fn new(plant: &Plant, episode: &Episode) -> Result<Self> {
-        let r = plant.order();
+    pub(crate) fn new(problem: &dyn Problem, episode: &Episode) -> Result<Self> {
+        let cfg = problem.config();
+        let r = cfg.order();
         let mut eta0 = Vec::with_capacity(episode.envs.len() * r);
-        for e in &episode.envs {
-            eta0.extend_from_slice(&plant.eta0(e, &episode.x0)?[..r]);
+        for (j, e) in episode.envs.iter().enumerate() {
+            eta0.extend_from_slice(&problem.eta0(j, e, &episode.x0)?);
         }
         Ok(Self {
             r,
-            eps: plant.eps(),
+            eps: cfg.ecbf().eps,
             eta0,
         })
     }
 
     /// `p` from `z`.
-    fn decode(&self, z: &[f64], p: &mut [f64]) -> Result<()> {
+    pub(crate) fn decode(&self, z: &[f64], p: &mut [f64]) -> Result<()> {
         let r = self.r;
         for (j, eta0) in self.eta0.chunks_exact(r).enumerate() {
             let (zj, pj) = (&z[j * r..(j + 1) * r], &mut p[j * r..(j + 1) * r]);
@@ -90,7 +150,7 @@ impl Param {
     }
 
     /// `z` of a valid `p` (offsets lifted to at least [`MIN_OFFSET`]).
-    fn encode(&self, p: &[f64], z: &mut [f64]) -> Result<()> {
+    pub(crate) fn encode(&self, p: &[f64], z: &mut [f64]) -> Result<()> {
         let r = self.r;
         for (j, eta0) in self.eta0.chunks_exact(r).enumerate() {
             let (pj, zj) = (&p[j * r..(j + 1) * r], &mut z[j * r..(j + 1) * r]);
@@ -103,7 +163,7 @@ impl Param {
     }
 
     /// `dL/dz` from `dL/dp` (consumed: `p_bar` is overwritten by the total derivatives).
-    fn backward(&self, z: &[f64], p: &[f64], p_bar: &mut [f64], z_bar: &mut [f64]) -> Result<()> {
+    pub(crate) fn backward(&self, z: &[f64], p: &[f64], p_bar: &mut [f64], z_bar: &mut [f64]) -> Result<()> {
         let r = self.r;
         let mut eta0_bar = [0.0; ecbf::MAX_ORDER];
         for (j, eta0) in self.eta0.chunks_exact(r).enumerate() {
@@ -115,15 +175,7 @@ impl Param {
                 let g = gj[i - 1];
                 zbj[i - 1] = g * sigmoid(zj[i - 1]);
                 if g != 0.0 {
-                    ecbf::validity_bound_vjp(
-                        i,
-                        eta0,
-                        &pj[..i - 1],
-                        self.eps,
-                        g,
-                        &mut eta0_bar[..r],
-                        &mut gj[..i - 1],
-                    )?;
+                    ecbf::validity_bound_vjp(i, eta0, &pj[..i - 1], self.eps, g, &mut eta0_bar[..r], &mut gj[..i - 1])?;
                 }
             }
         }
@@ -131,97 +183,184 @@ impl Param {
     }
 }
 
-/// The per-environment optimum of one episode.
+/// The result of the search on one episode.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OptimumOutcome {
     /// The best poles found, evaluated and audited.
     pub eval: EpisodeEval,
-    /// Which start found them (0: Ours' start, or Ours' `p` itself if nothing beat it).
-    pub start: usize,
-    /// Whether some iterate beat Ours' loss.
-    pub improved: bool,
+    /// Where they came from: `"grid"`, `"ours"`, `"constant"`, or `"refined <start>"`.
+    pub source: String,
+    /// Rollouts evaluated.
+    pub evaluations: usize,
 }
 
-/// Where the random starts of one episode come from: start `k >= 1` draws
-/// `p_i ~ U[b_i, b_i + width]` from `episode_rng(seed, Stream::Other(OPTIMUM_STREAM + k),
-/// index)`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RandomStarts {
-    /// The test set's seed (`eval.seed`).
-    pub seed: u64,
-    /// The episode's index in the test set.
-    pub index: u64,
-    /// Width of the draws (`eval.random_width`).
-    pub width: f64,
+/// What the search competes against: already-evaluated poles (Ours, the constant).
+#[derive(Clone, Debug)]
+pub struct Incumbent<'a> {
+    /// Name of the source.
+    pub name: &'static str,
+    /// Its evaluation.
+    pub eval: &'a EpisodeEval,
 }
 
-/// Optimises `p` for `episode`, starting from Ours (`ours`, already evaluated) and
-/// `settings.starts - 1` random valid draws. `rollout` is scratch.
-pub fn per_env_optimum(
-    plant: &Plant,
-    rollout: &mut Rollout,
+struct Search<'a> {
+    problem: &'a dyn Problem,
+    rollout: &'a mut dyn DynRollout,
+    episode: &'a Episode,
+    best_loss: f64,
+    best_p: Vec<f64>,
+    source: String,
+    evaluations: usize,
+}
+
+impl Search<'_> {
+    fn loss(&mut self, p: &[f64], source: impl FnOnce() -> String) -> Result<f64> {
+        let out = self.rollout.forward(self.episode, p, QpKind::Hard)?;
+        self.evaluations += 1;
+        if out.loss < self.best_loss {
+            self.best_loss = out.loss;
+            self.best_p.copy_from_slice(p);
+            self.source = source();
+        }
+        Ok(out.loss)
+    }
+}
+
+/// The global search on `episode` (module docs), given the already-evaluated incumbents
+/// (Ours, the constant; their poles start refinements).
+///
+/// # Errors
+/// Those of the rollouts, the bounds and the optimiser.
+pub fn global_optimum(
+    problem: &dyn Problem,
+    rollout: &mut dyn DynRollout,
     episode: &Episode,
-    ours: &EpisodeEval,
+    incumbents: &[Incumbent<'_>],
     settings: &OptimumConfig,
-    draws: RandomStarts,
 ) -> Result<OptimumOutcome> {
-    let param = Param::new(plant, episode)?;
-    let len = ours.p.len();
-    let mut best_p = ours.p.clone();
-    let mut best_loss = ours.loss;
-    let mut best_start = 0;
-    let mut improved = false;
+    let cfg = problem.config();
+    let (m, r) = (episode.envs.len(), cfg.order());
+    let len = m * r;
+    let mut tape = HeadTape::new(r)?;
+    let first = incumbents.first().map(|i| i.eval.clone());
+    let mut s = Search {
+        problem,
+        rollout,
+        episode,
+        best_loss: f64::INFINITY,
+        best_p: vec![0.0; len],
+        source: String::new(),
+        evaluations: 0,
+    };
+    for inc in incumbents {
+        if inc.eval.loss < s.best_loss {
+            s.best_loss = inc.eval.loss;
+            s.best_p.copy_from_slice(&inc.eval.p);
+            s.source = inc.name.to_owned();
+        }
+    }
+    // Stage 1: the grid.
+    let grid = settings.grid();
+    let g = grid.len();
+    let mut scored: Vec<(f64, Vec<f64>)> = Vec::new();
+    let mut eval_choice = |s: &mut Search<'_>, choice: &[usize], scored: &mut Vec<(f64, Vec<f64>)>| -> Result<()> {
+        let o: Vec<f64> = choice.iter().flat_map(|&k| std::iter::repeat_n(grid[k], r)).collect();
+        let (p, _) = clamp_to_bounds(s.problem, s.episode, &o, &mut tape)?;
+        let loss = s.loss(&p, || "grid".to_owned())?;
+        scored.push((loss, p));
+        Ok(())
+    };
+    let combos = g.checked_pow(m as u32).filter(|&c| c <= settings.max_combinations);
+    if let Some(total) = combos {
+        let mut choice = vec![0usize; m];
+        for idx in 0..total {
+            let mut rest = idx;
+            for c in choice.iter_mut() {
+                *c = rest % g;
+                rest /= g;
+            }
+            eval_choice(&mut s, &choice, &mut scored)?;
+        }
+    } else {
+        let mut best = (f64::INFINITY, 0);
+        for k in 0..g {
+            eval_choice(&mut s, &vec![k; m], &mut scored)?;
+            if let Some(last) = scored.last()
+                && last.0 < best.0
+            {
+                best = (last.0, k);
+            }
+        }
+        let mut choice = vec![best.1; m];
+        for j in 0..m {
+            let mut best_j = (f64::INFINITY, choice[j]);
+            for k in 0..g {
+                choice[j] = k;
+                eval_choice(&mut s, &choice, &mut scored)?;
+                if let Some(last) = scored.last()
+                    && last.0 < best_j.0
+                {
+                    best_j = (last.0, k);
+                }
+            }
+            choice[j] = best_j.1;
+        }
+    }
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    scored.dedup_by(|a, b| a.1 == b.1);
+    // Stage 2: local refinement.
+    let param = Param::new(problem, episode)?;
+    let mut starts: Vec<(String, Vec<f64>)> = scored
+        .into_iter()
+        .take(settings.refine_starts)
+        .enumerate()
+        .map(|(k, (_, p))| (format!("refined grid {k}"), p))
+        .collect();
+    for inc in incumbents {
+        starts.push((format!("refined {}", inc.name), inc.eval.p.clone()));
+    }
     let (mut z, mut p) = (vec![0.0; len], vec![0.0; len]);
     let (mut p_bar, mut z_bar) = (vec![0.0; len], vec![0.0; len]);
-    let mut x0_bar = vec![0.0; plant.state_dim()];
+    let mut x0_bar = vec![0.0; episode.x0.len()];
     let adam_cfg = AdamConfig {
         lr: settings.step_size,
         ..AdamConfig::default()
     };
-    for start in 0..settings.starts {
-        if start == 0 {
-            param.encode(&ours.p, &mut z)?;
-        } else {
-            let stream = Stream::Other(OPTIMUM_STREAM + start as u64);
-            let mut rng = episode_rng(draws.seed, stream, draws.index);
-            let p0 = random_poles(plant, episode, draws.width, &mut rng)?;
-            param.encode(&p0, &mut z)?;
-        }
+    for (name, p0) in &starts {
+        param.encode(p0, &mut z)?;
         let mut adam = Adam::new(len, adam_cfg)?;
         let mut start_best = f64::INFINITY;
         let mut stale = 0;
         for it in 0..=settings.iterations {
             param.decode(&z, &mut p)?;
-            let out = rollout.forward(plant, &episode.envs, &episode.x0, &p, QpKind::Hard)?;
-            if out.loss < best_loss {
-                best_loss = out.loss;
-                best_p.copy_from_slice(&p);
-                best_start = start;
-                improved = true;
-            }
-            if out.loss < start_best * (1.0 - settings.tolerance) {
+            let loss = s.loss(&p, || name.clone())?;
+            if loss < start_best * (1.0 - settings.tolerance) {
                 stale = 0;
             } else {
                 stale += 1;
             }
-            start_best = start_best.min(out.loss);
+            start_best = start_best.min(loss);
             if it == settings.iterations || (settings.patience > 0 && stale >= settings.patience) {
                 break;
             }
-            rollout.backward(plant, &mut p_bar, &mut x0_bar)?;
+            s.rollout.backward(&mut p_bar, &mut x0_bar)?;
             param.backward(&z, &p, &mut p_bar, &mut z_bar)?;
-            adam.step(&mut z, &z_bar)?;
+            if adam.step(&mut z, &z_bar).is_err() {
+                break;
+            }
         }
     }
-    let eval = if improved {
-        run_episode(plant, rollout, episode, &best_p)?
-    } else {
-        ours.clone()
+    let eval = match first {
+        Some(e) if s.source == incumbents[0].name => e,
+        _ => {
+            let best_p = s.best_p.clone();
+            run_episode(problem, s.rollout, episode, &best_p)?
+        }
     };
     Ok(OptimumOutcome {
         eval,
-        start: best_start,
-        improved,
+        source: s.source,
+        evaluations: s.evaluations,
     })
 }
 
@@ -236,6 +375,15 @@ mod tests {
             let z = softplus_inv(y);
             assert!((softplus(z) - y).abs() <= 1e-12 * y.max(1.0), "y = {y}");
         }
+    }
+
+    #[test]
+    fn log_grid_endpoints() {
+        let g = log_grid(0.5, 200.0, 10);
+        assert_eq!(g.len(), 10);
+        assert!((g[0] - 0.5).abs() < 1e-15 && (g[9] - 200.0).abs() < 1e-12);
+        assert!((g[1] / g[0] - g[9] / g[8]).abs() < 1e-12);
+        assert_eq!(log_grid(3.0, 9.0, 1), vec![3.0]);
     }
 
     /// At rest (`h' = 0`) every bound is `eps`, so `p_i = eps + softplus(z_i)` and
@@ -299,8 +447,6 @@ mod tests {
             let mut z_bar = vec![0.0; r];
             param.backward(z, &p, &mut p_bar, &mut z_bar).unwrap();
             let h = 1e-6;
-            // Round-off of the difference quotient: about 1e-16 |w . p| / h (the poles
-            // reach 1e5 for steep starts).
             let roundoff = 1e-8 * p.iter().zip(w).map(|(a, b)| (a * b).abs()).sum::<f64>();
             for k in 0..r {
                 let (mut zp, mut zm) = (z.to_vec(), z.to_vec());

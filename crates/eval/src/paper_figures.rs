@@ -20,7 +20,7 @@
 use std::path::{Path, PathBuf};
 
 use alphanet::HeadTape;
-use trainer::rollout::{Plant, Rollout};
+use trainer::problem::{DynRollout, Problem, problem};
 use trainer::sampler::Episode;
 
 use crate::Result;
@@ -58,46 +58,41 @@ fn fmt_p(p: &[f64]) -> String {
     format!("[{}]", parts.join(", "))
 }
 
-/// Re-simulates `episode` with `p` and packages it for a figure.
-fn series(
-    plant: &Plant,
-    rollout: &mut Rollout,
+/// Re-simulates `episode` with `p` and packages it for a figure (positions projected on
+/// the first two state entries, the first two inputs).
+pub(crate) fn series(
+    problem: &dyn Problem,
+    rollout: &mut dyn DynRollout,
     episode: &Episode,
     p: &[f64],
     name: &str,
 ) -> Result<Series> {
-    let ev = run_episode(plant, rollout, episode, p)?;
-    let n = plant.state_dim();
+    let ev = run_episode(problem, rollout, episode, p)?;
+    let tr = rollout.trajectory();
+    let two = |v: &[f64]| [v[0], v.get(1).copied().unwrap_or(0.0)];
     Ok(Series {
         label: format!("{name}, p = {} (loss {:.2})", fmt_p(p), ev.loss),
-        positions: rollout
-            .states()
-            .chunks_exact(n)
-            .map(|x| [x[0], x[1]])
-            .collect(),
-        controls: rollout
-            .solutions()
-            .iter()
-            .map(|s| [s.u()[0], s.u()[1]])
-            .collect(),
+        positions: tr.states.chunks_exact(tr.n).map(two).collect(),
+        controls: tr.u.chunks_exact(tr.inputs).map(two).collect(),
     })
 }
 
-fn scene(cfg: &trainer::Config, episode: &Episode, title: String) -> Scene {
+pub(crate) fn scene(cfg: &trainer::Config, episode: &Episode, title: String) -> Scene {
+    let goal = &cfg.task().goal;
     Scene {
         title,
-        obstacles: episode.envs.clone(),
-        goal: cfg.task().goal,
+        obstacles: cfg.shapes().iter().copied().zip(episode.envs.iter().cloned()).collect(),
+        goal: [goal[0], goal.get(1).copied().unwrap_or(0.0)],
         dt: cfg.dt(),
     }
 }
 
 /// Figure 1: the motivating example, written to `path`.
 pub fn figure1(path: &Path, cfg: &trainer::Config, di: &ScenarioEval) -> Result<()> {
-    let plant = Plant::new(cfg)?;
-    let m = di.episodes.first().map_or(1, |e| e.envs.len());
-    let mut rollout = Rollout::new(&plant, m)?;
-    let mut tape = HeadTape::new(plant.order())?;
+    let problem = problem(cfg)?;
+    let problem = &*problem;
+    let mut rollout = problem.rollout()?;
+    let mut tape = HeadTape::new(cfg.order())?;
     let Some(&e1) = most_filtered(&di.records, 1).first() else {
         return Ok(());
     };
@@ -107,8 +102,8 @@ pub fn figure1(path: &Path, cfg: &trainer::Config, di: &ScenarioEval) -> Result<
         if j == e1 {
             continue;
         }
-        let (p, clamped) = scaled_poles(&plant, ep, p1, 1.0, &mut tape)?;
-        let loss = run_episode(&plant, &mut rollout, ep, &p)?.loss;
+        let (p, clamped) = scaled_poles(problem, ep, p1, 1.0, &mut tape)?;
+        let loss = run_episode(problem, &mut *rollout, ep, &p)?.loss;
         let ratio = loss / di.records[j].optimal.loss;
         if worst.as_ref().is_none_or(|w| ratio > w.0) {
             worst = Some((ratio, j, p, clamped));
@@ -121,8 +116,8 @@ pub fn figure1(path: &Path, cfg: &trainer::Config, di: &ScenarioEval) -> Result<
             format!("environment 1 (test episode {e1}): K_alpha tuned for it"),
         ),
         runs: vec![series(
-            &plant,
-            &mut rollout,
+            problem,
+            &mut *rollout,
             &di.episodes[e1],
             p1,
             "tuned for env. 1",
@@ -145,10 +140,10 @@ pub fn figure1(path: &Path, cfg: &trainer::Config, di: &ScenarioEval) -> Result<
                 ),
             ),
             runs: vec![
-                series(&plant, &mut rollout, ep, &p, &tuned)?,
+                series(problem, &mut *rollout, ep, &p, &tuned)?,
                 series(
-                    &plant,
-                    &mut rollout,
+                    problem,
+                    &mut *rollout,
                     ep,
                     &di.records[e2].optimal.p,
                     "env. 2's own optimum",
@@ -170,6 +165,8 @@ pub enum Compare {
     OursVsOptimal,
     /// Ours against the random valid gains.
     OursVsRandom,
+    /// Ours against the best constant poles.
+    OursVsConstant,
 }
 
 /// Figures 2-4: the two most-filtered test episodes of `ev`, Ours against the optimum or
@@ -181,21 +178,22 @@ pub fn comparison_figure(
     ev: &ScenarioEval,
     compare: Compare,
 ) -> Result<()> {
-    let plant = Plant::new(cfg)?;
-    let m = ev.episodes.first().map_or(1, |e| e.envs.len());
-    let mut rollout = Rollout::new(&plant, m)?;
+    let problem = problem(cfg)?;
+    let problem = &*problem;
+    let mut rollout = problem.rollout()?;
     let mut panels = Vec::new();
     for i in most_filtered(&ev.records, 2) {
         let (ep, rec) = (&ev.episodes[i], &ev.records[i]);
         let (other, name) = match compare {
-            Compare::OursVsOptimal => (&rec.optimal.p, "per-env. optimum"),
+            Compare::OursVsOptimal => (&rec.optimal.p, "global optimum"),
+            Compare::OursVsConstant => (&rec.constant.p, "best constant"),
             Compare::OursVsRandom => (&rec.random.p, "random valid"),
         };
         panels.push(Panel {
             scene: scene(cfg, ep, format!("test episode {i}")),
             runs: vec![
-                series(&plant, &mut rollout, ep, &rec.ours.p, "Ours")?,
-                series(&plant, &mut rollout, ep, other, name)?,
+                series(problem, &mut *rollout, ep, &rec.ours.p, "Ours")?,
+                series(problem, &mut *rollout, ep, other, name)?,
             ],
         });
     }
@@ -209,9 +207,9 @@ pub fn figure5(
     qi: &ScenarioEval,
     runs: &AblationRuns,
 ) -> Result<()> {
-    let plant = Plant::new(cfg)?;
-    let m = qi.episodes.first().map_or(1, |e| e.envs.len());
-    let mut rollout = Rollout::new(&plant, m)?;
+    let problem = problem(cfg)?;
+    let problem = &*problem;
+    let mut rollout = problem.rollout()?;
     let Some(&i) = most_filtered(&qi.records, 1).first() else {
         return Ok(());
     };
@@ -225,12 +223,12 @@ pub fn figure5(
                 format!("(a) test episode {i}: net trained on one fixed obstacle vs Ours"),
             ),
             runs: vec![
-                series(&plant, &mut rollout, ep, &rec.ours.p, "Ours")?,
-                series(&plant, &mut rollout, ep, &fixed.p, "fixed-obstacle net")?,
+                series(problem, &mut *rollout, ep, &rec.ours.p, "Ours")?,
+                series(problem, &mut *rollout, ep, &fixed.p, "fixed-obstacle net")?,
             ],
         });
     }
-    let mut scaled = vec![series(&plant, &mut rollout, ep, &rec.ours.p, "Ours x 1")?];
+    let mut scaled = vec![series(problem, &mut *rollout, ep, &rec.ours.p, "Ours x 1")?];
     for (c, evals, clamps) in &runs.scaled {
         if let (Some(e), Some(&k)) = (evals.get(i), clamps.get(i)) {
             let name = if k > 0 {
@@ -238,7 +236,7 @@ pub fn figure5(
             } else {
                 format!("Ours x {c}")
             };
-            scaled.push(series(&plant, &mut rollout, ep, &e.p, &name)?);
+            scaled.push(series(problem, &mut *rollout, ep, &e.p, &name)?);
         }
     }
     panels.push(Panel {
@@ -275,18 +273,23 @@ mod tests {
             slack_cost: 0.0,
             infeasible_steps: 0,
             min_h: 0.5,
+            min_h_step: 0,
+            min_h_time: 0.0,
+            min_h_obstacle: 0,
             filter_effort: effort,
             final_distance,
             p: vec![1.0, 1.0],
         };
         EpisodeRecord {
             index,
-            envs: vec![[0.0, 0.0, 6.0, 6.0, 0.0]],
+            envs: vec![vec![0.0, 0.0, 6.0, 6.0, 0.0]],
             x0: vec![-1.0, 0.0, 0.0, 0.0],
             ours: ev.clone(),
+            constant: ev.clone(),
             random: ev.clone(),
             optimal: ev,
-            optimal_start: 0,
+            optimal_source: "grid".to_owned(),
+            optimal_evaluations: 1,
         }
     }
 

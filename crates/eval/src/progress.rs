@@ -14,6 +14,8 @@ use serde::{Deserialize, Serialize};
 pub enum StageKind {
     /// Algorithm 1 (units: iterations).
     Train,
+    /// The constant baseline's training (units: stages).
+    Constant,
     /// Ours and Random on the test set, with the safety audit (units: episodes).
     Evaluate,
     /// The per-environment optimum (units: episodes).
@@ -28,8 +30,9 @@ pub enum StageKind {
 
 impl StageKind {
     /// All kinds, in the order of a run.
-    pub const ALL: [StageKind; 6] = [
+    pub const ALL: [StageKind; 7] = [
         StageKind::Train,
+        StageKind::Constant,
         StageKind::Evaluate,
         StageKind::Optimum,
         StageKind::Ablation,
@@ -41,8 +44,9 @@ impl StageKind {
     pub fn describe(self) -> &'static str {
         match self {
             StageKind::Train => "training",
-            StageKind::Evaluate => "Ours/Random evaluation + audit",
-            StageKind::Optimum => "per-environment optimum",
+            StageKind::Constant => "best-constant baseline",
+            StageKind::Evaluate => "Ours/constant/Random evaluation + audit",
+            StageKind::Optimum => "global per-environment optimum",
             StageKind::Ablation => "ablations",
             StageKind::Figures => "figures",
             StageKind::Reports => "reports",

@@ -1,24 +1,22 @@
-//! The Table I protocol for one scenario (DESIGN 2.8): sample the test set, evaluate Ours,
-//! Random and the per-environment optimum on every episode (hard QP, safety audit), and
-//! summarise them as a [`ScenarioReport`].
+//! The evaluation protocol for one scenario: sample the test set, evaluate Ours, the best
+//! constant, Random and the global per-environment optimum on every episode (hard QP,
+//! safety audit), and summarise them as a [`ScenarioReport`] with paired statistics.
 //!
 //! Episodes are independent, so they run in parallel (rayon) with ordered collection, in
 //! chunks between which the progress callback runs on the calling thread; every result is
 //! a function of the episode index alone, so neither the chunking nor the thread count
 //! changes a bit.
 
-use alphanet::AlphaNet;
+use alphanet::{AlphaNet, HeadTape};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use trainer::rollout::{Plant, Rollout};
+use trainer::problem::{Problem, problem};
 use trainer::sampler::{Episode, Stream, episode_rng, sample_episodes};
-use trainer::train::Scratch;
 
-use crate::config::OptimumConfig;
-use crate::methods::{EpisodeEval, ours_poles, random_poles, run_episode};
-use crate::optimum::{RandomStarts, per_env_optimum};
+use crate::methods::{EpisodeEval, constant_poles, ours_poles, random_poles, run_episode};
+use crate::optimum::{Incumbent, OptimumConfig, global_optimum};
 use crate::progress::{Reporter, StageKind};
-use crate::report::{Safety, ScenarioReport, Stat};
+use crate::report::{Paired, PerMethod, Safety, ScenarioReport, Stat};
 use crate::{Error, Result};
 
 /// Stream key of the random baseline's generators: `Stream::Other(RANDOM_STREAM)`.
@@ -29,24 +27,28 @@ pub const RANDOM_STREAM: u64 = 1;
 pub struct EpisodeRecord {
     /// Index in the test set.
     pub index: usize,
-    /// Obstacles `e_j`.
-    pub envs: Vec<[f64; 5]>,
+    /// Obstacle parameter vectors.
+    pub envs: Vec<Vec<f64>>,
     /// Initial state.
     pub x0: Vec<f64>,
     /// Ours.
     pub ours: EpisodeEval,
+    /// The best constant poles.
+    pub constant: EpisodeEval,
     /// Random valid gains.
     pub random: EpisodeEval,
-    /// Per-environment optimum.
+    /// The global per-environment optimum.
     pub optimal: EpisodeEval,
-    /// Which optimum start won (0: Ours' start or Ours itself).
-    pub optimal_start: usize,
+    /// Where the optimum's poles came from.
+    pub optimal_source: String,
+    /// Rollouts of the optimum's search.
+    pub optimal_evaluations: usize,
 }
 
 /// A scenario's evaluation: the summary and the per-episode records.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScenarioEval {
-    /// The Table I row.
+    /// The report row.
     pub report: ScenarioReport,
     /// The test episodes.
     pub episodes: Vec<Episode>,
@@ -54,14 +56,16 @@ pub struct ScenarioEval {
     pub records: Vec<EpisodeRecord>,
 }
 
-/// Checks that `net` fits the system of `cfg`.
+/// Checks that `net` fits the system and obstacles of `cfg`.
+///
+/// # Errors
+/// [`Error::NetMismatch`].
 pub fn check_net(cfg: &trainer::Config, net: &AlphaNet) -> Result<()> {
-    if net.state_dim() != cfg.state_dim() || net.order() != cfg.order() {
+    let want = trainer::train::layout(cfg);
+    if net.layout() != want || net.order() != cfg.order() {
         return Err(Error::NetMismatch {
-            net_n: net.state_dim(),
-            net_r: net.order(),
-            cfg_n: cfg.state_dim(),
-            cfg_r: cfg.order(),
+            net: format!("{:?}, order {}", net.layout(), net.order()),
+            config: format!("{want:?}, order {}", cfg.order()),
         });
     }
     Ok(())
@@ -73,17 +77,12 @@ fn chunk_len() -> usize {
 }
 
 /// Maps `f` over `items` in parallel, in chunks, reporting progress between chunks; the
-/// output is in input order. Each worker gets its own clone of the scratch `proto`.
-pub(crate) fn par_map_chunked<T, R, S, F>(
-    items: &[T],
-    reporter: &mut Reporter<'_>,
-    proto: S,
-    f: F,
-) -> Result<Vec<R>>
+/// output is in input order. Each worker gets its own scratch from `init`.
+pub(crate) fn par_map_chunked<T, R, S, I, F>(items: &[T], reporter: &mut Reporter<'_>, init: I, f: F) -> Result<Vec<R>>
 where
     T: Sync,
     R: Send,
-    S: Clone + Send,
+    I: Fn() -> Result<S> + Sync,
     F: Fn(&mut S, usize, &T) -> Result<R> + Sync,
 {
     let mut out = Vec::with_capacity(items.len());
@@ -93,7 +92,10 @@ where
         let part: Vec<Result<R>> = block
             .par_iter()
             .enumerate()
-            .map_with(proto.clone(), |state, (k, item)| f(state, base + k, item))
+            .map_init(&init, |state, (k, item)| match state {
+                Ok(s) => f(s, base + k, item),
+                Err(e) => Err(Error::Plot(format!("worker scratch: {e}"))),
+            })
             .collect();
         for r in part {
             out.push(r?);
@@ -113,70 +115,78 @@ pub fn safety_of(evals: &[&EpisodeEval]) -> Safety {
 }
 
 /// The test set of a scenario config: `eval.experiments` episodes of [`Stream::Test`].
+///
+/// # Errors
+/// Those of the sampler.
 pub fn test_set(cfg: &trainer::Config) -> Result<Vec<Episode>> {
-    Ok(sample_episodes(
-        cfg,
-        cfg.eval().seed,
-        Stream::Test,
-        cfg.eval().experiments,
-    )?)
+    Ok(sample_episodes(cfg, cfg.eval().seed, Stream::Test, cfg.eval().experiments)?)
 }
 
-/// Ours' and Random's evaluations of every episode.
-pub(crate) fn ours_and_random(
-    cfg: &trainer::Config,
-    plant: &Plant,
+/// Ours', the constant's and Random's evaluations of every episode.
+fn baselines(
+    problem: &dyn Problem,
     net: &AlphaNet,
+    constant: &[f64],
     episodes: &[Episode],
     reporter: &mut Reporter<'_>,
-) -> Result<Vec<(EpisodeEval, EpisodeEval)>> {
+) -> Result<Vec<[EpisodeEval; 3]>> {
+    let cfg = problem.config();
     let m = episodes.first().map_or(1, |e| e.envs.len());
+    let r = cfg.order();
     let (seed, width) = (cfg.eval().seed, cfg.eval().random_width);
     par_map_chunked(
         episodes,
         reporter,
-        (Scratch::new(plant, net, m)?, Rollout::new(plant, m)?),
-        |(scratch, rollout), i, ep| {
-            let p = ours_poles(plant, net, ep, scratch)?;
-            let ours = run_episode(plant, rollout, ep, &p)?;
+        || Ok(((0..m).map(|_| net.workspace()).collect::<Vec<_>>(), problem.rollout()?, HeadTape::new(r)?)),
+        |(ws, rollout, tape), i, ep| {
+            let p = ours_poles(problem, net, ep, ws)?;
+            let ours = run_episode(problem, &mut **rollout, ep, &p)?;
+            let pc = constant_poles(problem, ep, constant, tape)?;
+            let cons = run_episode(problem, &mut **rollout, ep, &pc)?;
             let mut rng = episode_rng(seed, Stream::Other(RANDOM_STREAM), i as u64);
-            let pr = random_poles(plant, ep, width, &mut rng)?;
-            let random = run_episode(plant, rollout, ep, &pr)?;
-            Ok((ours, random))
+            let pr = random_poles(problem, ep, width, &mut rng)?;
+            let random = run_episode(problem, &mut **rollout, ep, &pr)?;
+            Ok([ours, cons, random])
         },
     )
 }
 
-/// Runs the whole protocol for one scenario.
+/// Runs the whole protocol for one scenario, given the net and the constant poles (both
+/// trained by the caller).
+///
+/// # Errors
+/// Those of the net check, the sampler, the rollouts and the search.
 pub(crate) fn evaluate_scenario(
     name: &str,
     cfg: &trainer::Config,
     net: &AlphaNet,
+    constant: &[f64],
     optimum: &OptimumConfig,
     final_train_loss: Option<f64>,
     reporter: &mut Reporter<'_>,
 ) -> Result<ScenarioEval> {
     check_net(cfg, net)?;
-    let plant = Plant::new(cfg)?;
+    let problem = problem(cfg)?;
+    let problem = &*problem;
     let episodes = test_set(cfg)?;
     let n = episodes.len();
     reporter.start(StageKind::Evaluate, format!("evaluate {name}"), n);
-    let base = ours_and_random(cfg, &plant, net, &episodes, reporter)?;
+    let base = baselines(problem, net, constant, &episodes, reporter)?;
     reporter.start(StageKind::Optimum, format!("optimum {name}"), n);
-    let m = episodes.first().map_or(1, |e| e.envs.len());
-    let seed = cfg.eval().seed;
-    let width = cfg.eval().random_width;
     let opt = par_map_chunked(
         &episodes,
         reporter,
-        Rollout::new(&plant, m)?,
+        || problem.rollout().map_err(Error::from),
         |rollout, i, ep| {
-            let draws = RandomStarts {
-                seed,
-                index: i as u64,
-                width,
-            };
-            per_env_optimum(&plant, rollout, ep, &base[i].0, optimum, draws)
+            let [ours, cons, _] = &base[i];
+            let incumbents = [
+                Incumbent { name: "ours", eval: ours },
+                Incumbent {
+                    name: "constant",
+                    eval: cons,
+                },
+            ];
+            global_optimum(problem, &mut **rollout, ep, &incumbents, optimum)
         },
     )?;
     reporter.finish();
@@ -185,17 +195,19 @@ pub(crate) fn evaluate_scenario(
         .zip(base)
         .zip(opt)
         .enumerate()
-        .map(|(index, ((ep, (ours, random)), o))| EpisodeRecord {
+        .map(|(index, ((ep, [ours, constant, random]), o))| EpisodeRecord {
             index,
             envs: ep.envs.clone(),
             x0: ep.x0.clone(),
             ours,
+            constant,
             random,
             optimal: o.eval,
-            optimal_start: o.start,
+            optimal_source: o.source,
+            optimal_evaluations: o.evaluations,
         })
         .collect();
-    let report = summarise(name, cfg, &records, final_train_loss);
+    let report = summarise(name, cfg, &records, constant, final_train_loss);
     Ok(ScenarioEval {
         report,
         episodes,
@@ -203,22 +215,26 @@ pub(crate) fn evaluate_scenario(
     })
 }
 
-/// The Table I row of a scenario's records.
+/// The report row of a scenario's records.
 pub fn summarise(
     name: &str,
     cfg: &trainer::Config,
     records: &[EpisodeRecord],
+    constant: &[f64],
     final_train_loss: Option<f64>,
 ) -> ScenarioReport {
     let k = cfg.eval().subtasks;
-    let col = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| {
-        let losses: Vec<f64> = records.iter().map(|r| f(r).loss).collect();
-        let evals: Vec<&EpisodeEval> = records.iter().map(f).collect();
-        (Stat::of_subtasks(&losses, k), safety_of(&evals))
+    let losses = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| records.iter().map(|r| f(r).loss).collect::<Vec<f64>>();
+    let evals = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| records.iter().map(f).collect::<Vec<&EpisodeEval>>();
+    let deadlocks = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| records.iter().filter(|r| f(r).deadlocked()).count();
+    let ours_l = losses(&|r| &r.ours);
+    let safety_by_method = PerMethod {
+        ours: safety_of(&evals(&|r| &r.ours)),
+        constant: safety_of(&evals(&|r| &r.constant)),
+        random: safety_of(&evals(&|r| &r.random)),
+        optimal: safety_of(&evals(&|r| &r.optimal)),
     };
-    let (ours, safety) = col(&|r| &r.ours);
-    let (random, safety_random) = col(&|r| &r.random);
-    let (optimal, safety_optimal) = col(&|r| &r.optimal);
+    let s = &safety_by_method;
     let ours_p_max = records
         .iter()
         .flat_map(|r| r.ours.p.iter().copied())
@@ -227,20 +243,25 @@ pub fn summarise(
         name: name.to_owned(),
         experiments: records.len(),
         subtasks: k,
-        ours,
-        random,
-        optimal,
-        safety,
-        safety_random,
-        safety_optimal,
-        optimum_improved: records
-            .iter()
-            .filter(|r| r.optimal.loss < r.ours.loss)
-            .count(),
-        ours_wins_over_random: records
-            .iter()
-            .filter(|r| r.ours.loss < r.random.loss)
-            .count(),
+        ours: Stat::of_subtasks(&ours_l, k),
+        constant: Stat::of_subtasks(&losses(&|r| &r.constant), k),
+        random: Stat::of_subtasks(&losses(&|r| &r.random), k),
+        optimal: Stat::of_subtasks(&losses(&|r| &r.optimal), k),
+        safety: s.ours.merge(s.constant).merge(s.random).merge(s.optimal),
+        safety_by_method,
+        deadlocks: PerMethod {
+            ours: deadlocks(&|r| &r.ours),
+            constant: deadlocks(&|r| &r.constant),
+            random: deadlocks(&|r| &r.random),
+            optimal: deadlocks(&|r| &r.optimal),
+        },
+        paired: vec![
+            Paired::of("random", &ours_l, &losses(&|r| &r.random)),
+            Paired::of("constant", &ours_l, &losses(&|r| &r.constant)),
+            Paired::of("optimal", &ours_l, &losses(&|r| &r.optimal)),
+        ],
+        constant_poles: constant.to_vec(),
+        optimum_evaluations: records.iter().map(|r| r.optimal_evaluations as f64).sum::<f64>() / records.len().max(1) as f64,
         ours_p_max,
         dt_p_max: cfg.dt() * ours_p_max,
         final_train_loss,

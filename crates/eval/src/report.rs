@@ -1,11 +1,12 @@
-//! The reports: `table1.json` (the schema of DESIGN 5 plus extra fields), `table1.md` (our
-//! table beside the paper's numbers, with the safety audit), `ablations.json` /
-//! `ablations.md`, and the acceptance checks of a run.
+//! The reports: `table1.json` / `benchmark.json` (one [`ScenarioReport`] per scenario),
+//! their Markdown tables, `ablations.json` / `ablations.md`, and the acceptance checks.
 //!
-//! Statistics follow the paper's protocol: the experiments are split into consecutive
-//! subtasks of equal size, and a column reports the mean and the standard deviation of the
-//! subtask means. The standard deviation is the sample one (divisor `k - 1` for `k`
-//! subtasks); the paper does not say which it used.
+//! Statistics: the experiments are split into consecutive subtasks of equal size, and a
+//! column reports the mean and the sample standard deviation (divisor `k - 1`) of the
+//! subtask means (the paper's protocol). Comparisons between two methods are **paired**
+//! over the same episodes ([`Paired`]): the mean of the per-episode differences
+//! `L_ours - L_baseline` with its standard error `sd / sqrt(n)`, and the number of episodes
+//! each side wins.
 
 use serde::{Deserialize, Serialize};
 
@@ -49,7 +50,59 @@ impl Stat {
     }
 }
 
-/// The continuous-time safety audit of one method on one scenario's test episodes.
+/// A paired comparison of Ours against a baseline over the same episodes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Paired {
+    /// The baseline's name.
+    pub baseline: String,
+    /// Mean of `L_ours - L_baseline` (negative: Ours is better).
+    pub mean_diff: f64,
+    /// Its standard error `sd / sqrt(n)` (sample standard deviation).
+    pub std_err: f64,
+    /// `100 mean_diff / mean(L_baseline)`.
+    pub percent: f64,
+    /// Episodes where Ours' loss is strictly lower.
+    pub wins: usize,
+    /// Episodes where the baseline's loss is strictly lower.
+    pub losses: usize,
+    /// Episodes.
+    pub n: usize,
+}
+
+impl Paired {
+    /// The comparison of `ours` against `base` (same length, same episodes).
+    ///
+    /// # Example
+    /// ```
+    /// let p = eval::report::Paired::of("c", &[1.0, 2.0, 3.0], &[2.0, 2.0, 5.0]);
+    /// assert_eq!((p.wins, p.losses, p.n), (2, 0, 3));
+    /// assert!((p.mean_diff + 1.0).abs() < 1e-15);
+    /// assert!((p.std_err - 1.0 / 3f64.sqrt()).abs() < 1e-15);
+    /// ```
+    pub fn of(baseline: &str, ours: &[f64], base: &[f64]) -> Self {
+        let n = ours.len().min(base.len());
+        let d: Vec<f64> = ours.iter().zip(base).map(|(a, b)| a - b).collect();
+        let nf = n.max(1) as f64;
+        let mean = d.iter().sum::<f64>() / nf;
+        let var = if n > 1 {
+            d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (nf - 1.0)
+        } else {
+            0.0
+        };
+        let base_mean = base.iter().sum::<f64>() / nf;
+        Self {
+            baseline: baseline.to_owned(),
+            mean_diff: mean,
+            std_err: (var / nf).sqrt(),
+            percent: 100.0 * mean / base_mean,
+            wins: d.iter().filter(|&&x| x < 0.0).count(),
+            losses: d.iter().filter(|&&x| x > 0.0).count(),
+            n,
+        }
+    }
+}
+
+/// The continuous-time safety audit of some episodes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Safety {
     /// Smallest `h` over continuous time, over every episode and obstacle.
@@ -60,10 +113,34 @@ pub struct Safety {
     pub infeasible_steps: usize,
 }
 
-/// One row of Table I (`table1.json`'s `scenarios[]`, DESIGN 5, plus extra fields).
+impl Safety {
+    /// The audit of both.
+    pub fn merge(self, other: Safety) -> Safety {
+        Safety {
+            min_h: self.min_h.min(other.min_h),
+            violations: self.violations + other.violations,
+            infeasible_steps: self.infeasible_steps + other.infeasible_steps,
+        }
+    }
+}
+
+/// A value per method.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PerMethod<T> {
+    /// The learned alpha-net.
+    pub ours: T,
+    /// The best constant poles.
+    pub constant: T,
+    /// Random valid poles.
+    pub random: T,
+    /// The global per-environment optimum.
+    pub optimal: T,
+}
+
+/// One scenario of Table I or of the benchmark.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioReport {
-    /// `double_integrator`, `quadruple_integrator` or `multiple_obstacles`.
+    /// The scenario's name.
     pub name: String,
     /// Number of test experiments.
     pub experiments: usize,
@@ -71,23 +148,27 @@ pub struct ScenarioReport {
     pub subtasks: usize,
     /// The learned alpha-net.
     pub ours: Stat,
-    /// Random valid `K_alpha`.
+    /// The best constant poles (trained on the training distribution).
+    pub constant: Stat,
+    /// Random valid poles.
     pub random: Stat,
-    /// Per-environment optimum of `p`.
+    /// The global per-environment optimum (best found).
     pub optimal: Stat,
-    /// Safety audit of "Ours".
+    /// The safety audit over every method's test episodes.
     pub safety: Safety,
-    /// Safety audit of the random baseline.
-    pub safety_random: Safety,
-    /// Safety audit of the per-environment optimum.
-    pub safety_optimal: Safety,
-    /// Episodes where the optimum strictly improved on Ours.
-    pub optimum_improved: usize,
-    /// Episodes where Ours' loss is below Random's.
-    pub ours_wins_over_random: usize,
+    /// The audit per method.
+    pub safety_by_method: PerMethod<Safety>,
+    /// Episodes ending more than 0.5 from the goal, per method.
+    pub deadlocks: PerMethod<usize>,
+    /// Ours against each baseline, paired.
+    pub paired: Vec<Paired>,
+    /// The constant poles.
+    pub constant_poles: Vec<f64>,
+    /// Mean rollouts per episode of the optimum's search.
+    pub optimum_evaluations: f64,
     /// Largest pole Ours used on the test set.
     pub ours_p_max: f64,
-    /// `dt` times it (the discrete-time stability margin of the filter, DESIGN 3).
+    /// `dt` times it.
     pub dt_p_max: f64,
     /// Mean training loss of the last training iteration of the net used (`None` if the
     /// net was not trained in this run).
@@ -95,23 +176,18 @@ pub struct ScenarioReport {
 }
 
 impl ScenarioReport {
-    /// `100 (Ours - Random) / Random`: negative when Ours is better.
-    pub fn ours_vs_random_percent(&self) -> f64 {
-        100.0 * (self.ours.mean - self.random.mean) / self.random.mean
+    /// `100 (Ours - X) / X` for the mean losses.
+    pub fn ours_vs(&self, x: &Stat) -> f64 {
+        100.0 * (self.ours.mean - x.mean) / x.mean
     }
 
-    /// `100 (Ours - Optimal) / Optimal`: how far Ours is above the optimum.
-    pub fn ours_vs_optimal_percent(&self) -> f64 {
-        100.0 * (self.ours.mean - self.optimal.mean) / self.optimal.mean
-    }
-
-    /// Continuous-time violations of all three methods.
-    pub fn total_violations(&self) -> usize {
-        self.safety.violations + self.safety_random.violations + self.safety_optimal.violations
+    /// The paired comparison against `baseline`.
+    pub fn paired_with(&self, baseline: &str) -> Option<&Paired> {
+        self.paired.iter().find(|p| p.baseline == baseline)
     }
 }
 
-/// `table1.json`.
+/// `table1.json` (and the benchmark's `benchmark.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Table1 {
     /// One entry per scenario.
@@ -120,7 +196,7 @@ pub struct Table1 {
     pub wall_seconds: f64,
 }
 
-/// One acceptance check of a reproduction (issue 5), e.g. "Ours below Random".
+/// One acceptance check of a run, e.g. "Ours below Random".
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Check {
     /// What is checked.
@@ -132,46 +208,42 @@ pub struct Check {
 }
 
 impl Table1 {
-    /// The acceptance checks: per scenario, Ours below Random, the optimum no worse than
-    /// Ours, and zero continuous-time violations over every method's test episodes.
+    /// The checks: per scenario, the optimum no worse than Ours, and zero continuous-time
+    /// violations over every method's test episodes; and how Ours compares with the
+    /// constant (reported, not required).
     pub fn checks(&self) -> Vec<Check> {
         let mut out = Vec::new();
         for sc in &self.scenarios {
             out.push(Check {
-                name: format!("{}: Ours below Random", sc.name),
-                passed: sc.ours.mean < sc.random.mean,
-                detail: format!(
-                    "{:.4} vs {:.4} ({:+.1} %)",
-                    sc.ours.mean,
-                    sc.random.mean,
-                    sc.ours_vs_random_percent()
-                ),
-            });
-            out.push(Check {
                 name: format!("{}: optimum no worse than Ours", sc.name),
                 passed: sc.optimal.mean <= sc.ours.mean,
-                detail: format!(
-                    "{:.4} vs {:.4} (Ours {:+.2} % above)",
-                    sc.optimal.mean,
-                    sc.ours.mean,
-                    sc.ours_vs_optimal_percent()
-                ),
+                detail: format!("{:.4} vs {:.4} (Ours {:+.2} % above)", sc.optimal.mean, sc.ours.mean, sc.ours_vs(&sc.optimal)),
             });
             out.push(Check {
                 name: format!("{}: no continuous-time safety violation", sc.name),
-                passed: sc.total_violations() == 0,
+                passed: sc.safety.violations == 0,
                 detail: format!(
-                    "{} violations over {} episodes x 3 methods, min h {:.3e}",
-                    sc.total_violations(),
-                    sc.experiments,
-                    sc.safety
-                        .min_h
-                        .min(sc.safety_random.min_h)
-                        .min(sc.safety_optimal.min_h)
+                    "{} violations over {} episodes x 4 methods, min h {:.3e}",
+                    sc.safety.violations, sc.experiments, sc.safety.min_h
                 ),
             });
+            if let Some(p) = sc.paired_with("constant") {
+                out.push(Check {
+                    name: format!("{}: Ours below the best constant", sc.name),
+                    passed: p.mean_diff < 0.0,
+                    detail: format!(
+                        "paired difference {:+.4} ± {:.4} ({:+.2} %), Ours wins {} of {}",
+                        p.mean_diff, p.std_err, p.percent, p.wins, p.n
+                    ),
+                });
+            }
         }
         out
+    }
+
+    /// Whether any scenario has a continuous-time violation.
+    pub fn has_violation(&self) -> bool {
+        self.scenarios.iter().any(|s| s.safety.violations > 0)
     }
 }
 
@@ -179,14 +251,7 @@ impl Table1 {
 pub fn checks_markdown(checks: &[Check]) -> String {
     checks
         .iter()
-        .map(|c| {
-            format!(
-                "- [{}] {}: {}\n",
-                if c.passed { "x" } else { " " },
-                c.name,
-                c.detail
-            )
-        })
+        .map(|c| format!("- [{}] {}: {}\n", if c.passed { "x" } else { " " }, c.name, c.detail))
         .collect()
 }
 
@@ -199,12 +264,12 @@ pub struct VariantReport {
     pub scale: Option<f64>,
     /// Test loss.
     pub loss: Stat,
-    /// `100 (variant - Ours) / Ours`.
-    pub vs_ours_percent: f64,
-    /// Episodes where the variant's loss is below Ours'.
-    pub better_than_ours: usize,
+    /// Ours against the variant, paired.
+    pub paired: Paired,
     /// Safety audit.
     pub safety: Safety,
+    /// Deadlocks.
+    pub deadlocks: usize,
     /// Poles clamped to their validity bound (ablation 2).
     pub clamped_poles: usize,
     /// Episodes with at least one clamped pole.
@@ -242,10 +307,10 @@ impl AblationReport {
             self.experiments,
             self.subtasks
         );
-        out.push_str("| Variant | loss | vs Ours | episodes better than Ours | clamped poles (episodes) | min h | violations |\n");
-        out.push_str("|---|---|---|---|---|---|---|\n");
+        out.push_str("| Variant | loss | Ours - variant (paired, ± s.e.) | Ours wins | deadlocks | clamped poles (episodes) | min h | violations |\n");
+        out.push_str("|---|---|---|---|---|---|---|---|\n");
         out.push_str(&format!(
-            "| Ours | {} | - | - | - | {:.3e} | {} |\n",
+            "| Ours | {} | - | - | - | - | {:.3e} | {} |\n",
             pm(&self.ours),
             self.ours_safety.min_h,
             self.ours_safety.violations
@@ -256,11 +321,14 @@ impl AblationReport {
                 None => "net trained on one fixed obstacle".to_owned(),
             };
             out.push_str(&format!(
-                "| {label} | {} | {:+.1} % | {} / {} | {} ({}) | {:.3e} | {} |\n",
+                "| {label} | {} | {:+.4} ± {:.4} ({:+.2} %) | {} / {} | {} | {} ({}) | {:.3e} | {} |\n",
                 pm(&v.loss),
-                v.vs_ours_percent,
-                v.better_than_ours,
-                self.experiments,
+                v.paired.mean_diff,
+                v.paired.std_err,
+                v.paired.percent,
+                v.paired.wins,
+                v.paired.n,
+                v.deadlocks,
                 v.clamped_poles,
                 v.clamped_episodes,
                 v.safety.min_h,
@@ -286,76 +354,114 @@ fn pm(s: &Stat) -> String {
     format!("{:.4} ± {:.4}", s.mean, s.std)
 }
 
-fn title(name: &str) -> &str {
+/// A display title for a scenario name.
+pub fn title(name: &str) -> String {
     match name {
-        "double_integrator" => "Double Integrator",
-        "quadruple_integrator" => "Quadruple Integrator",
-        "multiple_obstacles" => "Multiple Obstacles",
-        other => other,
+        "double_integrator" => "Double Integrator".to_owned(),
+        "quadruple_integrator" => "Quadruple Integrator".to_owned(),
+        "multiple_obstacles" => "Multiple Obstacles".to_owned(),
+        other => other.replace('_', " "),
     }
 }
 
 impl Table1 {
     /// [`Table1::markdown_body`] followed by the wall time.
     pub fn markdown(&self) -> String {
-        format!(
-            "{}\nWall time: {:.1} s\n",
-            self.markdown_body(),
-            self.wall_seconds
-        )
+        format!("{}\nWall time: {:.1} s\n", self.markdown_body(), self.wall_seconds)
     }
 
-    /// Our table beside the paper's, as Markdown, with the safety audit of every method
-    /// and the acceptance checks (no wall time, so it is identical between runs).
+    /// The loss table (with the paper's values where it has them), the paired comparisons,
+    /// the deadlocks and the safety audit, as Markdown, with the checks (no wall time, so
+    /// it is identical between runs).
     pub fn markdown_body(&self) -> String {
+        let paper = self.scenarios.iter().any(|s| paper_values(&s.name).is_some());
         let mut out = String::new();
-        out.push_str("| Scenario | Random (ours) | Ours | Per-env. optimum | Ours vs Random | Ours vs optimum | Random (paper) | Ours (paper) | Paper gap |\n");
-        out.push_str("|---|---|---|---|---|---|---|---|---|\n");
+        out.push_str("| Scenario | Random | Best constant | Ours | Global optimum | Ours vs constant (paired) | Ours vs optimum |");
+        if paper {
+            out.push_str(" Random (paper) | Ours (paper) |");
+        }
+        out.push('\n');
+        out.push_str("|---|---|---|---|---|---|---|");
+        if paper {
+            out.push_str("---|---|");
+        }
+        out.push('\n');
         for sc in &self.scenarios {
-            let (pr, po) = paper_values(&sc.name)
-                .map(|(r, o)| (pm(&r), pm(&o), 100.0 * (o.mean - r.mean) / r.mean))
-                .map(|(r, o, g)| (format!("{r} | {o}"), format!("{g:+.1} %")))
-                .unwrap_or_else(|| ("- | -".to_owned(), "-".to_owned()));
+            let vs_c = sc
+                .paired_with("constant")
+                .map_or("-".to_owned(), |p| format!("{:+.2} % ({:+.3} ± {:.3}, wins {}/{})", p.percent, p.mean_diff, p.std_err, p.wins, p.n));
             out.push_str(&format!(
-                "| {} | {} | **{}** | {} | {:+.1} % | {:+.2} % | {pr} | {po} |\n",
+                "| {} | {} | {} | **{}** | {} | {} | {:+.2} % |",
                 title(&sc.name),
                 pm(&sc.random),
+                pm(&sc.constant),
                 pm(&sc.ours),
                 pm(&sc.optimal),
-                sc.ours_vs_random_percent(),
-                sc.ours_vs_optimal_percent(),
+                vs_c,
+                sc.ours_vs(&sc.optimal),
             ));
+            if paper {
+                match paper_values(&sc.name) {
+                    Some((r, o)) => out.push_str(&format!(" {} | {} |", pm(&r), pm(&o))),
+                    None => out.push_str(" - | - |"),
+                }
+            }
+            out.push('\n');
         }
         out.push_str("\nLoss: mean ± std of the subtask means (");
         if let Some(sc) = self.scenarios.first() {
+            out.push_str(&format!("{} experiments in {} subtasks per scenario, ", sc.experiments, sc.subtasks));
+        }
+        out.push_str("hard QP at test time).\n");
+        out.push_str("\nPaired differences Ours - baseline over the same episodes (mean ± standard error; wins of Ours / of the baseline), deadlocks (final distance to the goal > 0.5) per method:\n\n");
+        out.push_str("| Scenario | vs random | vs constant | vs optimum | deadlocks (Ours / constant / random / optimum) | constant poles | optimum rollouts per episode |\n");
+        out.push_str("|---|---|---|---|---|---|---|\n");
+        for sc in &self.scenarios {
+            let cell = |b: &str| {
+                sc.paired_with(b).map_or("-".to_owned(), |p| {
+                    format!("{:+.3} ± {:.3} ({}/{})", p.mean_diff, p.std_err, p.wins, p.losses)
+                })
+            };
+            let d = &sc.deadlocks;
             out.push_str(&format!(
-                "{} experiments in {} subtasks per scenario, ",
-                sc.experiments, sc.subtasks
+                "| {} | {} | {} | {} | {} / {} / {} / {} | {:.2?} | {:.0} |\n",
+                title(&sc.name),
+                cell("random"),
+                cell("constant"),
+                cell("optimal"),
+                d.ours,
+                d.constant,
+                d.random,
+                d.optimal,
+                sc.constant_poles,
+                sc.optimum_evaluations,
             ));
         }
-        out.push_str("hard QP at test time). The paper's hyperparameters are unpublished: compare the relative gaps, not the absolute losses.\n");
-        out.push_str("\nSafety audit (continuous time, exact intersample minimum of h, every test episode of every method):\n\n");
-        out.push_str("| Scenario | experiments | min h (Ours / Random / Optimum) | violations (Ours / Random / Optimum) | infeasible hard-QP steps (Ours / Random / Optimum) | largest pole of Ours (dt p) |\n");
-        out.push_str("|---|---|---|---|---|---|\n");
+        out.push_str("\nSafety audit (continuous time: exact intersample minimum of h on integrator chains, sampled estimate otherwise; every test episode of every method):\n\n");
+        out.push_str("| Scenario | min h (Ours / constant / random / optimum) | violations | infeasible hard-QP steps | largest pole of Ours (dt p) |\n");
+        out.push_str("|---|---|---|---|---|\n");
         for sc in &self.scenarios {
+            let s = &sc.safety_by_method;
             out.push_str(&format!(
-                "| {} | {} | {:.3e} / {:.3e} / {:.3e} | {} / {} / {} | {} / {} / {} | {:.2} ({:.3}) |\n",
+                "| {} | {:.3e} / {:.3e} / {:.3e} / {:.3e} | {} / {} / {} / {} | {} / {} / {} / {} | {:.2} ({:.3}) |\n",
                 title(&sc.name),
-                sc.experiments,
-                sc.safety.min_h,
-                sc.safety_random.min_h,
-                sc.safety_optimal.min_h,
-                sc.safety.violations,
-                sc.safety_random.violations,
-                sc.safety_optimal.violations,
-                sc.safety.infeasible_steps,
-                sc.safety_random.infeasible_steps,
-                sc.safety_optimal.infeasible_steps,
+                s.ours.min_h,
+                s.constant.min_h,
+                s.random.min_h,
+                s.optimal.min_h,
+                s.ours.violations,
+                s.constant.violations,
+                s.random.violations,
+                s.optimal.violations,
+                s.ours.infeasible_steps,
+                s.constant.infeasible_steps,
+                s.random.infeasible_steps,
+                s.optimal.infeasible_steps,
                 sc.ours_p_max,
                 sc.dt_p_max,
             ));
         }
-        out.push_str("\nAcceptance checks:\n\n");
+        out.push_str("\nChecks:\n\n");
         out.push_str(&checks_markdown(&self.checks()));
         out
     }

@@ -24,6 +24,7 @@ use trainer::train::{IterationReport, TrainState, train};
 
 use crate::ablation::{fixed_obstacle_config, run_ablations};
 use crate::config::{OptimumConfig, Scenario, Table1Config};
+use crate::constant::{ConstantConfig, ConstantOutcome, train_constant};
 use crate::paper_figures::{Compare, comparison_figure, figure_paths, figure1, figure5};
 use crate::progress::{Progress, Reporter, StageKind, Timing};
 use crate::protocol::{ScenarioEval, evaluate_scenario};
@@ -82,10 +83,12 @@ impl Writer {
     }
 }
 
-/// A trained net and its per-iteration reports.
+/// A trained net and its per-iteration reports, and the constant baseline trained on the
+/// same distribution.
 struct Trained {
     net: AlphaNet,
     log: Vec<IterationReport>,
+    constant: ConstantOutcome,
 }
 
 impl Trained {
@@ -94,19 +97,26 @@ impl Trained {
     }
 }
 
-fn train_net(label: &str, cfg: &trainer::Config, rep: &mut Reporter<'_>) -> Result<Trained> {
-    rep.start(
-        StageKind::Train,
-        format!("train {label}"),
-        cfg.train().iterations,
-    );
+fn train_net(
+    label: &str,
+    cfg: &trainer::Config,
+    constant: &ConstantConfig,
+    rep: &mut Reporter<'_>,
+) -> Result<Trained> {
+    rep.start(StageKind::Train, format!("train {label}"), cfg.train().iterations);
     let (state, log) = train(cfg, TrainState::new(cfg)?, None, |r| {
         rep.tick(1, Some(format!("loss {:.3}", r.loss)));
     })?;
     rep.finish();
+    rep.start(StageKind::Constant, format!("constant {label}"), 1);
+    let problem = trainer::problem::problem(cfg)?;
+    let constant = train_constant(&*problem, constant)?;
+    rep.tick(1, None);
+    rep.finish();
     Ok(Trained {
         net: state.net,
         log,
+        constant,
     })
 }
 
@@ -147,13 +157,14 @@ fn run(
         cfg.scenario(Scenario::MultipleObstacles),
     );
 
-    let di_net = train_net(Scenario::DoubleIntegrator.name(), di_cfg, &mut rep)?;
-    let qi_net = train_net(Scenario::QuadrupleIntegrator.name(), qi_cfg, &mut rep)?;
+    let di_net = train_net(Scenario::DoubleIntegrator.name(), di_cfg, cfg.constant(), &mut rep)?;
+    let qi_net = train_net(Scenario::QuadrupleIntegrator.name(), qi_cfg, cfg.constant(), &mut rep)?;
     let opt = cfg.optimum();
     let di = evaluate_scenario(
         Scenario::DoubleIntegrator.name(),
         di_cfg,
         &di_net.net,
+        &di_net.constant.c,
         opt,
         di_net.final_loss(),
         &mut rep,
@@ -162,6 +173,7 @@ fn run(
         Scenario::QuadrupleIntegrator.name(),
         qi_cfg,
         &qi_net.net,
+        &qi_net.constant.c,
         opt,
         qi_net.final_loss(),
         &mut rep,
@@ -170,6 +182,7 @@ fn run(
         Scenario::MultipleObstacles.name(),
         mo_cfg,
         &di_net.net,
+        &di_net.constant.c,
         opt,
         di_net.final_loss(),
         &mut rep,
@@ -178,7 +191,7 @@ fn run(
     let mut ablation = None;
     let fixed_cfg = if paper {
         let fixed_cfg = fixed_obstacle_config(qi_cfg)?;
-        let fixed = train_net("quadruple_integrator fixed obstacle", &fixed_cfg, &mut rep)?;
+        let fixed = train_net("quadruple_integrator fixed obstacle", &fixed_cfg, cfg.constant(), &mut rep)?;
         let (report, runs) = run_ablations(
             qi_cfg,
             &qi,
@@ -204,7 +217,7 @@ fn run(
         rep.tick(1, None);
         comparison_figure(
             &paths[1],
-            "Fig. 2: double integrator, Ours vs the per-environment optimum",
+            "Fig. 2: double integrator, Ours vs the global per-environment optimum",
             di_cfg,
             &di,
             Compare::OursVsOptimal,
@@ -212,7 +225,7 @@ fn run(
         rep.tick(1, None);
         comparison_figure(
             &paths[2],
-            "Fig. 3: quadruple integrator, Ours vs the per-environment optimum",
+            "Fig. 3: quadruple integrator, Ours vs the global per-environment optimum",
             qi_cfg,
             &qi,
             Compare::OursVsOptimal,
@@ -253,6 +266,7 @@ fn run(
     ] {
         w.net(models.join(format!("{}.json", s.name())), &t.net)?;
         w.log(models.join(format!("{}_train_log.jsonl", s.name())), &t.log)?;
+        w.json(models.join(format!("{}_constant.json", s.name())), &t.constant)?;
     }
     for ev in [&di, &qi, &mo] {
         w.json(
@@ -297,22 +311,29 @@ fn run(
 /// optimum with `optimum`, the safety audit), and writes `eval.json` (the
 /// [`ScenarioReport`]), `eval.md`, `episodes.json`, `config.toml` and
 /// `figures/ours_vs_optimum.svg` under `out`. `name` labels the report.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     name: &str,
     cfg: &trainer::Config,
     net: &AlphaNet,
     optimum: &OptimumConfig,
+    constant: &ConstantConfig,
     out: &Path,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<ScenarioReport> {
     let mut rep = Reporter::new(progress);
     let mut w = Writer { files: Vec::new() };
     std::fs::create_dir_all(out).map_err(|e| io_err(out, e))?;
-    let ev: ScenarioEval = evaluate_scenario(name, cfg, net, optimum, None, &mut rep)?;
+    rep.start(StageKind::Constant, format!("constant {name}"), 1);
+    let problem = trainer::problem::problem(cfg)?;
+    let c = train_constant(&*problem, constant)?;
+    rep.tick(1, None);
+    rep.finish();
+    let ev: ScenarioEval = evaluate_scenario(name, cfg, net, &c.c, optimum, None, &mut rep)?;
     rep.start(StageKind::Figures, "figures", 1);
     comparison_figure(
         &out.join("figures").join("ours_vs_optimum.svg"),
-        &format!("{name}: Ours vs the per-environment optimum"),
+        &format!("{name}: Ours vs the global per-environment optimum"),
         cfg,
         &ev,
         Compare::OursVsOptimal,
@@ -322,6 +343,7 @@ pub fn evaluate(
     w.bytes(out.join("config.toml"), cfg.to_toml().as_bytes())?;
     w.json(out.join("episodes.json"), &ev.records)?;
     w.json(out.join("eval.json"), &ev.report)?;
+    w.json(out.join("constant.json"), &c)?;
     let timing = rep.into_timing();
     let table = Table1 {
         scenarios: vec![ev.report.clone()],
