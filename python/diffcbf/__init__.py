@@ -1,0 +1,16 @@
+"""Batched, differentiable ECBF-QP safety filters, solved in Rust.
+
+Instance ``i`` of a batch is the ECBF-QP
+
+    slack QP (zeta > 0):  min_{u, delta} |u - u_perf[i]|^2 + zeta |delta|^2
+                          s.t. A[i] u + b[i] + delta >= 0
+    hard QP (zeta None):  min_u |u - u_perf[i]|^2   s.t.  A[i] u + b[i] >= 0
+
+``ecbf_qp`` solves a batch exactly (active-set method), ``ecbf_qp_vjp`` returns the
+KKT-adjoint gradients of ``sum(u_bar * u)``. Arrays are NumPy ``float64``. The torch
+wrapper ``diffcbf.torch.EcbfQpLayer`` is importable where torch is installed.
+"""
+
+from ._diffcbf import FALLBACK_ZETA, __version__, ecbf_qp, ecbf_qp_vjp
+
+__all__ = ["FALLBACK_ZETA", "__version__", "ecbf_qp", "ecbf_qp_vjp"]

@@ -1,0 +1,42 @@
+//! Batches of independent instances on the rayon pool.
+//!
+//! Every instance is solved by the same sequential code whatever thread takes it, so the
+//! results are bit-identical to a serial loop for any `RAYON_NUM_THREADS`. Instances go to
+//! the pool in chunks of [`CHUNK`] (one task per chunk, not per ~50 ns instance), and a
+//! failure is reported for the lowest failing instance index, again independent of the
+//! thread count.
+
+use diffqp::QpError;
+use pyo3::PyErr;
+use rayon::iter::ParallelIterator;
+
+use crate::args::value_error;
+
+/// Instances per rayon task.
+pub(crate) const CHUNK: usize = 1024;
+
+/// The failure of one instance of a batch.
+#[derive(Debug)]
+pub(crate) struct InstanceError {
+    /// Index of the instance in the batch.
+    pub(crate) index: usize,
+    /// What the solver reported.
+    pub(crate) error: QpError,
+}
+
+impl InstanceError {
+    /// A `ValueError` with the solver's message, prefixed by the function and the instance.
+    pub(crate) fn into_py(self, function: &str) -> PyErr {
+        value_error(format!(
+            "{function}: instance {}: {}",
+            self.index, self.error
+        ))
+    }
+}
+
+/// The error of the lowest failing instance among the chunks' first errors.
+pub(crate) fn first_error(
+    chunks: impl ParallelIterator<Item = Option<InstanceError>>,
+) -> Option<InstanceError> {
+    chunks.flatten().min_by_key(|e| e.index)
+}
