@@ -13,21 +13,32 @@ def random_batch(seed, n, m, d, scale=1.0):
 
 
 def kkt_residuals(u_perf, A, b, u, info, zeta):
-    """Residuals of the KKT conditions of every instance, all zero at the optimum.
+    """Relative residuals of the KKT conditions of every instance, all about zero (rounding)
+    at the optimum.
 
-    The Lagrangian is |u - u_perf|^2 + zeta |delta|^2 - lam . (A u + b + delta); for the hard
-    QP (zeta None) delta = 0. Returns a dict of arrays, one per condition.
+    The Lagrangian is |u - u_perf|^2 + zeta |delta|^2 - lam . (A u + b + delta). For the hard
+    QP (zeta None) delta = 0, except in the instances flagged infeasible, which are slack QPs
+    with zeta = info["fallback_zeta"]. Each residual is divided by the size of the terms it
+    compares, so a tolerance near machine precision applies at every scale.
     """
     lam, delta = info["lam"], info["delta"]
-    row = np.einsum("imk,ik->im", A, u) + b + delta
-    res = {
-        "primal": np.minimum(row, 0.0),
-        "dual": np.minimum(lam, 0.0),
-        "stationarity_u": u - u_perf - 0.5 * np.einsum("imk,im->ik", A, lam),
-        "complementarity": lam * row,
-    }
+    Au = np.einsum("imk,ik->im", A, u)
+    row = Au + b + delta
+    row_size = np.einsum("imk,ik->im", np.abs(A), np.abs(u)) + np.abs(b) + delta
+    pull = 0.5 * np.einsum("imk,im->ik", A, lam)
+    pull_size = 0.5 * np.einsum("imk,im->ik", np.abs(A), lam)
+    tiny = np.finfo(float).tiny
     if zeta is None:
-        res["stationarity_delta"] = np.where(info["infeasible"][:, None], 0.0, delta)
+        slack = np.broadcast_to(info["infeasible"][:, None], lam.shape)
+        weight = info["fallback_zeta"]
     else:
-        res["stationarity_delta"] = delta - lam / (2.0 * zeta)
-    return res
+        slack = np.ones(lam.shape, dtype=bool)
+        weight = zeta
+    target_delta = np.where(slack, lam / (2.0 * weight), 0.0)
+    return {
+        "primal": np.minimum(row, 0.0) / (row_size + tiny),
+        "dual": np.minimum(lam, 0.0),
+        "stationarity_u": (u - u_perf - pull) / (np.abs(u) + np.abs(u_perf) + pull_size + tiny),
+        "stationarity_delta": (delta - target_delta) / (delta + target_delta + tiny),
+        "complementarity": np.where(lam > 0.0, row / (row_size + tiny), 0.0),
+    }
