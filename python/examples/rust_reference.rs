@@ -74,10 +74,9 @@ fn case(name: &str, seed: u64, n: usize, d: usize, m: usize, zeta: Option<f64>) 
         let (sol, infeasible) = match zeta {
             Some(z) => (qp.solve(up, ai, bi, Mode::Slack(z), None), false),
             None => match qp.solve(up, ai, bi, Mode::Hard, None) {
-                Err(QpError::Infeasible(_)) => (
-                    qp.solve(up, ai, bi, Mode::Slack(FALLBACK_ZETA), None),
-                    true,
-                ),
+                Err(QpError::Infeasible(_)) => {
+                    (qp.solve(up, ai, bi, Mode::Slack(FALLBACK_ZETA), None), true)
+                }
                 other => (other, false),
             },
         };
