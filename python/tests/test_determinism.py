@@ -48,17 +48,21 @@ SCRIPT = textwrap.dedent(
 )
 
 
-def run(threads):
+def run(threads, cwd):
+    """The script's output with `threads` rayon threads. It runs in `cwd`, away from the
+    source folder `diffcbf/`, which `python -c` would otherwise import instead of the
+    installed package."""
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
     here = os.path.dirname(os.path.abspath(__file__))
     done = subprocess.run(
-        [sys.executable, "-c", SCRIPT, here], env=env, capture_output=True, text=True, check=True
+        [sys.executable, "-c", SCRIPT, here], env=env, cwd=cwd, capture_output=True, text=True
     )
+    assert done.returncode == 0, done.stderr
     return done.stdout.splitlines()
 
 
-def test_thread_count_does_not_change_any_bit_or_the_error():
-    outputs = {t: run(t) for t in (1, 2, 4)}
+def test_thread_count_does_not_change_any_bit_or_the_error(tmp_path):
+    outputs = {t: run(t, tmp_path) for t in (1, 2, 4)}
     assert outputs[1] == outputs[2] == outputs[4]
     error, digest = outputs[1]
     assert error.startswith("ecbf_qp: instance 1500: numerical failure")
