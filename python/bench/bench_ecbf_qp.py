@@ -94,8 +94,7 @@ def bench_gil(n):
     spinner.join()
     print("## GIL")
     print(f"A pure-Python loop in a second thread ran at {100 * busy / idle:.0f} % of its idle rate "
-          f"while the main thread made {solves} calls of ecbf_qp on B = {n} (it stops almost "
-          f"completely if the GIL is held during the solve).\n")
+          f"while the main thread made {solves} calls of ecbf_qp on B = {n}.\n")
 
 
 def bench_numpy_closed_form(n, repeat):
@@ -176,7 +175,7 @@ def main():
     args = parser.parse_args()
     bench_diffcbf(args.batch, args.repeat)
     bench_numpy_closed_form(args.batch, args.repeat)
-    bench_gil(args.batch)
+    bench_gil(10 * args.batch)
     bench_cvxpylayers(args.cvxpy_batch, args.cvxpy_repeat)
 
 
