@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# CI of the Python package `diffcbf`: format and lint the binding crate, install the package
-# from this folder into a fresh venv the way a user does (`pip install ./python`: pip fetches
-# maturin, cargo fetches the crates), regenerate the Rust reference from the current sources
-# and run pytest against the installed package. About 3-4 minutes from a cold start on two
-# cores, most of it the release build of the extension.
+# CI of the Python package `diffcbf`: format, lint and document the binding crate, install
+# the package from this folder into a fresh venv the way a user does (`pip install ./python`:
+# pip fetches maturin, cargo fetches the crates), regenerate the Rust reference from the
+# current sources and run pytest against the installed package. Most of the time is the
+# release build of the extension.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 python="${PYTHON:-python3}"
@@ -13,6 +13,7 @@ trap 'rm -rf "$work"' EXIT
 cd "$here"
 cargo fmt --manifest-path Cargo.toml --check
 cargo clippy --quiet --manifest-path Cargo.toml --all-targets -- -D warnings
+RUSTDOCFLAGS="-D warnings" cargo doc --quiet --no-deps --document-private-items --manifest-path Cargo.toml
 
 "$python" -m venv "$work/venv"
 "$work/venv/bin/pip" install --progress-bar off "$here" pytest

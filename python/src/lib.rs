@@ -2,12 +2,12 @@
 //! the Rust crates that checks arguments, converts NumPy arrays and splits batches across
 //! threads, and holds no numerical logic of its own.
 //!
-//! Layout, so that more bindings slot in beside the existing ones: [`args`] converts and
-//! checks NumPy inputs and builds outputs, [`batch`] runs independent instances on the
+//! Layout, so that more bindings slot in beside the existing ones: `args` converts and
+//! checks NumPy inputs and builds outputs, `batch` runs independent instances on the
 //! rayon pool with thread-count-independent results and errors, and each binding module
-//! (today [`qp`]: the ECBF-QP `min |u - u_perf|^2 + zeta |delta|^2  s.t.
+//! (today `qp`: the ECBF-QP `min |u - u_perf|^2 + zeta |delta|^2  s.t.
 //! A u + b + delta >= 0` of `diffqp`, forward and vector-Jacobian product) registers its
-//! functions in [`_diffcbf`]. The GIL is released while a batch is solved.
+//! functions in `_diffcbf`. The GIL is released while a batch is solved.
 
 mod args;
 mod batch;
