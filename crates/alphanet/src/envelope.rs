@@ -223,21 +223,25 @@ fn write_canonical(v: &Value, out: &mut String) {
     }
 }
 
-/// `text` as one JSON object.
+/// `text` as one JSON object. A complete document that does not parse (for example a
+/// digit edited into a float out of range) but is an envelope whose payload does not match
+/// its checksum is reported as that mismatch, the more precise diagnosis.
 pub(crate) fn parse_object(text: &str, expected: &str, path: &Path) -> Result<Map<String, Value>> {
     let value: Value = serde_json::from_str(text).map_err(|source| {
         if source.is_eof() {
-            AlphaNetError::Truncated {
+            return AlphaNetError::Truncated {
                 path: path.to_path_buf(),
                 line: source.line(),
                 column: source.column(),
-            }
-        } else {
-            AlphaNetError::Json {
+            };
+        }
+        serde_json::from_str::<Envelope<'_>>(text)
+            .ok()
+            .and_then(|env| verify(&env, path).err())
+            .unwrap_or_else(|| AlphaNetError::Json {
                 path: path.to_path_buf(),
                 source,
-            }
-        }
+            })
     })?;
     match value {
         Value::Object(map) => Ok(map),
@@ -332,15 +336,23 @@ pub(crate) fn open_envelope<T: DeserializeOwned>(
             env.checksum
         )));
     }
-    let found = payload_checksum(env.payload.get());
-    if !found.eq_ignore_ascii_case(&env.checksum) {
-        return Err(AlphaNetError::ChecksumMismatch {
-            path: path.to_path_buf(),
-            expected: env.checksum,
-            found,
-        });
-    }
+    verify(&env, path)?;
     serde_json::from_str(env.payload.get()).map_err(|e| malformed(format!("payload: {e}")))
+}
+
+/// `Err(ChecksumMismatch)` unless the payload hashes to the recorded checksum (hex digits
+/// compared without regard to case).
+fn verify(env: &Envelope<'_>, path: &Path) -> Result<()> {
+    let found = payload_checksum(env.payload.get());
+    if found.eq_ignore_ascii_case(&env.checksum) {
+        Ok(())
+    } else {
+        Err(AlphaNetError::ChecksumMismatch {
+            path: path.to_path_buf(),
+            expected: env.checksum.clone(),
+            found,
+        })
+    }
 }
 
 pub(crate) fn foreign(path: &Path, expected: &str, detail: String) -> AlphaNetError {

@@ -231,11 +231,138 @@ fn resume_from_serialised_state_is_bit_identical() {
 fn embedded_record_is_validated() {
     let adam = Adam::new(2, AdamConfig::default()).unwrap();
     let mut value = serde_json::to_value(&adam).unwrap();
-    assert_eq!(value["format"], "alphanet.adam");
+    assert_eq!(
+        value,
+        serde_json::json!({"lr": 0.001, "beta1": 0.9, "beta2": 0.999, "eps": 1e-8, "t": 0,
+                           "m": [0.0, 0.0], "v": [0.0, 0.0]})
+    );
     value["m"] = serde_json::json!([0.0]);
     let err = serde_json::from_value::<Adam>(value).unwrap_err();
     assert!(
         err.to_string().contains("v has length 2, expected 1"),
         "{err}"
+    );
+}
+
+#[test]
+fn step_counter_at_u64_max_is_an_error_and_changes_nothing() {
+    let cfg = AdamConfig::default();
+    let mut adam = Adam::from_state(cfg, u64::MAX, vec![0.1, -0.2], vec![0.01, 0.04]).unwrap();
+    let before = adam.clone();
+    let mut theta = [1.0, 2.0];
+    let err = adam.step(&mut theta, &[0.5, 0.5]).unwrap_err();
+    assert!(matches!(err, AlphaNetError::StepCounterOverflow(u64::MAX)));
+    assert_eq!(
+        err.to_string(),
+        "Adam step counter t = 18446744073709551615 cannot advance: it would overflow u64"
+    );
+    assert_eq!((adam, theta), (before, [1.0, 2.0]));
+
+    // One below: the last step there is, taken normally (bias corrections are 1 by then).
+    let mut adam = Adam::from_state(cfg, u64::MAX - 1, vec![0.0], vec![0.0]).unwrap();
+    let mut theta = [1.0];
+    adam.step(&mut theta, &[2.0]).unwrap();
+    assert_eq!(adam.steps(), u64::MAX);
+    let (m, v) = (0.1 * 2.0, 0.001 * 4.0);
+    assert_eq!(theta, [1.0 - 1e-3 * m / (f64::sqrt(v) + 1e-8)]);
+}
+
+fn unchanged(adam: &Adam, before: &Adam, theta: &[f64], theta0: &[f64]) {
+    assert_eq!(adam, before);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(theta), bits(theta0));
+}
+
+#[test]
+fn diverging_steps_are_refused_before_anything_changes() {
+    // lr = 1e308: the first step moves every coordinate by about lr, which overflows for
+    // the second coordinate only; the first would have been written by a one-pass update.
+    let mut adam = Adam::new(
+        2,
+        AdamConfig {
+            lr: 1e308,
+            ..AdamConfig::default()
+        },
+    )
+    .unwrap();
+    let before = adam.clone();
+    let theta0 = [0.0, -1e308];
+    let mut theta = theta0;
+    let err = adam.step(&mut theta, &[1.0, 1.0]).unwrap_err();
+    assert!(
+        matches!(err, AlphaNetError::DivergingStep { what: "params", index: 1, value } if value == f64::NEG_INFINITY),
+        "{err}"
+    );
+    assert_eq!(
+        err.to_string(),
+        "Adam step refused: params[1] would become -inf; parameters and moments are unchanged"
+    );
+    unchanged(&adam, &before, &theta, &theta0);
+
+    // A finite gradient whose square overflows the second moment.
+    let mut adam = Adam::new(3, AdamConfig::default()).unwrap();
+    let before = adam.clone();
+    let theta0 = [0.5, 0.5, 0.5];
+    let mut theta = theta0;
+    let err = adam.step(&mut theta, &[1.0, -2.0, 1e200]).unwrap_err();
+    assert!(
+        matches!(err, AlphaNetError::DivergingStep { what: "v", index: 2, value } if value == f64::INFINITY),
+        "{err}"
+    );
+    unchanged(&adam, &before, &theta, &theta0);
+
+    // A parameter that is already not finite cannot be stepped.
+    let mut theta = [0.5, f64::NAN, 0.5];
+    let err = adam.step(&mut theta, &[1.0, 1.0, 1.0]).unwrap_err();
+    assert!(
+        matches!(err, AlphaNetError::DivergingStep { what: "params", index: 1, .. }),
+        "{err}"
+    );
+    assert_eq!(adam, before);
+    assert_eq!(theta[0], 0.5);
+
+    // The same state then takes a normal step.
+    let mut theta = theta0;
+    adam.step(&mut theta, &[1.0, -2.0, 3.0]).unwrap();
+    assert_eq!(adam.steps(), 1);
+    assert!(theta.iter().all(|t| t.is_finite()));
+}
+
+#[test]
+fn every_invalid_setting_is_named() {
+    let d = AdamConfig::default();
+    for (cfg, msg) in [
+        (AdamConfig { lr: f64::INFINITY, ..d }, "Adam lr must be finite and positive, got inf"),
+        (AdamConfig { lr: -1e-3, ..d }, "Adam lr must be finite and positive, got -0.001"),
+        (AdamConfig { beta1: f64::NAN, ..d }, "Adam beta1 must be in [0, 1), got NaN"),
+        (AdamConfig { beta1: -0.0001, ..d }, "Adam beta1 must be in [0, 1), got -0.0001"),
+        (AdamConfig { beta2: 1.0, ..d }, "Adam beta2 must be in [0, 1), got 1"),
+        (AdamConfig { eps: f64::INFINITY, ..d }, "Adam eps must be finite and positive, got inf"),
+        (AdamConfig { eps: f64::NAN, ..d }, "Adam eps must be finite and positive, got NaN"),
+        (AdamConfig { eps: -1e-8, ..d }, "Adam eps must be finite and positive, got -0.00000001"),
+    ] {
+        assert_eq!(cfg.validate().unwrap_err().to_string(), msg);
+        assert_eq!(Adam::new(1, cfg).unwrap_err().to_string(), msg);
+        assert_eq!(
+            Adam::from_state(cfg, 0, vec![0.0], vec![0.0]).unwrap_err().to_string(),
+            msg
+        );
+    }
+    // The edges of the ranges are admissible.
+    for cfg in [
+        AdamConfig { beta1: 0.0, beta2: 0.0, ..d },
+        AdamConfig { beta1: 1.0 - f64::EPSILON / 2.0, ..d },
+        AdamConfig { lr: f64::MAX, eps: f64::MIN_POSITIVE, ..d },
+    ] {
+        cfg.validate().unwrap();
+    }
+    // A restored state is checked too.
+    assert_eq!(
+        Adam::from_state(d, 1, vec![f64::NAN], vec![0.0]).unwrap_err().to_string(),
+        "m[0] is not finite: NaN"
+    );
+    assert_eq!(
+        Adam::from_state(d, 1, vec![0.0], vec![f64::INFINITY]).unwrap_err().to_string(),
+        "v[0] is not finite: inf"
     );
 }
