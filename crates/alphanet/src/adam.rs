@@ -175,8 +175,12 @@ impl Adam {
             .checked_add(1)
             .ok_or(AlphaNetError::StepCounterOverflow(self.t))?;
         let rule = StepRule::new(&self.config, t);
-        for (index, (((&theta, &g), &m), &v)) in
-            params.iter().zip(grad).zip(&self.m).zip(&self.v).enumerate()
+        for (index, (((&theta, &g), &m), &v)) in params
+            .iter()
+            .zip(grad)
+            .zip(&self.m)
+            .zip(&self.v)
+            .enumerate()
         {
             let next = rule.apply(theta, g, m, v);
             for (what, value) in [("m", next.0), ("v", next.1), ("params", next.2)] {

@@ -177,12 +177,7 @@ pub fn from_checked_json<T: DeserializeOwned>(
 /// assert_eq!(read_format_version(old, "demo.points", &[1, 2], "p.json".as_ref())?, 1);
 /// # Ok::<(), alphanet::AlphaNetError>(())
 /// ```
-pub fn read_format_version(
-    text: &str,
-    format: &str,
-    versions: &[u32],
-    path: &Path,
-) -> Result<u32> {
+pub fn read_format_version(text: &str, format: &str, versions: &[u32], path: &Path) -> Result<u32> {
     let map = parse_object(text, format, path)?;
     expect_format(&map, format, path)?;
     version_in(&map, format, versions, path)
@@ -262,7 +257,11 @@ pub(crate) fn format_of<'m>(
     match map.get("format") {
         None => Err(foreign(path, expected, "it has no \"format\" field".into())),
         Some(Value::String(s)) => Ok(s),
-        Some(other) => Err(foreign(path, expected, format!("its \"format\" is {other}"))),
+        Some(other) => Err(foreign(
+            path,
+            expected,
+            format!("its \"format\" is {other}"),
+        )),
     }
 }
 

@@ -6,9 +6,9 @@
 //! ```
 //!
 //! applied **sequentially**: `b_i` is computed from the final `p_1..p_{i-1}`. With the
-//! family `v_0 = h`, `v_i = v_{i-1}' + p_i v_{i-1}` (the ECBF `L_f^r h + L_g L_f^(r-1) h u
-//! >= -K_alpha eta` is `v_r >= 0`, `K_alpha` the coefficients of `prod_i (s + p_i)`), the
-//! bounds are
+//! family `v_0 = h`, `v_i = v_{i-1}' + p_i v_{i-1}` (the ECBF condition
+//! `L_f^r h + L_g L_f^(r-1) h u >= -K_alpha eta` is `v_r >= 0`, with `K_alpha` the
+//! coefficients of `prod_i (s + p_i)`), the bounds are
 //!
 //! ```text
 //! b_i = max(-v_{i-1}'(x_0) / v_{i-1}(x_0), 0) + eps   (i < r),      b_r = eps,

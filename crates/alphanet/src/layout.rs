@@ -12,7 +12,7 @@
 //! (`context_dim >= 0`; for example the parameters of the other obstacles, so that the net
 //! sees them). `env_dim >= 1` and `state_dim >= 1`; the total
 //! `input_dim = env_dim + state_dim + context_dim` is at most
-//! [`MAX_LAYER_SIZE`](crate::limits::MAX_LAYER_SIZE).
+//! [`MAX_LAYER_SIZE`].
 //!
 //! The network sees the normalised input
 //!

@@ -92,7 +92,10 @@ impl AlphaNet {
     pub fn new(layout: InputLayout, order: usize, config: &MlpConfig, seed: u64) -> Result<Self> {
         let input_dim = layout.input_dim()?;
         check_order(order)?;
-        Ok(Self::identity(layout, Mlp::new(input_dim, order, config, seed)?))
+        Ok(Self::identity(
+            layout,
+            Mlp::new(input_dim, order, config, seed)?,
+        ))
     }
 
     /// Wraps an existing network whose input dimension is `layout`'s and whose output

@@ -286,8 +286,12 @@ impl AlphaNet {
         let text = read_text(path, NET_FORMAT)?;
         let map = parse_object(&text, NET_FORMAT, path)?;
         if format_of(&map, NET_FORMAT, path)? == MLP_FORMAT {
-            if version_in(&map, MLP_FORMAT, &[LEGACY_FORMAT_VERSION, FORMAT_VERSION], path)?
-                != LEGACY_FORMAT_VERSION
+            if version_in(
+                &map,
+                MLP_FORMAT,
+                &[LEGACY_FORMAT_VERSION, FORMAT_VERSION],
+                path,
+            )? != LEGACY_FORMAT_VERSION
             {
                 return Err(foreign(
                     path,

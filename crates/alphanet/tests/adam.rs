@@ -315,7 +315,14 @@ fn diverging_steps_are_refused_before_anything_changes() {
     let mut theta = [0.5, f64::NAN, 0.5];
     let err = adam.step(&mut theta, &[1.0, 1.0, 1.0]).unwrap_err();
     assert!(
-        matches!(err, AlphaNetError::DivergingStep { what: "params", index: 1, .. }),
+        matches!(
+            err,
+            AlphaNetError::DivergingStep {
+                what: "params",
+                index: 1,
+                ..
+            }
+        ),
         "{err}"
     );
     assert_eq!(adam, before);
@@ -332,37 +339,90 @@ fn diverging_steps_are_refused_before_anything_changes() {
 fn every_invalid_setting_is_named() {
     let d = AdamConfig::default();
     for (cfg, msg) in [
-        (AdamConfig { lr: f64::INFINITY, ..d }, "Adam lr must be finite and positive, got inf"),
-        (AdamConfig { lr: -1e-3, ..d }, "Adam lr must be finite and positive, got -0.001"),
-        (AdamConfig { beta1: f64::NAN, ..d }, "Adam beta1 must be in [0, 1), got NaN"),
-        (AdamConfig { beta1: -0.0001, ..d }, "Adam beta1 must be in [0, 1), got -0.0001"),
-        (AdamConfig { beta2: 1.0, ..d }, "Adam beta2 must be in [0, 1), got 1"),
-        (AdamConfig { eps: f64::INFINITY, ..d }, "Adam eps must be finite and positive, got inf"),
-        (AdamConfig { eps: f64::NAN, ..d }, "Adam eps must be finite and positive, got NaN"),
-        (AdamConfig { eps: -1e-8, ..d }, "Adam eps must be finite and positive, got -0.00000001"),
+        (
+            AdamConfig {
+                lr: f64::INFINITY,
+                ..d
+            },
+            "Adam lr must be finite and positive, got inf",
+        ),
+        (
+            AdamConfig { lr: -1e-3, ..d },
+            "Adam lr must be finite and positive, got -0.001",
+        ),
+        (
+            AdamConfig {
+                beta1: f64::NAN,
+                ..d
+            },
+            "Adam beta1 must be in [0, 1), got NaN",
+        ),
+        (
+            AdamConfig {
+                beta1: -0.0001,
+                ..d
+            },
+            "Adam beta1 must be in [0, 1), got -0.0001",
+        ),
+        (
+            AdamConfig { beta2: 1.0, ..d },
+            "Adam beta2 must be in [0, 1), got 1",
+        ),
+        (
+            AdamConfig {
+                eps: f64::INFINITY,
+                ..d
+            },
+            "Adam eps must be finite and positive, got inf",
+        ),
+        (
+            AdamConfig { eps: f64::NAN, ..d },
+            "Adam eps must be finite and positive, got NaN",
+        ),
+        (
+            AdamConfig { eps: -1e-8, ..d },
+            "Adam eps must be finite and positive, got -0.00000001",
+        ),
     ] {
         assert_eq!(cfg.validate().unwrap_err().to_string(), msg);
         assert_eq!(Adam::new(1, cfg).unwrap_err().to_string(), msg);
         assert_eq!(
-            Adam::from_state(cfg, 0, vec![0.0], vec![0.0]).unwrap_err().to_string(),
+            Adam::from_state(cfg, 0, vec![0.0], vec![0.0])
+                .unwrap_err()
+                .to_string(),
             msg
         );
     }
     // The edges of the ranges are admissible.
     for cfg in [
-        AdamConfig { beta1: 0.0, beta2: 0.0, ..d },
-        AdamConfig { beta1: 1.0 - f64::EPSILON / 2.0, ..d },
-        AdamConfig { lr: f64::MAX, eps: f64::MIN_POSITIVE, ..d },
+        AdamConfig {
+            beta1: 0.0,
+            beta2: 0.0,
+            ..d
+        },
+        AdamConfig {
+            beta1: 1.0 - f64::EPSILON / 2.0,
+            ..d
+        },
+        AdamConfig {
+            lr: f64::MAX,
+            eps: f64::MIN_POSITIVE,
+            ..d
+        },
     ] {
         cfg.validate().unwrap();
     }
     // A restored state is checked too.
     assert_eq!(
-        Adam::from_state(d, 1, vec![f64::NAN], vec![0.0]).unwrap_err().to_string(),
+        Adam::from_state(d, 1, vec![f64::NAN], vec![0.0])
+            .unwrap_err()
+            .to_string(),
         "m[0] is not finite: NaN"
     );
     assert_eq!(
-        Adam::from_state(d, 1, vec![0.0], vec![f64::INFINITY]).unwrap_err().to_string(),
+        Adam::from_state(d, 1, vec![0.0], vec![f64::INFINITY])
+            .unwrap_err()
+            .to_string(),
         "v[0] is not finite: inf"
     );
 }

@@ -162,7 +162,8 @@ fn tag_errors_come_first_and_name_what_was_found() {
         matches!(&err, AlphaNetError::FormatVersion { found, expected, .. } if found == "6" && *expected == [4, 5]),
         "{err}"
     );
-    let err = from_checked_json::<Payload>(&text, "other.kind", &[6], Path::new("p.json")).unwrap_err();
+    let err =
+        from_checked_json::<Payload>(&text, "other.kind", &[6], Path::new("p.json")).unwrap_err();
     assert_eq!(
         err.to_string(),
         "p.json is not an other.kind file: its \"format\" is \"test.payload\""
@@ -172,21 +173,22 @@ fn tag_errors_come_first_and_name_what_was_found() {
         6
     );
     // The payload is deserialised strictly.
-    let wrong = to_checked_json(FORMAT, 4, &serde_json::json!({"values": [], "name": "n"})).unwrap();
+    let wrong =
+        to_checked_json(FORMAT, 4, &serde_json::json!({"values": [], "name": "n"})).unwrap();
     let err = load(&wrong).unwrap_err();
     assert!(
         matches!(&err, AlphaNetError::Malformed { detail, .. } if detail.contains("missing field `count`")),
         "{err}"
     );
     // Upper-case hex digits in the checksum are the same checksum.
-    let upper = text.replacen("fnv1a64:", "fnv1a64:", 1);
-    let start = upper.find("fnv1a64:").unwrap() + 8;
+    let start = text.find("fnv1a64:").unwrap() + 8;
     let upper = format!(
         "{}{}{}",
-        &upper[..start],
-        upper[start..start + 16].to_uppercase(),
-        &upper[start + 16..]
+        &text[..start],
+        text[start..start + 16].to_uppercase(),
+        &text[start + 16..]
     );
+    assert_ne!(upper, text);
     assert_eq!(
         from_checked_json::<Payload>(&upper, FORMAT, &[6], Path::new("p.json")).unwrap(),
         (6, p)
@@ -197,12 +199,16 @@ fn tag_errors_come_first_and_name_what_was_found() {
 /// is still reported as a checksum mismatch, not as "not JSON".
 #[test]
 fn an_out_of_range_edit_is_still_a_checksum_mismatch() {
-    let text = to_checked_json(FORMAT, 4, &Payload {
-        values: vec![1e+308],
-        name: String::new(),
-        count: 0,
-        nested: vec![],
-    })
+    let text = to_checked_json(
+        FORMAT,
+        4,
+        &Payload {
+            values: vec![1e+308],
+            name: String::new(),
+            count: 0,
+            nested: vec![],
+        },
+    )
     .unwrap();
     assert!(text.contains("[1e+308]"), "{text}");
     let edited = text.replace("[1e+308]", "[9e+308]");

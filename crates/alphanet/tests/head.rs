@@ -1,4 +1,4 @@
-//! The bounded head (DESIGN 2.3-2.4): its poles always satisfy the validity bounds, its
+//! The bounded head: its poles always satisfy the validity bounds, its
 //! backward matches central finite differences away from kinks, hand-checked values, the
 //! tie convention, and errors. The bounds are recomputed here by an independent oracle
 //! from the polynomial form of the `v_i` family.

@@ -6,8 +6,8 @@
 use std::path::PathBuf;
 
 use alphanet::{
-    Adam, AdamConfig, AlphaNet, AlphaNetError, HeadTape, InputLayout, MAX_LAYER_SIZE,
-    MAX_LAYERS, MAX_ORDER, MAX_PARAMS, Mlp, MlpConfig, to_checked_json,
+    Adam, AdamConfig, AlphaNet, AlphaNetError, HeadTape, InputLayout, MAX_LAYER_SIZE, MAX_LAYERS,
+    MAX_ORDER, MAX_PARAMS, Mlp, MlpConfig, to_checked_json,
 };
 use proptest::prelude::*;
 
@@ -100,7 +100,13 @@ fn the_parameter_count_is_bounded_exactly() {
     );
     // Just above with the other factor: 256 * (65 536 + 1) = 2^24 + 256.
     let err = Mlp::param_count(65_536, &[], 256).unwrap_err();
-    assert!(matches!(err, AlphaNetError::TooManyParameters { count: 16_777_472, .. }));
+    assert!(matches!(
+        err,
+        AlphaNetError::TooManyParameters {
+            count: 16_777_472,
+            ..
+        }
+    ));
 
     // The widest admissible stack: 63 hidden layers of 2^16, counted exactly.
     let hidden = vec![MAX_LAYER_SIZE; MAX_LAYERS - 1];
@@ -207,36 +213,56 @@ fn huge_sizes_in_files_and_records_are_errors() {
     let d = dir("files");
     let path = d.join("model.json");
     let big = 1usize << 40;
-    let mlp_payload = serde_json::json!({"input_dim": 9, "hidden": [big], "output_dim": 2, "params": []});
-    std::fs::write(&path, to_checked_json("alphanet.mlp", 2, &mlp_payload).unwrap()).unwrap();
+    let mlp_payload =
+        serde_json::json!({"input_dim": 9, "hidden": [big], "output_dim": 2, "params": []});
+    std::fs::write(
+        &path,
+        to_checked_json("alphanet.mlp", 2, &mlp_payload).unwrap(),
+    )
+    .unwrap();
     let err = Mlp::load_json(&path).unwrap_err();
     assert!(matches!(err, AlphaNetError::InvalidContent { .. }));
-    assert!(err.to_string().ends_with("hidden[0] = 1099511627776 exceeds the limit 65536"));
+    assert!(
+        err.to_string()
+            .ends_with("hidden[0] = 1099511627776 exceeds the limit 65536")
+    );
 
     let v1 = serde_json::json!({"format": "alphanet.mlp", "format_version": 1, "input_dim": usize::MAX,
                                 "hidden": [3], "output_dim": 2, "params": []});
     std::fs::write(&path, v1.to_string()).unwrap();
     let err = AlphaNet::load_json(&path).unwrap_err();
     assert!(
-        err.to_string().ends_with("input_dim = 18446744073709551615 exceeds the limit 65536"),
+        err.to_string()
+            .ends_with("input_dim = 18446744073709551615 exceeds the limit 65536"),
         "{err}"
     );
 
     let net_payload = serde_json::json!({
         "layout": {"env_dim": 5, "state_dim": 4, "context_dim": usize::MAX},
         "hidden": [3], "order": 2, "input_offset": [], "input_scale": [], "params": []});
-    std::fs::write(&path, to_checked_json("alphanet.net", 2, &net_payload).unwrap()).unwrap();
+    std::fs::write(
+        &path,
+        to_checked_json("alphanet.net", 2, &net_payload).unwrap(),
+    )
+    .unwrap();
     let err = AlphaNet::load_json(&path).unwrap_err();
     assert!(
-        err.to_string().ends_with("layout.context_dim = 18446744073709551615 exceeds the limit 65536"),
+        err.to_string()
+            .ends_with("layout.context_dim = 18446744073709551615 exceeds the limit 65536"),
         "{err}"
     );
 
     // Embedded (as in a checkpoint): a serde error with the same message.
     let err = serde_json::from_value::<Mlp>(mlp_payload).unwrap_err();
-    assert_eq!(err.to_string(), "hidden[0] = 1099511627776 exceeds the limit 65536");
+    assert_eq!(
+        err.to_string(),
+        "hidden[0] = 1099511627776 exceeds the limit 65536"
+    );
     let err = serde_json::from_value::<AlphaNet>(net_payload).unwrap_err();
-    assert!(err.to_string().starts_with("layout.context_dim = 18446744073709551615"));
+    assert!(
+        err.to_string()
+            .starts_with("layout.context_dim = 18446744073709551615")
+    );
 
     // A deserialised configuration with a huge layer is data until a network is built.
     let config = config_with_hidden(big);

@@ -33,7 +33,10 @@ fn fixture(name: &str) -> PathBuf {
 #[test]
 fn default_net_shape_and_valid_poles() {
     let net = AlphaNet::new(InputLayout::single_ellipse(4), 2, &MlpConfig::default(), 1).unwrap();
-    assert_eq!((net.input_dim(), net.order(), net.num_params()), (9, 2, 11_302));
+    assert_eq!(
+        (net.input_dim(), net.order(), net.num_params()),
+        (9, 2, 11_302)
+    );
     assert_eq!(net.layout(), InputLayout::single_ellipse(4));
     assert_eq!(net.mlp().layer_sizes(), &[9, 100, 100, 2]);
     assert_eq!(net.input_offset(), &[0.0; 9]);
@@ -43,7 +46,8 @@ fn default_net_shape_and_valid_poles() {
     let eta0 = eta_ellipse([e[0], e[1]], [e[2], e[3]], e[4], &x0, 2);
     let mut ws = net.workspace();
     let mut p = [0.0; 2];
-    net.poles(&e, &x0, &[], &eta0, 0.1, &mut ws, &mut p).unwrap();
+    net.poles(&e, &x0, &[], &eta0, 0.1, &mut ws, &mut p)
+        .unwrap();
     for i in 1..=2 {
         assert!(p[i - 1] >= bound(&eta0, &p, i, 0.1).0);
     }
@@ -60,7 +64,10 @@ fn v1_file_loads_and_reproduces_the_recorded_outputs_bit_for_bit() {
     let net = AlphaNet::load_json(fixture("v1_alphanet_double_integrator.json")).unwrap();
     assert_eq!(net.layout(), InputLayout::single_ellipse(4));
     assert_eq!(net.mlp().layer_sizes(), &[9, 3, 2]);
-    assert_eq!((net.input_offset(), net.input_scale()), (&[0.0; 9][..], &[1.0; 9][..]));
+    assert_eq!(
+        (net.input_offset(), net.input_scale()),
+        (&[0.0; 9][..], &[1.0; 9][..])
+    );
     let e = [0.1, -0.05, 6.0, 4.0, 0.3];
     let x0 = [-1.0, 0.1, 0.3, -0.1];
     let mut ws = net.workspace();
@@ -151,7 +158,9 @@ fn v1_file_loads_and_reproduces_the_recorded_outputs_bit_for_bit() {
     let path = d.join("model.json");
     net.save_json(&path).unwrap();
     let text = std::fs::read_to_string(&path).unwrap();
-    assert!(text.starts_with(r#"{"format":"alphanet.net","format_version":2,"checksum":"fnv1a64:"#));
+    assert!(
+        text.starts_with(r#"{"format":"alphanet.net","format_version":2,"checksum":"fnv1a64:"#)
+    );
     assert_eq!(AlphaNet::load_json(&path).unwrap(), net);
 }
 
@@ -258,7 +267,8 @@ fn ellipse() -> impl Strategy<Value = [f64; 5]> {
 
 /// A normalisation scale of magnitude `10^(-2..2)` and either sign.
 fn scale_entry() -> impl Strategy<Value = f64> {
-    (-2.0f64..2.0, any::<bool>()).prop_map(|(k, neg)| if neg { -10f64.powf(k) } else { 10f64.powf(k) })
+    (-2.0f64..2.0, any::<bool>())
+        .prop_map(|(k, neg)| if neg { -10f64.powf(k) } else { 10f64.powf(k) })
 }
 
 /// Any layout with `env_dim, state_dim in 1..=6`, `context_dim in 0..=3`, order `r` in
@@ -307,7 +317,8 @@ fn case() -> impl Strategy<Value = Case> {
                         (c, d_params, d_raw, d_eta),
                     )| {
                         let chain: Vec<f64> = y0.iter().chain(&dy).copied().collect();
-                        let eta0 = eta_ellipse([ell[0], ell[1]], [ell[2], ell[3]], ell[4], &chain, r);
+                        let eta0 =
+                            eta_ellipse([ell[0], ell[1]], [ell[2], ell[3]], ell[4], &chain, r);
                         (eta0[0] >= 0.05).then_some(Case {
                             layout,
                             hidden,
@@ -351,7 +362,8 @@ fn eval(case: &Case, params: &[f64], raw: &[f64], eta0: &[f64]) -> (f64, Vec<boo
     let r = case.c.len();
     let mut p = vec![0.0; r];
     let (e, x0, ctx) = split(&case.layout, raw);
-    net.poles(e, x0, ctx, eta0, case.eps, &mut ws, &mut p).unwrap();
+    net.poles(e, x0, ctx, eta0, case.eps, &mut ws, &mut p)
+        .unwrap();
     let mut branches = Vec::new();
     let probe = net.mlp();
     let mut mws = probe.workspace();
@@ -498,7 +510,11 @@ fn version_1_file_with_input_dim_5_is_not_an_alpha_net() {
 
 #[test]
 fn construction_errors_name_the_field() {
-    let zero = |layout| AlphaNet::new(layout, 2, &small(&[3]), 0).unwrap_err().to_string();
+    let zero = |layout| {
+        AlphaNet::new(layout, 2, &small(&[3]), 0)
+            .unwrap_err()
+            .to_string()
+    };
     assert_eq!(
         zero(InputLayout {
             env_dim: 0,
@@ -554,7 +570,12 @@ fn construction_errors_name_the_field() {
         .with_normalization(vec![0.0, 0.0, f64::NAN, 0.0, 0.0], vec![1.0; 5])
         .unwrap_err();
     assert_eq!(err.to_string(), "input_offset[2] is not finite: NaN");
-    for (bad, shown) in [(0.0, "0"), (-0.0, "-0"), (f64::INFINITY, "inf"), (f64::NAN, "NaN")] {
+    for (bad, shown) in [
+        (0.0, "0"),
+        (-0.0, "-0"),
+        (f64::INFINITY, "inf"),
+        (f64::NAN, "NaN"),
+    ] {
         let err = net
             .clone()
             .with_normalization(vec![0.0; 5], vec![1.0, 1.0, 1.0, bad, 1.0])
@@ -588,7 +609,9 @@ fn call_errors_name_the_field_and_leave_no_forward() {
 
     // A good forward, then a failing one: the failing one discards the forward pass, so
     // a backward cannot silently use the stale tape.
-    let failing: [(&[f64], &[f64], &[f64], &str); 6] = [
+    /// `(e, x0, context, message)` of a call that must fail.
+    type Failing<'a> = (&'a [f64], &'a [f64], &'a [f64], &'a str);
+    let failing: [Failing<'_>; 6] = [
         (&e[..4], &x0, &ctx, "e has length 4, expected 5"),
         (&e, &x0[..3], &ctx, "x0 has length 3, expected 4"),
         (&e, &x0, &ctx[..1], "context has length 1, expected 2"),
@@ -598,11 +621,22 @@ fn call_errors_name_the_field_and_leave_no_forward() {
             &ctx,
             "e[3] is not finite: NaN",
         ),
-        (&e, &[1.0, f64::INFINITY, 0.0, 0.0], &ctx, "x0[1] is not finite: inf"),
-        (&e, &x0, &[0.5, f64::NEG_INFINITY], "context[1] is not finite: -inf"),
+        (
+            &e,
+            &[1.0, f64::INFINITY, 0.0, 0.0],
+            &ctx,
+            "x0[1] is not finite: inf",
+        ),
+        (
+            &e,
+            &x0,
+            &[0.5, f64::NEG_INFINITY],
+            "context[1] is not finite: -inf",
+        ),
     ];
     for (e_in, x_in, c_in, msg) in failing {
-        net.poles(&e, &x0, &ctx, &eta0, 0.1, &mut ws, &mut p).unwrap();
+        net.poles(&e, &x0, &ctx, &eta0, 0.1, &mut ws, &mut p)
+            .unwrap();
         let err = net
             .poles(e_in, x_in, c_in, &eta0, 0.1, &mut ws, &mut p)
             .unwrap_err();
@@ -621,7 +655,15 @@ fn call_errors_name_the_field_and_leave_no_forward() {
         .unwrap();
     let mut hws = huge.workspace();
     let err = huge
-        .poles(&e, &[1e10, 0.0, 0.0, 0.0], &ctx, &eta0, 0.1, &mut hws, &mut p)
+        .poles(
+            &e,
+            &[1e10, 0.0, 0.0, 0.0],
+            &ctx,
+            &eta0,
+            0.1,
+            &mut hws,
+            &mut p,
+        )
         .unwrap_err();
     assert_eq!(err.to_string(), "normalized input[5] is not finite: inf");
 
@@ -633,7 +675,8 @@ fn call_errors_name_the_field_and_leave_no_forward() {
     assert!(grad.iter().all(|&g| g == 0.0));
 
     // Wrong gradient slices: refused before anything is written.
-    net.poles(&e, &x0, &ctx, &eta0, 0.1, &mut ws, &mut p).unwrap();
+    net.poles(&e, &x0, &ctx, &eta0, 0.1, &mut ws, &mut p)
+        .unwrap();
     for (which, msg) in [
         "e_bar has length 1, expected 5",
         "x0_bar has length 1, expected 4",
@@ -664,7 +707,11 @@ fn call_errors_name_the_field_and_leave_no_forward() {
         .unwrap_err();
     assert_eq!(
         err.to_string(),
-        format!("grad has length {}, expected {}", net.num_params() - 1, net.num_params())
+        format!(
+            "grad has length {}, expected {}",
+            net.num_params() - 1,
+            net.num_params()
+        )
     );
 
     let other = AlphaNet::new(layout, 2, &small(&[5]), 0).unwrap();

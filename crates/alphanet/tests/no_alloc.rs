@@ -76,7 +76,8 @@ fn poles_backward_and_adam_step_allocate_nothing() {
     let eta0 = [5.06, -36.0, 108.0, 0.0];
     let mut p = [0.0; 4];
     let mut run = || {
-        net.poles(&e, &x0, &ctx, &eta0, 0.01, &mut ws, &mut p).unwrap();
+        net.poles(&e, &x0, &ctx, &eta0, 0.01, &mut ws, &mut p)
+            .unwrap();
         net.poles_backward(&mut ws, &[1.0, -0.5, 0.25, 2.0], &mut grad, None)
             .unwrap();
         net.poles_backward(

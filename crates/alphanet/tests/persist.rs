@@ -51,6 +51,9 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_slice(&fs::read(path).unwrap()).unwrap()
 }
 
+/// An edit of a file's (or a payload's) JSON.
+type Edit = fn(&mut serde_json::Value);
+
 /// Edits the file's JSON (envelope and payload alike) without touching the checksum.
 fn edited(path: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
     let mut v = json(path);
@@ -127,7 +130,8 @@ fn files_are_checksummed_envelopes() {
         .unwrap()
         .save_json(&adam_path)
         .unwrap();
-    let adam_payload = r#"{"beta1":0.9,"beta2":0.999,"eps":1e-8,"lr":0.001,"m":[0.0],"t":0,"v":[0.0]}"#;
+    let adam_payload =
+        r#"{"beta1":0.9,"beta2":0.999,"eps":1e-8,"lr":0.001,"m":[0.0],"t":0,"v":[0.0]}"#;
     assert_eq!(
         fs::read_to_string(&adam_path).unwrap(),
         format!(
@@ -144,11 +148,13 @@ fn a_changed_digit_is_a_checksum_mismatch_with_both_checksums() {
     let net = Mlp::from_params(2, &[], 1, vec![3.0, -1.0, 0.5]).unwrap();
     net.save_json(&path).unwrap();
     let text = fs::read_to_string(&path).unwrap();
-    let good = payload_checksum(r#"{"hidden":[],"input_dim":2,"output_dim":1,"params":[3.0,-1.0,0.5]}"#);
+    let good =
+        payload_checksum(r#"{"hidden":[],"input_dim":2,"output_dim":1,"params":[3.0,-1.0,0.5]}"#);
     let flipped = text.replace("0.5]", "0.6]");
     fs::write(&path, &flipped).unwrap();
     let err = Mlp::load_json(&path).unwrap_err();
-    let bad = payload_checksum(r#"{"hidden":[],"input_dim":2,"output_dim":1,"params":[3.0,-1.0,0.6]}"#);
+    let bad =
+        payload_checksum(r#"{"hidden":[],"input_dim":2,"output_dim":1,"params":[3.0,-1.0,0.6]}"#);
     assert!(
         matches!(&err, AlphaNetError::ChecksumMismatch { expected, found, .. }
             if *expected == good && *found == bad),
@@ -407,8 +413,9 @@ fn unknown_versions_are_reported_with_the_version_found() {
         serde_json::json!(u64::MAX),
     ] {
         edited(&path, |v| v["format_version"] = bad.clone());
+        let shown = bad.to_string();
         assert!(
-            matches!(Mlp::load_json(&path), Err(AlphaNetError::FormatVersion { found, .. }) if found == bad.to_string())
+            matches!(Mlp::load_json(&path), Err(AlphaNetError::FormatVersion { found, .. }) if *found == shown)
         );
     }
 
@@ -428,7 +435,7 @@ fn unknown_versions_are_reported_with_the_version_found() {
 fn envelope_fields_are_checked() {
     let d = dir("fields");
     let path = d.join("model.json");
-    let cases: [(&str, fn(&mut serde_json::Value)); 4] = [
+    let cases: [(&str, Edit); 4] = [
         ("missing field `checksum`", |v| {
             v.as_object_mut().unwrap().remove("checksum");
         }),
@@ -482,7 +489,8 @@ fn invalid_content_names_the_field_and_the_values() {
     resealed(&path, |v| v["hidden"] = serde_json::json!([5, 0]));
     let err = Mlp::load_json(&path).unwrap_err();
     assert!(
-        err.to_string().ends_with("hidden[1] must be at least 1, got 0"),
+        err.to_string()
+            .ends_with("hidden[1] must be at least 1, got 0"),
         "{err}"
     );
 
@@ -490,8 +498,7 @@ fn invalid_content_names_the_field_and_the_values() {
     let alpha = AlphaNet::from_legacy_mlp(small_net()).unwrap();
     for (edit, msg) in [
         (
-            (|v: &mut serde_json::Value| v["input_scale"][2] = 0.0.into())
-                as fn(&mut serde_json::Value),
+            (|v: &mut serde_json::Value| v["input_scale"][2] = 0.0.into()) as Edit,
             "input_scale[2] must be finite and non-zero, got 0",
         ),
         (
@@ -521,7 +528,7 @@ fn malformed_payload_fields_are_named() {
     let path = d.join("model.json");
     for (edit, detail) in [
         (
-            (|v: &mut serde_json::Value| v["hidden"] = "five".into()) as fn(&mut serde_json::Value),
+            (|v: &mut serde_json::Value| v["hidden"] = "five".into()) as Edit,
             "invalid type: string \"five\"",
         ),
         (
@@ -531,7 +538,10 @@ fn malformed_payload_fields_are_named() {
             "missing field `params`",
         ),
         (|v| v["extra"] = 1.into(), "unknown field `extra`"),
-        (|v| v["params"][0] = serde_json::Value::Null, "invalid type: null"),
+        (
+            |v| v["params"][0] = serde_json::Value::Null,
+            "invalid type: null",
+        ),
     ] {
         small_net().save_json(&path).unwrap();
         resealed(&path, edit);
@@ -594,7 +604,11 @@ fn version_1_files_still_load() {
     adam.step(&mut theta, &[0.3, 0.3, 0.3]).unwrap();
     assert_eq!(
         theta,
-        [0.47076816955448425, -0.23815323436927802, 1.9831808356055702]
+        [
+            0.47076816955448425,
+            -0.23815323436927802,
+            1.9831808356055702
+        ]
     );
 
     // A version-1 file is not checksummed, but still validated.
@@ -606,7 +620,8 @@ fn version_1_files_still_load() {
     });
     let err = Mlp::load_json(&path).unwrap_err();
     assert!(
-        err.to_string().ends_with("params has length 37, expected 38"),
+        err.to_string()
+            .ends_with("params has length 37, expected 38"),
         "{err}"
     );
     edited(&path, |v| v["surprise"] = true.into());
@@ -648,9 +663,10 @@ fn serde_types_embed_in_a_checksummed_checkpoint() {
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     v["payload"]["adam"]["m"] = serde_json::json!([0.0]);
     let resealed = to_checked_json("trainer.checkpoint", 2, &v["payload"]).unwrap();
-    let err = from_checked_json::<Checkpoint>(&resealed, "trainer.checkpoint", &[2], Path::new("c"))
-        .err()
-        .unwrap();
+    let err =
+        from_checked_json::<Checkpoint>(&resealed, "trainer.checkpoint", &[2], Path::new("c"))
+            .err()
+            .unwrap();
     assert!(
         matches!(&err, AlphaNetError::Malformed { detail, .. } if detail.contains("v has length 76, expected 1")),
         "{err}"
@@ -660,11 +676,15 @@ fn serde_types_embed_in_a_checksummed_checkpoint() {
 /// A version-1 checkpoint embedded tagged records: they deserialise, other tags do not.
 #[test]
 fn legacy_tagged_records_deserialise() {
-    let v1: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(fixture("v1_alphanet_double_integrator.json")).unwrap())
-            .unwrap();
+    let v1: serde_json::Value = serde_json::from_str(
+        &fs::read_to_string(fixture("v1_alphanet_double_integrator.json")).unwrap(),
+    )
+    .unwrap();
     let mlp: Mlp = serde_json::from_value(v1.clone()).unwrap();
-    assert_eq!(mlp, Mlp::load_json(fixture("v1_alphanet_double_integrator.json")).unwrap());
+    assert_eq!(
+        mlp,
+        Mlp::load_json(fixture("v1_alphanet_double_integrator.json")).unwrap()
+    );
     let adam_v1: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(fixture("v1_adam.json")).unwrap()).unwrap();
     let adam: Adam = serde_json::from_value(adam_v1.clone()).unwrap();
@@ -672,8 +692,7 @@ fn legacy_tagged_records_deserialise() {
 
     for (edit, msg) in [
         (
-            (|v: &mut serde_json::Value| v["format_version"] = 7.into())
-                as fn(&mut serde_json::Value),
+            (|v: &mut serde_json::Value| v["format_version"] = 7.into()) as Edit,
             "embedded record has format \"alphanet.mlp\" version 7",
         ),
         (

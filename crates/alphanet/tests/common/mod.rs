@@ -56,7 +56,8 @@ pub fn bound(eta0: &[f64], p: &[f64], i: usize, eps: f64) -> (f64, f64) {
 }
 
 /// `eta = [h, h', ..., h^(r-1)]` of the ellipse barrier along a planar chain of order `r`
-/// (DESIGN 2.2: `h^(k) = sum_j C(k, j) w_j^T Q w_{k-j}`, minus 1 for `k = 0`).
+/// (Leibniz on the quadratic form: `h^(k) = sum_j C(k, j) w_j^T Q w_{k-j}` with
+/// `w_0 = y - c`, `w_j = y^(j)`, minus 1 for `k = 0`).
 pub fn eta_ellipse(c: [f64; 2], l: [f64; 2], theta: f64, x0: &[f64], r: usize) -> Vec<f64> {
     let (s, co) = theta.sin_cos();
     // Q = R^T diag(l) R, R = [[c, -s], [s, c]].
