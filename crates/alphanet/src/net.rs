@@ -201,6 +201,24 @@ impl AlphaNet {
         self.layout
     }
 
+    /// Length of the barrier parameter vector `e` (`layout().env_dim`).
+    #[must_use]
+    pub fn env_dim(&self) -> usize {
+        self.layout.env_dim
+    }
+
+    /// State dimension `n` (`layout().state_dim`).
+    #[must_use]
+    pub fn state_dim(&self) -> usize {
+        self.layout.state_dim
+    }
+
+    /// Length of the context vector (`layout().context_dim`, possibly 0).
+    #[must_use]
+    pub fn context_dim(&self) -> usize {
+        self.layout.context_dim
+    }
+
     /// `input_dim = env_dim + state_dim + context_dim`.
     #[must_use]
     pub fn input_dim(&self) -> usize {
