@@ -74,9 +74,14 @@
 //! # Performance
 //! Forward + backward of the default net (input `5 + 4`, hidden `[100, 100]`, output 2),
 //! criterion id `mlp/fwd_bwd/di`: median 6.6 us on this workspace's 2-core machine at load
-//! average 3.6 (10.6 us at load 5.9; the machine was shared with other jobs), from
+//! average 3.6, from
 //! `cargo bench -p alphanet --bench mlp -- --warm-up-time 1 --measurement-time 3`.
-//! The net runs once per episode and obstacle.
+//! The whole alpha-net (normalisation, MLP, head with its bounds; `alphanet/poles_fwd_bwd/di`,
+//! and `.../di_input_bars` with the gradients to the raw inputs) costs little more than
+//! its MLP: in two runs at load average 7-9 (the machine shared with other builds, so all
+//! times inflated about threefold) the medians were 16.8 / 19.0 us for the MLP, 18.0 /
+//! 22.8 us for the net and 20.9 / 23.2 us with input gradients. The net runs once per
+//! episode and obstacle.
 
 pub mod adam;
 pub mod envelope;
