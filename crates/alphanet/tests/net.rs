@@ -471,7 +471,12 @@ fn save_load_round_trip_with_context_and_normalization() {
     assert_eq!(bits(back.input_offset()), bits(net.input_offset()));
     assert_eq!((back.layout(), back.order()), (layout, 4));
     assert_eq!(
-        (back.env_dim(), back.state_dim(), back.context_dim(), back.input_dim()),
+        (
+            back.env_dim(),
+            back.state_dim(),
+            back.context_dim(),
+            back.input_dim()
+        ),
         (5, 8, 5, 18)
     );
 
