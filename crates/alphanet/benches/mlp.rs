@@ -50,7 +50,7 @@ fn poles_fwd_bwd(c: &mut Criterion) {
             b.iter(|| {
                 net.poles(black_box(&e), &x0, &[], &eta0, 0.1, &mut ws, &mut p)
                     .expect("valid start");
-                let bars = with_inputs.then(|| PolesInputBar {
+                let bars = with_inputs.then_some(PolesInputBar {
                     e_bar: &mut e_bar,
                     x0_bar: &mut x0_bar,
                     context_bar: &mut [],
