@@ -177,12 +177,7 @@ pub fn from_checked_json<T: DeserializeOwned>(
 /// assert_eq!(read_format_version(old, "demo.points", &[1, 2], "p.json".as_ref())?, 1);
 /// # Ok::<(), alphanet::AlphaNetError>(())
 /// ```
-pub fn read_format_version(
-    text: &str,
-    format: &str,
-    versions: &[u32],
-    path: &Path,
-) -> Result<u32> {
+pub fn read_format_version(text: &str, format: &str, versions: &[u32], path: &Path) -> Result<u32> {
     let map = parse_object(text, format, path)?;
     expect_format(&map, format, path)?;
     version_in(&map, format, versions, path)
@@ -223,21 +218,25 @@ fn write_canonical(v: &Value, out: &mut String) {
     }
 }
 
-/// `text` as one JSON object.
+/// `text` as one JSON object. A complete document that does not parse (for example a
+/// digit edited into a float out of range) but is an envelope whose payload does not match
+/// its checksum is reported as that mismatch, the more precise diagnosis.
 pub(crate) fn parse_object(text: &str, expected: &str, path: &Path) -> Result<Map<String, Value>> {
     let value: Value = serde_json::from_str(text).map_err(|source| {
         if source.is_eof() {
-            AlphaNetError::Truncated {
+            return AlphaNetError::Truncated {
                 path: path.to_path_buf(),
                 line: source.line(),
                 column: source.column(),
-            }
-        } else {
-            AlphaNetError::Json {
+            };
+        }
+        serde_json::from_str::<Envelope<'_>>(text)
+            .ok()
+            .and_then(|env| verify(&env, path).err())
+            .unwrap_or_else(|| AlphaNetError::Json {
                 path: path.to_path_buf(),
                 source,
-            }
-        }
+            })
     })?;
     match value {
         Value::Object(map) => Ok(map),
@@ -258,7 +257,11 @@ pub(crate) fn format_of<'m>(
     match map.get("format") {
         None => Err(foreign(path, expected, "it has no \"format\" field".into())),
         Some(Value::String(s)) => Ok(s),
-        Some(other) => Err(foreign(path, expected, format!("its \"format\" is {other}"))),
+        Some(other) => Err(foreign(
+            path,
+            expected,
+            format!("its \"format\" is {other}"),
+        )),
     }
 }
 
@@ -332,15 +335,23 @@ pub(crate) fn open_envelope<T: DeserializeOwned>(
             env.checksum
         )));
     }
-    let found = payload_checksum(env.payload.get());
-    if !found.eq_ignore_ascii_case(&env.checksum) {
-        return Err(AlphaNetError::ChecksumMismatch {
-            path: path.to_path_buf(),
-            expected: env.checksum,
-            found,
-        });
-    }
+    verify(&env, path)?;
     serde_json::from_str(env.payload.get()).map_err(|e| malformed(format!("payload: {e}")))
+}
+
+/// `Err(ChecksumMismatch)` unless the payload hashes to the recorded checksum (hex digits
+/// compared without regard to case).
+fn verify(env: &Envelope<'_>, path: &Path) -> Result<()> {
+    let found = payload_checksum(env.payload.get());
+    if found.eq_ignore_ascii_case(&env.checksum) {
+        Ok(())
+    } else {
+        Err(AlphaNetError::ChecksumMismatch {
+            path: path.to_path_buf(),
+            expected: env.checksum.clone(),
+            found,
+        })
+    }
 }
 
 pub(crate) fn foreign(path: &Path, expected: &str, detail: String) -> AlphaNetError {

@@ -92,7 +92,10 @@ impl AlphaNet {
     pub fn new(layout: InputLayout, order: usize, config: &MlpConfig, seed: u64) -> Result<Self> {
         let input_dim = layout.input_dim()?;
         check_order(order)?;
-        Ok(Self::identity(layout, Mlp::new(input_dim, order, config, seed)?))
+        Ok(Self::identity(
+            layout,
+            Mlp::new(input_dim, order, config, seed)?,
+        ))
     }
 
     /// Wraps an existing network whose input dimension is `layout`'s and whose output
@@ -196,6 +199,24 @@ impl AlphaNet {
     #[must_use]
     pub fn layout(&self) -> InputLayout {
         self.layout
+    }
+
+    /// Length of the barrier parameter vector `e` (`layout().env_dim`).
+    #[must_use]
+    pub fn env_dim(&self) -> usize {
+        self.layout.env_dim
+    }
+
+    /// State dimension `n` (`layout().state_dim`).
+    #[must_use]
+    pub fn state_dim(&self) -> usize {
+        self.layout.state_dim
+    }
+
+    /// Length of the context vector (`layout().context_dim`, possibly 0).
+    #[must_use]
+    pub fn context_dim(&self) -> usize {
+        self.layout.context_dim
     }
 
     /// `input_dim = env_dim + state_dim + context_dim`.
