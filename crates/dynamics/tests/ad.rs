@@ -274,8 +274,9 @@ proptest! {
             let want = grad(x, y, c);
             let fdg = fd_gradient(|p| plain(p[0], p[1], c), &[x, y], 1e-6);
             for k in 0..2 {
-                prop_assert!(close(out.eps[k], want[k], 1e-14), "{name}: d/dx{k} {} vs {}", out.eps[k], want[k]);
-                prop_assert!(close(out.eps[k], fdg[k], 1e-7), "{name}: d/dx{k} {} vs fd {}", out.eps[k], fdg[k]);
+                let e = out.eps[k];
+                prop_assert!(close(e, want[k], 1e-14), "{name}: d/dx{k} {e} vs {}", want[k]);
+                prop_assert!(close(e, fdg[k], 1e-7), "{name}: d/dx{k} {e} vs fd {}", fdg[k]);
             }
         }
     }
@@ -297,7 +298,6 @@ proptest! {
         for (j, (e, v)) in out.eps.iter().zip(dir).enumerate() {
             prop_assert!(close(*e, d * v, 1e-13), "{op:?}({x}) eps[{j}] = {e} vs {}", d * v);
         }
-
     }
 
     /// `Dual<Dual<f64, 1>, 1>` seeded as `x + e_1 + e_2`: both first-order parts are `f'`,

@@ -219,7 +219,11 @@ proptest! {
     #![proptest_config(common::proptest_config(128, "tests/chain.proptest-regressions"))]
 
     #[test]
-    fn step_matches_dense_phi_gamma(dt in dt_strategy(), x in vec_strategy(12), u in vec_strategy(3)) {
+    fn step_matches_dense_phi_gamma(
+        dt in dt_strategy(),
+        x in vec_strategy(12),
+        u in vec_strategy(3),
+    ) {
         for_each_chain!(check_step(dt, &x, &u));
     }
 
@@ -254,7 +258,11 @@ proptest! {
     }
 
     #[test]
-    fn drift_and_input_matrix_are_a_and_b(dt in dt_strategy(), x in vec_strategy(12), u in vec_strategy(3)) {
+    fn drift_and_input_matrix_are_a_and_b(
+        dt in dt_strategy(),
+        x in vec_strategy(12),
+        u in vec_strategy(3),
+    ) {
         for_each_chain!(check_matrices(dt, &x, &u));
     }
 }

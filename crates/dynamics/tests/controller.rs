@@ -82,11 +82,18 @@ proptest! {
     fn unicycle_goal_vjp_matches_fd(
         x in (-3.0f64..3.0, -3.0f64..3.0, -7.0f64..7.0, -2.0f64..2.0),
         goal in prop::array::uniform2(-3.0f64..3.0),
-        gains in (0.2f64..3.0, 0.2f64..3.0, 0.2f64..5.0, 0.3f64..3.0, prop_oneof![0.01f64..0.1, 0.1f64..1.0]),
+        gains in (
+            0.2f64..3.0,
+            0.2f64..3.0,
+            0.2f64..5.0,
+            0.3f64..3.0,
+            prop_oneof![0.01f64..0.1, 0.1f64..1.0],
+        ),
         u_bar in prop::array::uniform2(-2.0f64..2.0),
     ) {
         let x = [x.0, x.1, x.2, x.3];
-        let gains = UnicycleGains { k_v: gains.0, k_a: gains.1, k_omega: gains.2, v_max: gains.3, rho: gains.4 };
+        let (k_v, k_a, k_omega, v_max, rho) = gains;
+        let gains = UnicycleGains { k_v, k_a, k_omega, v_max, rho };
         let k = UnicycleGoal::new(goal, gains).unwrap();
         let got = k.control_vjp(&x, &u_bar);
         if let Some(msg) = common::mismatch(&got, &fd_vjp(&k, &x, &u_bar), 1e-6) {

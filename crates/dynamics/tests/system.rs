@@ -239,7 +239,9 @@ proptest! {
         // `rk4_step_vjp` over another horizon is the adjoint of `rk4` over it.
         let (xb, ub) = rk4_step_vjp(&car, &x, &u, 0.5 * dt, substeps + 1, &w);
         let obj = |xs: &[f64], us: &[f64]| {
-            dot(&rk4(&car, &[xs[0], xs[1], xs[2], xs[3]], &[us[0], us[1]], 0.5 * dt, substeps + 1), &w)
+            let (xs, us) = ([xs[0], xs[1], xs[2], xs[3]], [us[0], us[1]]);
+            let y = rk4(&car, &xs, &us, 0.5 * dt, substeps + 1);
+            dot(&y, &w)
         };
         assert_all_close(&xb, &fd_gradient(|xs| obj(xs, &u), &x, 1e-6), 1e-7, "rk4_step_vjp x_bar");
         assert_all_close(&ub, &fd_gradient(|us| obj(&x, us), &u, 1e-6), 1e-7, "rk4_step_vjp u_bar");
