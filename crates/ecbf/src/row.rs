@@ -111,7 +111,7 @@ where
     };
     if opts.sampled_data && applies(sys, bar) {
         let h0 = lie.eta[0] + opts.margin;
-        if let Some(s) = sampled_row(sys, x, h0, &lie.lg, opts.margin) {
+        if let Some(s) = sampled_row(sys, x, h0, &lie.lg) {
             tape.sampled = Some(s);
             if s.b < row.b {
                 row.b = s.b;
@@ -247,17 +247,11 @@ fn sampled_vjp_theta<B, const N: usize>(
 ) where
     B: Barrier<N> + ?Sized,
 {
-    let mut fact = [1.0; MAX_ORDER + 1];
-    for k in 1..=MAX_ORDER {
-        fact[k] = fact[k - 1] * k as f64;
-    }
-    let t = s.s_min;
-    let db_dh = fact[r] / t.powi(r as i32);
+    let (db_dh, db_dg) = s.partials(r);
     let mut w = [0.0; N];
     for j in 1..r {
-        let db_dg = fact[r] * t.powi(j as i32 - r as i32) / fact[j];
         for a in 0..m {
-            w[a] += db_dg * x[j * m + a];
+            w[a] += db_dg[j] * x[j * m + a];
         }
     }
     let params = bar.params();

@@ -3,8 +3,8 @@
 //!
 //! The ECBF condition `h^(r) >= -K_alpha eta` is a continuous-time statement; the filter
 //! holds `u` for a period `dt`, and with large poles, small obstacles or fast approaches the
-//! robot can cross the obstacle between two samples (tested). For the chain of order `r`
-//! the position inside a step is the polynomial
+//! robot can cross the obstacle between two samples. For the chain of order `r` the
+//! position inside a step is the polynomial
 //! `y(s) = y_0 + sum_{j=1..r-1} y^(j) s^j / j! + u s^r / r!`, and for an `h` convex in `y`
 //! the tangent plane at the sample is a lower bound everywhere:
 //!
@@ -12,39 +12,52 @@
 //! h(y) >= l(y) = h(y_0) + grad h(y_0) . (y - y_0).
 //! ```
 //!
-//! So `l(y(s)) >= 0` for all `s in [0, dt]` keeps `h >= 0` on the whole step. With
-//! `g_j = grad h(y_0) . y^(j)` and `P(s) = h(y_0) + sum_{j=1..r-1} g_j s^j / j!`,
-//! `l(y(s)) = P(s) + (grad h . u) s^r / r!`, and the condition is the single linear row
+//! The row asks for a little more, `l(y(s)) >= KAPPA (s / dt) h(y_0)` for all
+//! `s in (0, dt]`. With `g_j = grad h(y_0) . y^(j)` and
+//!
+//! ```text
+//! P(s) = h(y_0) (1 - KAPPA s / dt) + sum_{j=1..r-1} g_j s^j / j!,
+//! ```
+//!
+//! `l(y(s)) - KAPPA (s / dt) h(y_0) = P(s) + (grad h . u) s^r / r!`, so the condition is
+//! the single linear row
 //!
 //! ```text
 //! grad h(y_0) . u + b_s >= 0,     b_s = min_{0 < s <= dt} psi(s),   psi(s) = r! P(s) / s^r.
 //! ```
 //!
+//! It keeps `h(y(s)) >= l(y(s)) >= KAPPA (s / dt) h(y_0) > 0` inside the step and
+//! `h >= KAPPA h(y_0)` at its end ([`KAPPA`] = 0.01: at most 99 % of the current value can
+//! be lost in one step), so by induction over the steps `h(y(t)) > 0` for all `t`
+//! whenever `h(y_0) > 0`, **whatever the poles, the obstacle and `dt`**.
+//!
 //! `psi -> +inf` as `s -> 0` (`h(y_0) > 0`), its critical points are the roots of
-//! `s P'(s) - r P(s)` (degree `r - 1`, found exactly by [`crate::polynomial_min`]'s root
-//! isolation), so `b_s` is exact. For `r = 1` it is `h / dt` (the discrete-time condition
-//! `h + dt h' >= 0`); for `r = 2` with an approach `g_1 < 0` inside the step it is
-//! `-g_1^2 / (2 h)`: brake at least `v^2 / (2 d)`.
+//! `s P'(s) - r P(s)` (found exactly by the root isolation of [`crate::polynomial_min`]), so
+//! `b_s` is exact. For `r = 1` it is `(1 - KAPPA) h / dt`: at most a step `h -> KAPPA h`; for
+//! `r = 2` with an approach `g_1 < 0` that would reach the tangent plane inside the step it
+//! is about `-g_1^2 / (2 h)`: brake at least `v^2 / (2 d)`.
 //!
 //! On a chain `L_g L_f^(r-1) h = grad h(y_0)`, the ECBF row's own `a`, so the two rows
-//! merge into `a . u + min(b, b_s) >= 0`: the QP keeps one row per obstacle, and by
-//! induction over the steps `h(y(t)) >= 0` for all `t` whenever `h(y_0) > 0`, **whatever the
-//! poles** (and whatever `dt`). The price is conservatism only when the tangent-plane bound
-//! binds before the ECBF row does (fast approaches with large poles).
+//! merge into `a . u + min(b, b_s) >= 0`: the QP keeps one row per obstacle. The row uses
+//! the true barrier `h` (not the filter's `h - margin`): the margin band then absorbs the
+//! tangent plane's conservatism when the robot slides along a curved boundary (there the
+//! ECBF row allows the centripetal `grad h . u = -2 y'^T Q y'` while `b_s ~ 2 margin / dt^2`
+//! at the margin), so with the paper's settings the row never binds in Table I.
 //!
-//! The row uses the filter's barrier `h - margin` while that is positive (so `h >= margin`
-//! is kept between samples), and the true `h` inside the margin band.
-//!
-//! Gradient (envelope theorem: at the minimiser `s*`, interior or `dt`, `d psi / d s = 0` or
-//! `s*` is fixed): `db_s/dh = r! / s*^r`, `db_s/dg_j = r! s*^(j-r) / j!`, then
-//! `dh/dy_0 = grad h`, `dg_j/dy^(j) = grad h`, `dg_j/dy_0 = hess h y^(j)`.
+//! Gradient (envelope theorem: at the minimiser `s*`, interior or `dt`, `d psi / d s = 0`
+//! or `s*` is fixed): `db_s/dh = r! (1 - KAPPA s* / dt) / s*^r`,
+//! `db_s/dg_j = r! s*^(j-r) / j!`, then `dh/dy_0 = grad h`, `dg_j/dy^(j) = grad h`,
+//! `dg_j/dy_0 = hess h y^(j)`.
 
-use dynamics::ad::Dual;
 use dynamics::System;
+use dynamics::ad::Dual;
 
 use crate::barrier::Barrier;
 use crate::intersample::real_roots;
 use crate::{MAX_ORDER, Result};
+
+/// The fraction of `h` the row guarantees at the end of a step (module docs).
+pub const KAPPA: f64 = 0.01;
 
 const FACT: [f64; MAX_ORDER + 1] = {
     let mut f = [1.0; MAX_ORDER + 1];
@@ -63,8 +76,21 @@ pub struct SampledRow {
     pub b: f64,
     /// The minimiser `s*` in `(0, dt]`.
     pub s_min: f64,
-    /// The margin used (`margin`, or 0 inside the margin band).
-    pub margin: f64,
+    /// The control period `dt`.
+    pub dt: f64,
+}
+
+impl SampledRow {
+    /// `(db_s/dh, db_s/dg_j)` at the minimiser (module docs; `dg[0]` unused).
+    pub fn partials(&self, r: usize) -> (f64, [f64; MAX_ORDER]) {
+        let s = self.s_min;
+        let db_dh = FACT[r] * (1.0 - KAPPA * s / self.dt) / s.powi(r as i32);
+        let mut db_dg = [0.0; MAX_ORDER];
+        for (j, d) in db_dg.iter_mut().enumerate().take(r).skip(1) {
+            *d = FACT[r] * s.powi(j as i32 - r as i32) / FACT[j];
+        }
+        (db_dh, db_dg)
+    }
 }
 
 /// Whether the row applies: a chain, a barrier on its position that is convex there.
@@ -76,30 +102,27 @@ where
     sys.chain_order().is_some() && bar.convex_in_position() && bar.position_dim() == Some(M)
 }
 
-/// The sampled-data row offset `b_s` at `x`, given `h(y_0)` (`h0`, without margin) and
-/// `grad h(y_0)` (`grad`, the ECBF row's `a` on a chain); `None` when `h(y_0) <= 0` (the
-/// state is already unsafe, nothing can be guaranteed) or the row does not apply (module
-/// docs).
+/// The sampled-data row offset `b_s` at `x`, given `h(y_0)` (`h0`, the true barrier) and
+/// `grad h(y_0)` (`grad`, the ECBF row's `a` on a chain); `None` when `h0 <= 0` (the state
+/// is already unsafe, nothing can be guaranteed) or the system is not a chain.
 pub fn sampled_row<Sys, const N: usize, const M: usize>(
     sys: &Sys,
     x: &[f64; N],
     h0: f64,
     grad: &[f64; M],
-    margin: f64,
 ) -> Option<SampledRow>
 where
     Sys: System<N, M> + ?Sized,
 {
     let r = sys.chain_order()?;
-    let margin = if h0 - margin > 0.0 {
-        margin
-    } else if h0 > 0.0 {
-        0.0
-    } else {
+    if !(h0 > 0.0) {
         return None;
-    };
-    let mut pc = [0.0; MAX_ORDER];
-    pc[0] = h0 - margin;
+    }
+    let dt = sys.dt();
+    // P(s) = h0 - KAPPA h0 s / dt + sum_{j=1..r-1} g_j s^j / j!  (degree max(1, r - 1)).
+    let deg = (r - 1).max(1);
+    let mut pc = [0.0; MAX_ORDER + 1];
+    pc[0] = h0;
     for j in 1..r {
         let mut gj = 0.0;
         for a in 0..M {
@@ -107,26 +130,26 @@ where
         }
         pc[j] = gj / FACT[j];
     }
-    let dt = sys.dt();
+    pc[1] -= KAPPA * h0 / dt;
     let psi = |s: f64| {
         let mut acc = 0.0;
-        for c in pc[..r].iter().rev() {
+        for c in pc[..=deg].iter().rev() {
             acc = acc * s + c;
         }
         FACT[r] * acc / s.powi(r as i32)
     };
     // s P'(s) - r P(s) = sum_j (j - r) pc_j s^j.
-    let mut crit = [0.0; MAX_ORDER];
-    for j in 0..r {
+    let mut crit = [0.0; MAX_ORDER + 1];
+    for j in 0..=deg {
         crit[j] = (j as f64 - r as f64) * pc[j];
     }
     let mut best = SampledRow {
         b: psi(dt),
         s_min: dt,
-        margin,
+        dt,
     };
     let mut roots = [0.0; 2 * MAX_ORDER];
-    let n = real_roots(&crit[..r], 0.0, dt, &mut roots);
+    let n = real_roots(&crit[..=deg], 0.0, dt, &mut roots);
     for &s in &roots[..n] {
         let v = psi(s);
         if s > 0.0 && v < best.b {
@@ -134,12 +157,15 @@ where
             best.s_min = s;
         }
     }
-    Some(best)
+    best.b.is_finite().then_some(best)
 }
 
 /// Vector-Jacobian product of [`sampled_row`]'s offset in the state, for the cotangent
 /// `b_bar` of `b_s` (module docs): `dh/dx` and `dg_j/dx` through `grad h` and its Hessian,
 /// from one evaluation of `h` on nested duals (a Hessian-vector product).
+///
+/// # Errors
+/// [`crate::Error::NonFinite`] for an overflowing gradient.
 pub fn sampled_row_vjp_x<Sys, B, const N: usize, const M: usize>(
     sys: &Sys,
     bar: &B,
@@ -155,13 +181,10 @@ where
     let Some(r) = sys.chain_order() else {
         return Ok(x_bar);
     };
-    let s = row.s_min;
-    let db_dh = FACT[r] / s.powi(r as i32);
+    let (db_dh, db_dg) = row.partials(r);
     // w = sum_j db/dg_j y^(j), the direction of the Hessian-vector product.
-    let mut db_dg = [0.0; MAX_ORDER];
     let mut w = [0.0; N];
     for j in 1..r {
-        db_dg[j] = FACT[r] * s.powi(j as i32 - r as i32) / FACT[j];
         for a in 0..M {
             w[a] += db_dg[j] * x[j * M + a];
         }
