@@ -82,8 +82,16 @@ fn unknown_keys_are_parse_errors_naming_the_key() {
 
 #[test]
 fn invalid_values_name_field_and_value() {
-    let (f, v, _) = config_error("[optimum]\nstarts = 0\n");
-    assert_eq!((f.as_str(), v.as_str()), ("optimum.starts", "0"));
+    let (f, v, _) = config_error("[optimum]\ngrid_points = 0\n");
+    assert_eq!((f.as_str(), v.as_str()), ("optimum.grid_points", "0"));
+    let (f, v, _) = config_error("[optimum]\ngrid_min = 5.0\ngrid_max = 1.0\n");
+    assert_eq!((f.as_str(), v.as_str()), ("optimum.grid_max", "1"));
+    let (f, v, _) = config_error("[optimum]\nmax_combinations = 0\n");
+    assert_eq!((f.as_str(), v.as_str()), ("optimum.max_combinations", "0"));
+    let (f, v, _) = config_error("[constant]\nlearning_rate = 0.0\n");
+    assert_eq!((f.as_str(), v.as_str()), ("constant.learning_rate", "0"));
+    let (f, v, _) = config_error("[constant]\ngrid_min = -1.0\n");
+    assert_eq!((f.as_str(), v.as_str()), ("constant.grid_min", "-1"));
     let (f, v, _) = config_error("[optimum]\nstep_size = -0.5\n");
     assert_eq!((f.as_str(), v.as_str()), ("optimum.step_size", "-0.5"));
     let (f, v, _) = config_error("[optimum]\ntolerance = -1.0\n");

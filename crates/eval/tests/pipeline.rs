@@ -18,8 +18,10 @@ fn small_config() -> Table1Config {
             raw.overrides.train_envs = Some(4);
             raw.overrides.experiments = Some(6);
             raw.overrides.subtasks = Some(2);
-            raw.optimum.starts = 2;
+            raw.optimum.grid_points = 3;
+            raw.optimum.refine_starts = 1;
             raw.optimum.iterations = 4;
+            raw.constant.grid_points = 3;
         })
         .unwrap()
 }
@@ -106,7 +108,7 @@ fn end_to_end_reproduction_is_complete_and_deterministic() {
     }
     let svg = std::fs::read_to_string(a.0.join("figures/fig2_double_integrator.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("position x") && svg.contains("time [s]"));
-    assert!(svg.contains("Ours, p = ") && svg.contains("per-env. optimum, p = "));
+    assert!(svg.contains("Ours, p = ") && svg.contains("global optimum, p = "));
 
     // The schema of DESIGN 5.
     let t = json(&a.0.join("table1.json"));
@@ -127,13 +129,19 @@ fn end_to_end_reproduction_is_complete_and_deterministic() {
     );
     for s in t["scenarios"].as_array().unwrap() {
         assert_eq!(s["experiments"], 6);
-        for col in ["ours", "random", "optimal"] {
+        for col in ["ours", "constant", "random", "optimal"] {
             assert!(s[col]["mean"].as_f64().unwrap() > 0.0, "{col}");
             assert!(s[col]["std"].as_f64().unwrap() >= 0.0, "{col}");
+            assert!(s["deadlocks"][col].as_u64().unwrap() <= 6, "deadlocks.{col}");
         }
-        for key in ["min_h", "violations", "infeasible_steps"] {
-            assert!(!s["safety"][key].is_null(), "safety.{key}");
-        }
+        // Known outcome of these small runs: no violation and no infeasible step; the
+        // smallest h over continuous time is positive (the sampled-data row keeps h > 0,
+        // not the filter margin, when large grid poles approach fast).
+        assert_eq!(s["safety"]["violations"].as_u64(), Some(0));
+        assert_eq!(s["safety"]["infeasible_steps"].as_u64(), Some(0));
+        assert!(s["safety"]["min_h"].as_f64().unwrap() > 0.0, "{}", s["safety"]["min_h"]);
+        let baselines: Vec<&str> = s["paired"].as_array().unwrap().iter().map(|p| p["baseline"].as_str().unwrap()).collect();
+        assert_eq!(baselines, ["random", "constant", "optimal"]);
     }
 
     // The optimum is never worse than Ours, per episode and per column.
@@ -180,6 +188,7 @@ fn end_to_end_reproduction_is_complete_and_deterministic() {
     }
     for kind in [
         StageKind::Train,
+        StageKind::Constant,
         StageKind::Evaluate,
         StageKind::Optimum,
         StageKind::Ablation,
@@ -252,13 +261,14 @@ fn evaluate_writes_its_report_for_a_trained_net() {
     .unwrap();
     let out = TempDir::new("evaluate");
     let mut sink = |_: Progress| {};
-    let report = eval::evaluate("di", &di, &state.net, cfg.optimum(), &out.0, &mut sink).unwrap();
+    let report = eval::evaluate("di", &di, &state.net, cfg.optimum(), cfg.constant(), &out.0, &mut sink).unwrap();
     assert_eq!((report.name.as_str(), report.experiments), ("di", 6));
     assert!(report.optimal.mean <= report.ours.mean);
     for f in [
         "eval.json",
         "eval.md",
         "episodes.json",
+        "constant.json",
         "config.toml",
         "figures/ours_vs_optimum.svg",
     ] {
@@ -271,16 +281,13 @@ fn evaluate_writes_its_report_for_a_trained_net() {
     // A quadruple-integrator net cannot run the double integrator's config.
     let qi = cfg.scenario(eval::Scenario::QuadrupleIntegrator);
     let qi_net = trainer::train::TrainState::new(qi).unwrap().net;
-    let err = eval::evaluate("di", &di, &qi_net, cfg.optimum(), &out.0, &mut sink).unwrap_err();
+    let err = eval::evaluate("di", &di, &qi_net, cfg.optimum(), cfg.constant(), &out.0, &mut sink).unwrap_err();
     assert!(
         matches!(
             err,
-            eval::Error::NetMismatch {
-                net_n: 8,
-                net_r: 4,
-                cfg_n: 4,
-                cfg_r: 2
-            }
+            eval::Error::NetMismatch { ref net, ref config }
+                if net.contains("state_dim: 8") && net.contains("order 4")
+                    && config.contains("state_dim: 4") && config.contains("order 2")
         ),
         "{err}"
     );
