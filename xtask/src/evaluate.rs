@@ -57,7 +57,7 @@ pub fn run(args: &EvalArgs) -> ExitCode {
         }
     };
     let (optimum, constant) = match eval::Table1Config::embedded() {
-        Ok(t) => (*t.optimum(), *t.constant()),
+        Ok(t) => (t.optimum().clone(), *t.constant()),
         Err(e) => {
             eprintln!("error: embedded table1 config: {e}");
             return ExitCode::FAILURE;

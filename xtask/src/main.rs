@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 
 mod evaluate;
 mod gradcheck;
+mod optimize;
 mod qp;
 mod reproduce;
 mod simulate;
@@ -27,13 +28,13 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Reproduce Table I (DESIGN 5): train, evaluate, write reports and Figures 1-4.
+    /// Reproduce Table I: train, evaluate, write reports and Figures 1-4.
     ReproduceTable1(reproduce::ReproduceTable1Args),
     /// Reproduce the paper: Table I, both ablations, Figures 1-5.
     ReproducePaper(reproduce::ReproducePaperArgs),
     /// Evaluate a trained alpha-net on a scenario config's test set.
     Eval(evaluate::EvalArgs),
-    /// Solve and differentiate one dense QP given as JSON (DESIGN 5).
+    /// Solve and differentiate one dense QP given as JSON.
     Qp(qp::QpArgs),
     /// Train the alpha-net (Algorithm 1); writes model, checkpoint, log and config.
     Train(train::TrainArgs),
@@ -41,6 +42,8 @@ enum Command {
     Gradcheck(gradcheck::GradcheckArgs),
     /// Simulate one test-time episode to CSV.
     Simulate(simulate::SimulateArgs),
+    /// The global per-episode optimum of the poles for one episode, to JSON.
+    OptimizePoles(optimize::OptimizeArgs),
 }
 
 fn main() -> ExitCode {
@@ -63,5 +66,6 @@ fn main() -> ExitCode {
         Command::Train(args) => train::run(&args),
         Command::Gradcheck(args) => gradcheck::run(&args),
         Command::Simulate(args) => simulate::run(&args),
+        Command::OptimizePoles(args) => optimize::run(&args),
     }
 }

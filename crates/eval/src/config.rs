@@ -248,6 +248,17 @@ pub fn validate_search(o: &OptimumConfig, c: &ConstantConfig) -> Result<()> {
     if !(1..=1000).contains(&o.grid_points) {
         return Err(invalid("optimum.grid_points", o.grid_points, "must be in 1..=1000"));
     }
+    if o.ratios.is_empty() || o.ratios.len() > 16 {
+        return Err(invalid("optimum.ratios", format!("{:?}", o.ratios), "needs 1 to 16 entries"));
+    }
+    for (i, &rho) in o.ratios.iter().enumerate() {
+        if !(rho.is_finite() && rho > 0.0 && rho <= 1.0) {
+            return Err(invalid(&format!("optimum.ratios[{i}]"), rho, "must be in (0, 1]"));
+        }
+    }
+    if o.sweeps > 100 {
+        return Err(invalid("optimum.sweeps", o.sweeps, "must be at most 100"));
+    }
     if !(1..=1_000_000).contains(&o.max_combinations) {
         return Err(invalid("optimum.max_combinations", o.max_combinations, "must be in 1..=1000000"));
     }

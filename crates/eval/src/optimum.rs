@@ -7,18 +7,22 @@
 //! ones slide around it early; local gradients do not see across that basin boundary. So
 //! the search has two stages:
 //!
-//! 1. **Grid.** Every obstacle gets candidate poles `o = (v, ..., v)` for `v` on a
-//!    log-spaced grid (`grid_points` values from `grid_min` to `grid_max`), clamped to the
-//!    validity bounds by the alpha-net's head (`p_i = max(o_i, b_i)`). With `m` obstacles
-//!    all `grid_points^m` combinations are evaluated when that is at most
-//!    `max_combinations`; otherwise a common value for all obstacles is picked first, then
-//!    each obstacle's value is swept in turn with the others fixed (coordinate search).
+//! 1. **Grid.** Every obstacle gets candidate poles `v rho^(i / (r - 1))`, `i = 0..r`, for
+//!    `v` on a log-spaced grid (`grid_points` values from `grid_min` to `grid_max`) and
+//!    `rho` in `ratios` (equal poles for `rho = 1`, which only reach critically damped
+//!    gains; one fast and one slow pole otherwise), clamped to the validity bounds by the
+//!    alpha-net's head (`p_i = max(o_i, b_i)`). With `m` obstacles all `candidates^m`
+//!    combinations are evaluated when that is at most `max_combinations`; otherwise one
+//!    candidate for all obstacles is picked first, then `sweeps` coordinate sweeps try
+//!    every candidate for each obstacle in turn with the others fixed.
 //! 2. **Local refinement.** From the `refine_starts` best distinct grid points, Ours' poles
 //!    and the best constant poles, Adam on `z` with `p_i = b_i(x_0, p_1..p_{i-1}) +
 //!    softplus(z_i)` (every iterate valid), the gradient through the bounds swept in
 //!    reverse (`g_i = dL/dp_i + sum_{k > i} g_k db_k/dp_i`, `dL/dz_i = g_i sigmoid(z_i)`,
 //!    [`ecbf::validity_bound_vjp`]), up to `iterations` steps, a start stopping early after
-//!    `patience` steps without a relative improvement of `tolerance`.
+//!    `patience` steps without a relative improvement of `tolerance`. Each start is spread
+//!    slightly off equal poles first ([`ASYMMETRY`]): `K_alpha` is symmetric in the poles,
+//!    so the gradient at equal poles never leaves the diagonal.
 //!
 //! Every evaluated loss competes, Ours' and the constant's included, so the result is never
 //! worse than either; the number of rollouts is reported (`evaluations`). It is the best
@@ -36,8 +40,13 @@ use crate::methods::{EpisodeEval, clamp_to_bounds, run_episode};
 /// Smallest initial offset `p_i - b_i` of a refinement start (so that `z` is finite).
 pub const MIN_OFFSET: f64 = 1e-3;
 
+/// Relative spread of a refinement start's poles around the start (`p_i (1 + ASYMMETRY t_i)`,
+/// `t_i` from `-1/2` to `1/2`): `K_alpha` is symmetric in the poles, so from equal poles the
+/// gradient never leaves the diagonal.
+pub const ASYMMETRY: f64 = 0.2;
+
 /// Settings of the global search (`[optimum]` of the protocol configs).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OptimumConfig {
     /// Smallest grid value.
@@ -49,6 +58,11 @@ pub struct OptimumConfig {
     /// Largest number of grid combinations evaluated over all obstacles before the
     /// coordinate search is used instead.
     pub max_combinations: usize,
+    /// Ratios `rho` of the slowest to the fastest pole of one obstacle's candidates.
+    pub ratios: Vec<f64>,
+    /// Coordinate sweeps over the obstacles (each over every candidate, the others fixed)
+    /// when the full product is too large.
+    pub sweeps: usize,
     /// Number of best distinct grid points refined (besides Ours and the constant).
     pub refine_starts: usize,
     /// Adam steps per refinement start.
@@ -68,8 +82,10 @@ impl Default for OptimumConfig {
             grid_min: 0.5,
             grid_max: 200.0,
             grid_points: 10,
-            max_combinations: 100,
-            refine_starts: 2,
+            max_combinations: 1000,
+            ratios: vec![1.0, 0.1, 0.025],
+            sweeps: 2,
+            refine_starts: 3,
             iterations: 30,
             step_size: 0.3,
             patience: 6,
@@ -82,6 +98,20 @@ impl OptimumConfig {
     /// The grid values.
     pub fn grid(&self) -> Vec<f64> {
         log_grid(self.grid_min, self.grid_max, self.grid_points)
+    }
+
+    /// The per-obstacle candidates for `r` poles: for every grid value `v` and ratio
+    /// `rho`, the poles `v rho^(i / (r - 1))`, `i = 0..r` (equal poles for `rho = 1`; one
+    /// obstacle's fast and slow poles otherwise).
+    pub fn candidates(&self, r: usize) -> Vec<Vec<f64>> {
+        let ratios: &[f64] = if r > 1 { &self.ratios } else { &[1.0] };
+        let mut out = Vec::new();
+        for &rho in ratios {
+            for v in self.grid() {
+                out.push((0..r).map(|i| v * rho.powf(if r > 1 { i as f64 / (r - 1) as f64 } else { 0.0 })).collect());
+            }
+        }
+        out
     }
 }
 
@@ -259,16 +289,16 @@ pub fn global_optimum(
             s.source = inc.name.to_owned();
         }
     }
-    // Stage 1: the grid.
-    let grid = settings.grid();
-    let g = grid.len();
+    // Stage 1: the grid of per-obstacle candidates (module docs).
+    let cands = settings.candidates(r);
+    let g = cands.len();
     let mut scored: Vec<(f64, Vec<f64>)> = Vec::new();
-    let mut eval_choice = |s: &mut Search<'_>, choice: &[usize], scored: &mut Vec<(f64, Vec<f64>)>| -> Result<()> {
-        let o: Vec<f64> = choice.iter().flat_map(|&k| std::iter::repeat_n(grid[k], r)).collect();
+    let mut eval_choice = |s: &mut Search<'_>, choice: &[usize], scored: &mut Vec<(f64, Vec<f64>)>| -> Result<f64> {
+        let o: Vec<f64> = choice.iter().flat_map(|&k| cands[k].iter().copied()).collect();
         let (p, _) = clamp_to_bounds(s.problem, s.episode, &o, &mut tape)?;
         let loss = s.loss(&p, || "grid".to_owned())?;
         scored.push((loss, p));
-        Ok(())
+        Ok(loss)
     };
     let combos = g.checked_pow(m as u32).filter(|&c| c <= settings.max_combinations);
     if let Some(total) = combos {
@@ -284,26 +314,32 @@ pub fn global_optimum(
     } else {
         let mut best = (f64::INFINITY, 0);
         for k in 0..g {
-            eval_choice(&mut s, &vec![k; m], &mut scored)?;
-            if let Some(last) = scored.last()
-                && last.0 < best.0
-            {
-                best = (last.0, k);
+            let loss = eval_choice(&mut s, &vec![k; m], &mut scored)?;
+            if loss < best.0 {
+                best = (loss, k);
             }
         }
         let mut choice = vec![best.1; m];
-        for j in 0..m {
-            let mut best_j = (f64::INFINITY, choice[j]);
-            for k in 0..g {
-                choice[j] = k;
-                eval_choice(&mut s, &choice, &mut scored)?;
-                if let Some(last) = scored.last()
-                    && last.0 < best_j.0
-                {
-                    best_j = (last.0, k);
+        let mut best_loss = best.0;
+        for _ in 0..settings.sweeps {
+            let mut moved = false;
+            for j in 0..m {
+                let keep = choice[j];
+                let mut best_j = (best_loss, keep);
+                for k in (0..g).filter(|&k| k != keep) {
+                    choice[j] = k;
+                    let loss = eval_choice(&mut s, &choice, &mut scored)?;
+                    if loss < best_j.0 {
+                        best_j = (loss, k);
+                    }
                 }
+                choice[j] = best_j.1;
+                moved |= best_j.1 != keep;
+                best_loss = best_j.0;
             }
-            choice[j] = best_j.1;
+            if !moved {
+                break;
+            }
         }
     }
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -327,7 +363,19 @@ pub fn global_optimum(
         ..AdamConfig::default()
     };
     for (name, p0) in &starts {
-        param.encode(p0, &mut z)?;
+        // K_alpha is symmetric in the poles, so the gradient at equal poles points along the
+        // diagonal and Adam would never leave it: start slightly off it.
+        let spread: Vec<f64> = p0
+            .iter()
+            .enumerate()
+            .map(|(k, v)| {
+                let i = k % r;
+                let t = if r > 1 { i as f64 / (r - 1) as f64 - 0.5 } else { 0.0 };
+                v * (1.0 + ASYMMETRY * t)
+            })
+            .collect();
+        let (spread, _) = clamp_to_bounds(problem, episode, &spread, &mut tape)?;
+        param.encode(&spread, &mut z)?;
         let mut adam = Adam::new(len, adam_cfg)?;
         let mut start_best = f64::INFINITY;
         let mut stale = 0;
