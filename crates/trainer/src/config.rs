@@ -327,7 +327,19 @@ impl Default for EcbfConfig {
     }
 }
 
-/// `[net]`: the alpha-net architecture and initialisation.
+/// What the alpha-net sees of the other obstacles when it picks one obstacle's poles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ContextKind {
+    /// Nothing (the paper: the same one-obstacle net per obstacle).
+    #[default]
+    None,
+    /// The mean of the other obstacles' parameter vectors (zeros with one obstacle): a
+    /// permutation-invariant summary, so the poles of each obstacle may depend on the others.
+    MeanOthers,
+}
+
+/// `[net]`: the alpha-net architecture, input and initialisation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetConfig {
@@ -335,6 +347,12 @@ pub struct NetConfig {
     pub hidden: Vec<usize>,
     /// Weights and biases are initialised uniform in `(0, init_scale)`.
     pub init_scale: f64,
+    /// The context input.
+    pub context: ContextKind,
+    /// Normalise every input entry by the mean and standard deviation over the training
+    /// distribution (estimated from `NORMALIZATION_SAMPLES` draws at initialisation and
+    /// stored in the model).
+    pub normalize: bool,
 }
 
 impl Default for NetConfig {
@@ -342,6 +360,8 @@ impl Default for NetConfig {
         Self {
             hidden: vec![100, 100],
             init_scale: 0.04,
+            context: ContextKind::None,
+            normalize: false,
         }
     }
 }

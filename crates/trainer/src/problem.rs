@@ -16,7 +16,7 @@ use dynamics::{
 use ecbf::RowOptions;
 use rayon::prelude::*;
 
-use crate::config::{Config, ControllerKind, SystemSpec};
+use crate::config::{Config, ContextKind, ControllerKind, SystemSpec};
 use crate::rollout::{Audit, Outcome, Plant, PlantSettings, QpKind, Rollout};
 use crate::sampler::Episode;
 use crate::{Error, Result};
@@ -133,12 +133,14 @@ pub fn net_poles(
             p.len()
         )));
     }
+    let mut ctx = vec![0.0; net.layout().context_dim];
     for (j, e) in episode.envs.iter().enumerate() {
         let eta0 = problem.eta0(j, e, &episode.x0)?;
+        context_into(cfg.net().context, &episode.envs, j, &mut ctx);
         net.poles(
             e,
             &episode.x0,
-            &[],
+            &ctx,
             &eta0,
             cfg.ecbf().eps,
             &mut ws[j],
@@ -146,6 +148,29 @@ pub fn net_poles(
         )?;
     }
     Ok(())
+}
+
+/// Length of the context input for `kind` with parameter vectors of length `env_dim`.
+pub fn context_dim(kind: ContextKind, env_dim: usize) -> usize {
+    match kind {
+        ContextKind::None => 0,
+        ContextKind::MeanOthers => env_dim,
+    }
+}
+
+/// The context of obstacle `j` among `envs` into `out` (length [`context_dim`]): for
+/// [`ContextKind::MeanOthers`] the mean of the other obstacles' parameter vectors (zeros
+/// when there is no other).
+pub fn context_into(kind: ContextKind, envs: &[Vec<f64>], j: usize, out: &mut [f64]) {
+    out.fill(0.0);
+    if kind == ContextKind::MeanOthers && envs.len() > 1 {
+        let w = 1.0 / (envs.len() - 1) as f64;
+        for (_, e) in envs.iter().enumerate().filter(|(k, _)| *k != j) {
+            for (o, v) in out.iter_mut().zip(e) {
+                *o += w * v;
+            }
+        }
+    }
 }
 
 struct Typed<Sys, Ctrl, const N: usize, const M: usize> {

@@ -86,14 +86,56 @@ pub struct IterationReport {
     pub p_max: f64,
 }
 
-/// The alpha-net input layout of a configuration: `[e, x0]` with `e` the obstacle's
-/// parameter vector.
+/// The alpha-net input layout of a configuration: `[e, x0, context]` with `e` the
+/// obstacle's parameter vector and the context of `net.context`.
 pub fn layout(cfg: &Config) -> InputLayout {
     InputLayout {
         env_dim: cfg.env_dim(),
         state_dim: cfg.state_dim(),
-        context_dim: 0,
+        context_dim: crate::problem::context_dim(cfg.net().context, cfg.env_dim()),
     }
+}
+
+/// Draws of the training distribution used to estimate the input normalisation.
+pub const NORMALIZATION_SAMPLES: usize = 512;
+
+/// The input normalisation of `net.normalize`: per input entry, `offset` the mean and
+/// `scale` the inverse standard deviation of the raw input `[e, x0, context]` over
+/// [`NORMALIZATION_SAMPLES`] episodes of the training distribution (every obstacle of each;
+/// an entry that does not vary keeps `scale = 1`).
+///
+/// # Errors
+/// Those of the sampler.
+pub fn input_normalization(cfg: &Config) -> Result<(Vec<f64>, Vec<f64>)> {
+    let l = layout(cfg);
+    let dim = l.env_dim + l.state_dim + l.context_dim;
+    let episodes = sample_episodes(cfg, cfg.train().seed, Stream::Other(0x6e6f726d), NORMALIZATION_SAMPLES)?;
+    let mut sum = vec![0.0; dim];
+    let mut sq = vec![0.0; dim];
+    let mut count = 0.0;
+    let mut row = vec![0.0; dim];
+    for ep in &episodes {
+        for (j, e) in ep.envs.iter().enumerate() {
+            row[..l.env_dim].copy_from_slice(e);
+            row[l.env_dim..l.env_dim + l.state_dim].copy_from_slice(&ep.x0);
+            crate::problem::context_into(cfg.net().context, &ep.envs, j, &mut row[l.env_dim + l.state_dim..]);
+            for (i, v) in row.iter().enumerate() {
+                sum[i] += v;
+                sq[i] += v * v;
+            }
+            count += 1.0;
+        }
+    }
+    let mean: Vec<f64> = sum.iter().map(|s| s / count).collect();
+    let scale = sq
+        .iter()
+        .zip(&mean)
+        .map(|(q, m)| {
+            let var = (q / count - m * m).max(0.0);
+            if var > 1e-24 { 1.0 / var.sqrt() } else { 1.0 }
+        })
+        .collect();
+    Ok((mean, scale))
 }
 
 impl TrainState {
@@ -106,7 +148,11 @@ impl TrainState {
             hidden: cfg.net().hidden.clone(),
             init_scale: cfg.net().init_scale,
         };
-        let net = AlphaNet::new(layout(cfg), cfg.order(), &mlp, cfg.train().seed)?;
+        let mut net = AlphaNet::new(layout(cfg), cfg.order(), &mlp, cfg.train().seed)?;
+        if cfg.net().normalize {
+            let (offset, scale) = input_normalization(cfg)?;
+            net = net.with_normalization(offset, scale)?;
+        }
         let adam = Adam::new(
             net.num_params(),
             AdamConfig {
