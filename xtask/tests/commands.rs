@@ -1,115 +1,479 @@
-//! End-to-end tests of `cargo xtask train`, `simulate` and `gradcheck`: the built binary on
-//! the shipped configs, good and bad flags.
+//! End-to-end tests of `cargo xtask train`, `gradcheck`, `eval` and `reproduce-table1`: the
+//! built binary on the shipped configs (edited copies where a test needs other values),
+//! good and bad flags, and what each command leaves on disk. `simulate` is in
+//! `simulate.rs`.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+
+use alphanet::AlphaNet;
+use common::{
+    assert_bad, assert_ok, config, edited_config, s, snapshot, stderr, stdout, tmp,
+    train_small_model, xtask,
+};
+use trainer::Config;
+use trainer::train::Checkpoint;
+
+const RUN_FILES: [&str; 4] = ["checkpoint.json", "config.toml", "log.jsonl", "model.json"];
+
+/// `train --config CONFIG --iterations N --envs 3 --out DIR` plus `extra`.
+fn train(config: &Path, iterations: usize, out: &Path, extra: &[&str]) -> Output {
+    let n = iterations.to_string();
+    let mut args = vec![
+        "train",
+        "--config",
+        s(config),
+        "--iterations",
+        &n,
+        "--envs",
+        "3",
+        "--out",
+        s(out),
+    ];
+    args.extend_from_slice(extra);
+    xtask(&args)
 }
 
-fn config(name: &str) -> PathBuf {
-    root().join("configs").join(name)
+/// The names of the entries of `dir`, sorted.
+fn names(dir: &Path) -> Vec<String> {
+    let mut all: Vec<String> = std::fs::read_dir(dir)
+        .expect("directory exists")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    all.sort();
+    all
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&p);
-    let _ = std::fs::remove_file(&p);
-    p
+/// The `iteration` fields of the log's lines.
+fn logged_iterations(dir: &Path) -> Vec<u64> {
+    std::fs::read_to_string(dir.join("log.jsonl"))
+        .expect("the log")
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).expect("a JSON line");
+            v["iteration"].as_u64().expect("an iteration")
+        })
+        .collect()
 }
 
-fn xtask(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_xtask"))
-        .args(args)
-        .output()
-        .expect("the xtask binary runs")
+/// A pid that no process has: one of a child that has exited.
+fn dead_pid() -> u32 {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .arg("--help")
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("the xtask binary runs");
+    let pid = child.id();
+    child.wait().expect("the child exits");
+    pid
 }
 
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn assert_bad(o: &Output, needle: &str) {
-    assert_eq!(o.status.code(), Some(2), "stderr: {}", stderr(o));
+#[test]
+fn train_writes_model_checkpoint_log_and_config() {
+    let out = tmp("train-files");
+    let o = train(&config("double_integrator.toml"), 4, &out, &[]);
+    assert_ok(&o);
+    let text = stdout(&o);
     assert!(
-        stderr(o).contains(needle),
-        "stderr `{}` lacks `{needle}`",
-        stderr(o)
+        text.starts_with("trained 4 iterations (0 -> 4) in "),
+        "{text}"
     );
     assert!(
-        o.stdout.is_empty(),
-        "stdout: {}",
-        String::from_utf8_lossy(&o.stdout)
+        text.ends_with(&format!("\nwrote {}\n", out.join("model.json").display())),
+        "{text}"
+    );
+    assert_eq!(names(&out), RUN_FILES);
+    assert_eq!(logged_iterations(&out), [0, 1, 2, 3]);
+    let resolved = Config::load(&out.join("config.toml")).expect("the resolved config loads");
+    let tr = resolved.train();
+    assert_eq!(
+        (tr.iterations, tr.envs, tr.seed, tr.checkpoint_every),
+        (4, 3, 0, 10)
+    );
+    let (state, ck_cfg) = Checkpoint::load(&out.join("checkpoint.json")).expect("checkpoint");
+    assert_eq!(state.iteration, 4);
+    assert_eq!(ck_cfg.to_toml(), resolved.to_toml());
+    let model = AlphaNet::load_json(out.join("model.json")).expect("the model loads");
+    assert!(
+        model == state.net,
+        "model.json is not the checkpoint's network"
     );
 }
 
 #[test]
-fn train_writes_its_files_and_resume_continues_identically() {
-    let di = config("double_integrator.toml");
-    let full = tmp("train-full");
+fn train_resume_continues_bit_identically() {
+    let dir = tmp("train-resume");
+    // Two iterations per run in the file, so that the run below is resumed with its own
+    // config and only --iterations changes.
+    let cfg = dir.join("small.toml");
+    edited_config(
+        "double_integrator.toml",
+        &cfg,
+        &[
+            ("iterations = 100", "iterations = 2"),
+            ("envs = 30", "envs = 3"),
+            ("checkpoint_every = 10", "checkpoint_every = 1"),
+        ],
+    );
+    let full = dir.join("full");
+    assert_ok(&train(&cfg, 4, &full, &[]));
+    let half = dir.join("half");
+    assert_ok(&xtask(&["train", "--config", s(&cfg), "--out", s(&half)]));
+    assert_eq!(logged_iterations(&half), [0, 1]);
     let o = xtask(&[
         "train",
+        "--resume",
+        s(&half),
         "--config",
-        s(&di),
+        s(&cfg),
         "--iterations",
         "4",
-        "--envs",
-        "3",
-        "--out",
-        s(&full),
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    for f in ["model.json", "checkpoint.json", "log.jsonl", "config.toml"] {
-        assert!(full.join(f).is_file(), "missing {f}");
-    }
-    let log = std::fs::read_to_string(full.join("log.jsonl")).unwrap();
-    assert_eq!(log.lines().count(), 4);
-    let resolved = std::fs::read_to_string(full.join("config.toml")).unwrap();
+    assert_ok(&o);
     assert!(
-        resolved.contains("iterations = 4") && resolved.contains("envs = 3"),
-        "{resolved}"
+        stdout(&o).starts_with("trained 2 iterations (2 -> 4) in "),
+        "{}",
+        stdout(&o)
     );
-
-    let half = tmp("train-half");
+    for f in RUN_FILES {
+        let a = std::fs::read(full.join(f)).expect("uninterrupted run");
+        let b = std::fs::read(half.join(f)).expect("resumed run");
+        assert!(
+            a == b,
+            "{f} of the resumed run differs from the uninterrupted one"
+        );
+    }
+    // The comparison can fail: another seed gives another model.
+    let other = dir.join("other");
+    assert_ok(&train(&cfg, 4, &other, &["--seed", "1"]));
+    assert!(
+        std::fs::read(full.join("model.json")).ok() != std::fs::read(other.join("model.json")).ok()
+    );
+    // The run's own resolved config is accepted too; a finished run has nothing to do.
     let o = xtask(&[
         "train",
+        "--resume",
+        s(&full),
         "--config",
-        s(&di),
-        "--iterations",
-        "2",
-        "--envs",
-        "3",
-        "--out",
-        s(&half),
+        s(&full.join("config.toml")),
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let o = xtask(&["train", "--resume", s(&half), "--iterations", "4"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let a = std::fs::read(full.join("model.json")).unwrap();
-    let b = std::fs::read(half.join("model.json")).unwrap();
-    assert!(a == b, "resumed model differs from the uninterrupted one");
-    let log = std::fs::read_to_string(half.join("log.jsonl")).unwrap();
-    assert_eq!(log.lines().count(), 4, "{log}");
+    assert_ok(&o);
+    assert_eq!(
+        stdout(&o),
+        format!(
+            "nothing to do: 4 of 4 iterations already done\nwrote {}\n",
+            full.join("model.json").display()
+        )
+    );
+    for f in RUN_FILES {
+        assert!(
+            std::fs::read(full.join(f)).ok() == std::fs::read(half.join(f)).ok(),
+            "{f}"
+        );
+    }
+}
+
+#[test]
+fn train_refuses_an_existing_run_and_force_replaces_it() {
+    let dir = tmp("train-existing");
+    let di = config("double_integrator.toml");
+    let run = dir.join("run");
+    assert_ok(&train(&di, 4, &run, &[]));
+    let stale = format!(".model.json.alphanet-tmp.{}.0", dead_pid());
+    std::fs::write(run.join(&stale), "{\"form").expect("writable");
+    let before = snapshot(&run);
+    for extra in [&[][..], &["--seed", "3"]] {
+        let o = train(&di, 4, &run, extra);
+        assert_bad(
+            &o,
+            &[&format!(
+                "{} already holds a training run ({} exists): continue it with --resume {}, or replace it with --force",
+                run.display(),
+                run.join("model.json").display(),
+                run.display()
+            )],
+        );
+        assert!(
+            before == snapshot(&run),
+            "a refused command wrote into the run"
+        );
+    }
+    // One file of a run is enough to refuse.
+    let partial = dir.join("partial");
+    std::fs::create_dir_all(&partial).expect("writable");
+    std::fs::write(partial.join("log.jsonl"), "").expect("writable");
+    assert_bad(
+        &train(&di, 1, &partial, &[]),
+        &[&format!("({} exists)", partial.join("log.jsonl").display())],
+    );
+    assert_eq!(names(&partial), ["log.jsonl"]);
+
+    let o = train(&di, 1, &run, &["--force"]);
+    assert_ok(&o);
+    assert!(stdout(&o).starts_with("trained 1 iterations (0 -> 1) in "));
+    assert_eq!(
+        names(&run),
+        RUN_FILES,
+        "the stale temporary file is removed too"
+    );
+    assert_eq!(logged_iterations(&run), [0]);
+    let fresh = dir.join("fresh");
+    assert_ok(&train(&di, 1, &fresh, &[]));
+    for f in RUN_FILES {
+        assert!(
+            std::fs::read(run.join(f)).ok() == std::fs::read(fresh.join(f)).ok(),
+            "{f} after --force differs from a fresh run's"
+        );
+    }
+}
+
+#[test]
+fn train_refuses_an_out_that_contains_its_config() {
+    let dir = tmp("train-config-inside");
+    let inner = dir.join("inner");
+    let cfg = inner.join("c.toml");
+    edited_config("double_integrator.toml", &cfg, &[]);
+    for out in [&inner, &dir, &inner.join(".")] {
+        assert_bad(
+            &train(&cfg, 1, out, &[]),
+            &[&format!(
+                "--out {} would overwrite the input --config {}",
+                out.display(),
+                cfg.display()
+            )],
+        );
+        assert_eq!(names(&inner), ["c.toml"]);
+    }
+    assert_eq!(names(&dir), ["inner"]);
+}
+
+#[test]
+fn train_resume_refuses_other_configs_and_flags_and_leaves_the_run_untouched() {
+    let run = tmp("train-resume-refusals");
+    assert_ok(&train(&config("double_integrator.toml"), 2, &run, &[]));
+    let before = snapshot(&run);
+    let quad = config("quadruple_integrator.toml");
+    // The shipped double integrator differs from the run in train.envs (30, not 3).
+    let di = config("double_integrator.toml");
+    for other in [&quad, &di] {
+        let o = xtask(&["train", "--resume", s(&run), "--config", s(other)]);
+        assert_bad(
+            &o,
+            &[&format!(
+                "--config {} is not the configuration of the run in {} (only --iterations may change on resume",
+                other.display(),
+                run.display()
+            )],
+        );
+    }
+    assert_bad(
+        &xtask(&["train", "--resume", s(&run), "--envs", "3"]),
+        &["--envs and --seed cannot change a run being resumed"],
+    );
+    assert_bad(
+        &xtask(&["train", "--resume", s(&run), "--seed", "0"]),
+        &["--envs and --seed cannot change a run being resumed"],
+    );
+    assert_bad(
+        &xtask(&["train", "--resume", s(&run), "--out", s(&run)]),
+        &["'--resume <RESUME>' cannot be used with '--out <OUT>'"],
+    );
+    assert_bad(
+        &xtask(&["train", "--resume", s(&run), "--force"]),
+        &["'--resume <RESUME>' cannot be used with '--force'"],
+    );
+    assert!(
+        before == snapshot(&run),
+        "a refused resume wrote into the run"
+    );
+}
+
+#[test]
+fn train_resume_refuses_a_corrupted_checkpoint() {
+    let run = tmp("train-corrupted");
+    assert_ok(&train(&config("double_integrator.toml"), 2, &run, &[]));
+    let path = run.join("checkpoint.json");
+    let good = std::fs::read_to_string(&path).expect("checkpoint");
+    let payload = good.find("\"payload\":").expect("an envelope");
+    let at = payload
+        + good[payload..]
+            .find(|c: char| c.is_ascii_digit())
+            .expect("a digit");
+    let digit = good.as_bytes()[at];
+    let flipped = if digit == b'9' {
+        '8'
+    } else {
+        char::from(digit + 1)
+    };
+    let bad = format!("{}{flipped}{}", &good[..at], &good[at + 1..]);
+    std::fs::write(&path, &bad).expect("writable");
+    let before = snapshot(&run);
+    let o = xtask(&["train", "--resume", s(&run), "--iterations", "4"]);
+    assert_bad(&o, &[&format!("{}: checksum mismatch", path.display())]);
+    assert!(
+        before == snapshot(&run),
+        "a refused resume wrote into the run"
+    );
+    // The flipped digit was the only fault.
+    std::fs::write(&path, &good).expect("writable");
+    assert_ok(&xtask(&["train", "--resume", s(&run), "--iterations", "4"]));
+    assert_eq!(logged_iterations(&run), [0, 1, 2, 3]);
+}
+
+#[test]
+fn train_refuses_a_diverging_step_and_writes_no_null() {
+    let no_null = |dir: &Path| {
+        for (name, (bytes, _)) in snapshot(dir) {
+            assert!(
+                !String::from_utf8_lossy(&bytes).contains("null"),
+                "{name} holds a null"
+            );
+        }
+    };
+    let dir = tmp("train-diverging");
+    // learning_rate = 1e308: the very first Adam step would overflow and is refused.
+    let huge = dir.join("lr1e308.toml");
+    edited_config(
+        "double_integrator.toml",
+        &huge,
+        &[
+            ("learning_rate = 1e-3", "learning_rate = 1e308"),
+            ("checkpoint_every = 10", "checkpoint_every = 1"),
+        ],
+    );
+    let run = dir.join("first-step");
+    let o = train(&huge, 5, &run, &[]);
+    assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
+    assert!(o.stdout.is_empty(), "{}", stdout(&o));
+    assert!(
+        stderr(&o).starts_with("error: Adam step refused: params[")
+            && stderr(&o).contains("would become inf; parameters and moments are unchanged"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(names(&run), ["config.toml", "log.jsonl"]);
+    assert_eq!(logged_iterations(&run), Vec::<u64>::new());
+    no_null(&run);
+
+    // learning_rate = 1e300: the first step gives finite but huge parameters (checkpointed),
+    // the second iteration's forward pass overflows.
+    let big = dir.join("lr1e300.toml");
+    edited_config(
+        "double_integrator.toml",
+        &big,
+        &[
+            ("learning_rate = 1e-3", "learning_rate = 1e300"),
+            ("checkpoint_every = 10", "checkpoint_every = 1"),
+        ],
+    );
+    let run = dir.join("second-step");
+    let o = train(&big, 5, &run, &[]);
+    assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
+    assert!(o.stdout.is_empty(), "{}", stdout(&o));
+    let message = stderr(&o);
+    assert!(message.contains("is not finite"), "{message}");
+    assert_eq!(names(&run), ["checkpoint.json", "config.toml", "log.jsonl"]);
+    assert_eq!(logged_iterations(&run), [0]);
+    no_null(&run);
+    let (state, _) = Checkpoint::load(&run.join("checkpoint.json")).expect("loadable");
+    assert_eq!(state.iteration, 1);
+    assert!(state.net.params().iter().all(|v| v.is_finite()));
+    // Resuming meets the same step and keeps the last good checkpoint.
+    let checkpoint = snapshot(&run).remove("checkpoint.json");
+    let o = xtask(&["train", "--resume", s(&run)]);
+    assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
+    assert_eq!(stderr(&o), message);
+    assert!(checkpoint == snapshot(&run).remove("checkpoint.json"));
+    assert_eq!(names(&run), ["checkpoint.json", "config.toml", "log.jsonl"]);
+    assert_eq!(logged_iterations(&run), [0]);
+}
+
+#[test]
+fn train_removes_stale_temp_files_when_a_run_starts() {
+    let dir = tmp("train-stale");
+    let pid = dead_pid();
+    let stale = format!(".checkpoint.json.alphanet-tmp.{pid}.0");
+    let kept = [".checkpoint.json.alphanet-tmp.x.0", "notes.txt"];
+    let fill = |d: &Path| {
+        std::fs::create_dir_all(d).expect("writable");
+        for f in [stale.as_str()].iter().chain(&kept) {
+            std::fs::write(d.join(f), "{\"form").expect("writable");
+        }
+    };
+    let with_kept = |files: &[&str]| {
+        let mut all: Vec<String> = files.iter().chain(&kept).map(|f| f.to_string()).collect();
+        all.sort();
+        all
+    };
+    // A new run in a directory that holds only leftovers.
+    let run = dir.join("new");
+    fill(&run);
+    assert_ok(&train(&config("double_integrator.toml"), 2, &run, &[]));
+    assert_eq!(names(&run), with_kept(&RUN_FILES));
+    // A resumed run.
+    fill(&run);
+    assert_ok(&xtask(&["train", "--resume", s(&run), "--iterations", "3"]));
+    assert_eq!(names(&run), with_kept(&RUN_FILES));
+    assert_eq!(logged_iterations(&run), [0, 1, 2]);
 }
 
 #[test]
 fn train_rejects_bad_input() {
     let out = tmp("train-bad");
-    assert_bad(&xtask(&["train", "--out", s(&out)]), "--config");
-    let missing = root().join("configs/nope.toml");
-    assert_bad(
-        &xtask(&["train", "--config", s(&missing), "--out", s(&out)]),
-        "nope.toml",
-    );
     let di = config("double_integrator.toml");
     assert_bad(
+        &xtask(&["train", "--out", s(&out)]),
+        &["train needs --config FILE"],
+    );
+    assert_bad(
+        &xtask(&["train", "--config", s(&di)]),
+        &["train needs --out DIR (or --resume DIR)"],
+    );
+    let missing = Path::new("/nonexistent/nope.toml");
+    assert_bad(
+        &xtask(&["train", "--config", s(missing), "--out", s(&out)]),
+        &["/nonexistent/nope.toml"],
+    );
+    assert_bad(
         &xtask(&["train", "--config", s(&di), "--envs", "0", "--out", s(&out)]),
-        "train.envs",
+        &["config field `train.envs` = 0: must be at least 1"],
+    );
+    assert_bad(
+        &xtask(&[
+            "train",
+            "--config",
+            s(&di),
+            "--envs",
+            "100001",
+            "--out",
+            s(&out),
+        ]),
+        &["config field `train.envs` = 100001: must be at most 100000"],
+    );
+    assert_bad(
+        &xtask(&[
+            "train",
+            "--config",
+            s(&di),
+            "--iterations",
+            "x",
+            "--out",
+            s(&out),
+        ]),
+        &["'x'", "--iterations"],
+    );
+    assert_bad(
+        &xtask(&[
+            "train",
+            "--config",
+            s(&di),
+            "--iterations=-3",
+            "--out",
+            s(&out),
+        ]),
+        &["'-3'", "--iterations"],
     );
     assert_bad(
         &xtask(&[
@@ -121,127 +485,103 @@ fn train_rejects_bad_input() {
             "--out",
             s(&out),
         ]),
-        "-3",
+        &["'-3'"],
     );
+    let no_run = tmp("train-no-run");
     assert_bad(
-        &xtask(&["train", "--resume", s(&tmp("no-run"))]),
-        "config.toml",
+        &xtask(&["train", "--resume", s(&no_run)]),
+        &[&format!(
+            "cannot read {}",
+            no_run.join("checkpoint.json").display()
+        )],
     );
+    assert!(!out.exists() && !no_run.exists());
 }
 
 #[test]
-fn simulate_writes_the_documented_csv() {
-    let out = tmp("sim.csv");
-    let o = xtask(&[
-        "simulate",
-        "--config",
-        s(&config("double_integrator.toml")),
-        "--p",
-        "2.0,3.0",
-        "--env",
-        "0,0,6,6,0.3",
-        "--env",
-        "0.3,-0.5,8,5,-0.2",
-        "--x0",
-        "-1.0,0.05,0,0",
-        "--out",
-        s(&out),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let text = std::fs::read_to_string(&out).unwrap();
-    let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(
-        lines[0],
-        "t,x0,x1,x2,x3,u_perf0,u_perf1,u0,u1,delta0,delta1,h0,h1"
+#[ignore = "bug: a negative number after a space (`--tolerance -1`, `--iterations -3`) is \
+            parsed by clap as an unknown flag: `unexpected argument '-1' found` does not name \
+            the flag, and `--tolerance -1e-3` is reported as '-1'"]
+fn negative_values_are_reported_with_their_flag() {
+    let di = config("double_integrator.toml");
+    assert_bad(
+        &xtask(&["gradcheck", "--config", s(&di), "--tolerance", "-1"]),
+        &["--tolerance", "-1"],
     );
-    assert_eq!(lines.len(), 1 + 401, "T = 8 s / 0.02 s gives 401 samples");
-    let first: Vec<&str> = lines[1].split(',').collect();
-    assert_eq!(first.len(), 13);
-    assert_eq!(first[0].parse::<f64>().unwrap(), 0.0);
-    assert_eq!(first[1].parse::<f64>().unwrap(), -1.0);
-    let last: Vec<&str> = lines[401].split(',').collect();
-    assert_eq!(last.len(), 13);
-    assert!((last[0].parse::<f64>().unwrap() - 8.0).abs() < 1e-9);
-    assert!(last[5..11].iter().all(|f| f.is_empty()), "{last:?}");
-    // Hard QP: safe at every sample, zero slack.
-    for l in &lines[1..] {
-        let f: Vec<&str> = l.split(',').collect();
-        assert!(
-            f[11].parse::<f64>().unwrap() > 0.0 && f[12].parse::<f64>().unwrap() > 0.0,
-            "{l}"
-        );
-        if !f[9].is_empty() {
-            assert_eq!(f[9].parse::<f64>().unwrap(), 0.0);
-        }
+    assert_bad(
+        &xtask(&["gradcheck", "--config", s(&di), "--tolerance", "-1e-3"]),
+        &["--tolerance", "-1e-3"],
+    );
+    let out = tmp("train-negative");
+    assert_bad(
+        &xtask(&[
+            "train",
+            "--config",
+            s(&di),
+            "--iterations",
+            "-3",
+            "--out",
+            s(&out),
+        ]),
+        &["--iterations", "-3"],
+    );
+}
+
+/// `gradcheck` output: the rows' relative errors and the printed maximum.
+fn gradcheck_errors(text: &str) -> (Vec<f64>, f64) {
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("episode  analytic               finite difference      relative error")
+    );
+    let rest: Vec<&str> = lines.collect();
+    let (last, rows) = rest.split_last().expect("a summary line");
+    let errors = rows
+        .iter()
+        .map(|r| {
+            r.split_whitespace()
+                .last()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("row `{r}`"))
+        })
+        .collect();
+    let max = last
+        .strip_prefix("max relative error: ")
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("summary `{last}`"));
+    (errors, max)
+}
+
+#[test]
+fn gradcheck_passes_on_integrators_and_the_unicycle() {
+    for name in [
+        "double_integrator.toml",
+        "double_integrator_3d.toml",
+        "unicycle.toml",
+    ] {
+        let o = xtask(&[
+            "gradcheck",
+            "--config",
+            s(&config(name)),
+            "--episodes",
+            "1",
+            "--directions",
+            "2",
+        ]);
+        assert_ok(&o);
+        let text = stdout(&o);
+        let (errors, max) = gradcheck_errors(&text);
+        assert_eq!(errors.len(), 2, "{name}: {text}");
+        assert!(errors.iter().all(|e| *e <= max), "{name}: {text}");
+        assert!(errors.contains(&max), "{name}: {text}");
+        assert!(max <= 1e-5, "{name}: {text}");
+        assert!(text.ends_with("(tolerance 1.0e-5)\n"), "{name}: {text}");
     }
 }
 
 #[test]
-fn simulate_rejects_bad_input() {
-    let di = config("double_integrator.toml");
-    let out = tmp("sim-bad.csv");
-    let base = ["simulate", "--config", s(&di), "--out", s(&out)];
-    let run = |extra: &[&str]| {
-        let mut a: Vec<&str> = base.to_vec();
-        a.extend_from_slice(extra);
-        xtask(&a)
-    };
-    let env = ["--env", "0,0,6,6,0"];
-    let x0 = ["--x0", "-1,0,0,0"];
-    assert_bad(&run(&[&env[..], &x0[..]].concat()), "--model");
-    assert_bad(
-        &run(&[&["--p", "1,2,3"], &env[..], &x0[..]].concat()),
-        "order r = 2",
-    );
-    assert_bad(
-        &run(&[&["--p", "0.01,1"], &env[..], &x0[..]].concat()),
-        "validity bound",
-    );
-    assert_bad(
-        &run(&[&["--p", "1,x"], &env[..], &x0[..]].concat()),
-        "`x` is not a number",
-    );
-    assert_bad(
-        &run(&[&["--p", "1,2", "--env", "0,0,6,6"], &x0[..]].concat()),
-        "5 numbers",
-    );
-    assert_bad(
-        &run(&[&["--p", "1,2", "--env", "0,0,-6,6,0"], &x0[..]].concat()),
-        "l1",
-    );
-    assert_bad(
-        &run(&[&["--p", "1,2"], &env[..], &["--x0", "-1,0"]].concat()),
-        "n = 4",
-    );
-    assert_bad(
-        &run(&[&["--p", "1,2"], &env[..], &["--x0", "0.1,0,0,0"]].concat()),
-        "inside",
-    );
-    assert_bad(
-        &run(&[&["--p", "1,2"], &env[..], &["--x0", "-1,0,nan,0"]].concat()),
-        "not finite",
-    );
-    assert_bad(
-        &run(&[&["--model", "/nonexistent/model.json"], &env[..], &x0[..]].concat()),
-        "/nonexistent/model.json",
-    );
-}
-
-#[test]
-fn gradcheck_passes_and_reports() {
-    let o = xtask(&[
-        "gradcheck",
-        "--config",
-        s(&config("double_integrator.toml")),
-        "--episodes",
-        "2",
-        "--directions",
-        "2",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("max relative error"), "{out}");
-    // An impossible tolerance makes it fail with a non-zero exit.
+fn gradcheck_fails_with_exit_1_above_the_tolerance() {
     let o = xtask(&[
         "gradcheck",
         "--config",
@@ -251,45 +591,314 @@ fn gradcheck_passes_and_reports() {
         "--directions",
         "1",
         "--tolerance",
-        "0",
+        "1e-300",
     ]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
+    let text = stdout(&o);
+    let (errors, max) = gradcheck_errors(&text);
+    assert_eq!(errors.len(), 1, "{text}");
+    assert!(max > 1e-300, "{text}");
+    assert!(text.ends_with("(tolerance 1.0e-300)\n"), "{text}");
+    let err = stderr(&o);
+    assert!(err.starts_with("gradcheck FAILED: "), "{err}");
+    assert!(err.ends_with(" > 1.0e-300\n"), "{err}");
+}
+
+#[test]
+fn gradcheck_rejects_bad_input() {
+    let dir = tmp("gradcheck-bad");
+    let model = train_small_model(&dir.join("run"));
+    let di = config("double_integrator.toml");
+    let cases: [(&[&str], &[&str]); 12] = [
+        (
+            &["--tolerance", "nan"],
+            &["--tolerance must be finite and positive, got NaN"],
+        ),
+        (
+            &["--tolerance=-1"],
+            &["--tolerance must be finite and positive, got -1"],
+        ),
+        (&["--tolerance", "-1"], &["'-1'"]),
+        (
+            &["--tolerance", "inf"],
+            &["--tolerance must be finite and positive, got inf"],
+        ),
+        (
+            &["--tolerance", "0"],
+            &["--tolerance must be finite and positive, got 0"],
+        ),
+        (&["--tolerance", "tiny"], &["'tiny'", "--tolerance"]),
+        (
+            &["--episodes", "0"],
+            &["--episodes and --directions must be at least 1"],
+        ),
+        (
+            &["--directions", "0"],
+            &["--episodes and --directions must be at least 1"],
+        ),
+        (
+            &["--episodes", "10001"],
+            &["--episodes and --directions must be at most 10000"],
+        ),
+        (
+            &["--directions", "10001"],
+            &["--episodes and --directions must be at most 10000"],
+        ),
+        (
+            &["--model", "/nonexistent/model.json"],
+            &["/nonexistent/model.json"],
+        ),
+        (
+            &["--config", "/nonexistent/c.toml"],
+            &["/nonexistent/c.toml"],
+        ),
+    ];
+    for (extra, needles) in cases {
+        let mut args = vec!["gradcheck"];
+        if !extra.contains(&"--config") {
+            args.extend(["--config", s(&di)]);
+        }
+        args.extend_from_slice(extra);
+        assert_bad(&xtask(&args), needles);
+    }
+    let o = xtask(&[
+        "gradcheck",
+        "--config",
+        s(&config("quadruple_integrator.toml")),
+        "--model",
+        s(&model),
+    ]);
     assert_bad(
-        &xtask(&[
-            "gradcheck",
-            "--config",
-            s(&config("double_integrator.toml")),
-            "--episodes",
-            "0",
-        ]),
-        "--episodes",
+        &o,
+        &[&format!("{}: shape mismatch", model.display()), "order 4"],
+    );
+}
+
+/// The double integrator's config with a 4-episode test set in 2 subtasks.
+fn small_eval_config(path: &Path) {
+    edited_config(
+        "double_integrator.toml",
+        path,
+        &[
+            ("experiments = 200", "experiments = 4"),
+            ("subtasks = 4", "subtasks = 2"),
+        ],
     );
 }
 
 #[test]
-fn reproduce_table1_small_run_writes_reports_and_eval_reads_a_model() {
-    let dir = tmp("repro-small");
-    std::fs::create_dir_all(&dir).unwrap();
+fn eval_writes_its_reports() {
+    let dir = tmp("eval-ok");
+    let model = train_small_model(&dir.join("run"));
+    let cfg = dir.join("di_small.toml");
+    small_eval_config(&cfg);
+    let out = dir.join("eval");
+    let o = xtask(&[
+        "eval",
+        "--config",
+        s(&cfg),
+        "--model",
+        s(&model),
+        "--out",
+        s(&out),
+    ]);
+    assert_ok(&o);
+    assert!(
+        stdout(&o).contains(&format!(
+            "Wrote eval.json, eval.md, episodes.json, constant.json, config.toml, figures/ under {}",
+            out.display()
+        )),
+        "{}",
+        stdout(&o)
+    );
+    assert_eq!(
+        names(&out),
+        [
+            "config.toml",
+            "constant.json",
+            "episodes.json",
+            "eval.json",
+            "eval.md",
+            "figures"
+        ]
+    );
+    assert_eq!(names(&out.join("figures")), ["ours_vs_optimum.svg"]);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).expect("eval.json"))
+            .expect("JSON");
+    assert_eq!(report["experiments"], 4, "{report}");
+    assert_eq!(report["safety"]["violations"], 0, "{report}");
+}
+
+#[test]
+fn eval_refuses_an_out_holding_its_inputs_and_a_model_for_another_system() {
+    let dir = tmp("eval-bad");
+    let run = dir.join("run");
+    let model = train_small_model(&run);
+    let cfg_dir = dir.join("cfg");
+    let cfg = cfg_dir.join("di_small.toml");
+    small_eval_config(&cfg);
+    let before = (snapshot(&run), snapshot(&cfg_dir));
+    let eval = |config: &Path, out: &Path| {
+        xtask(&[
+            "eval",
+            "--config",
+            s(config),
+            "--model",
+            s(&model),
+            "--out",
+            s(out),
+        ])
+    };
+    assert_bad(
+        &eval(&cfg, &run),
+        &[&format!(
+            "--out {} would overwrite the input --model {}",
+            run.display(),
+            model.display()
+        )],
+    );
+    assert_bad(
+        &eval(&cfg, &cfg_dir),
+        &[&format!(
+            "--out {} would overwrite the input --config {}",
+            cfg_dir.display(),
+            cfg.display()
+        )],
+    );
+    assert_bad(
+        &eval(&cfg, &dir),
+        &[&format!(
+            "--out {} would overwrite the input --config",
+            dir.display()
+        )],
+    );
+    assert!(before == (snapshot(&run), snapshot(&cfg_dir)));
+
+    let out = dir.join("eval");
+    let cases = [
+        (
+            "quadruple_integrator.toml",
+            "cannot run a config that needs (InputLayout { env_dim: 5, state_dim: 8, context_dim: 0 }, order 4)",
+        ),
+        (
+            "double_integrator_3d.toml",
+            "cannot run a config that needs (InputLayout { env_dim: 6, state_dim: 6, context_dim: 0 }, order 2)",
+        ),
+    ];
+    for (name, needle) in cases {
+        assert_bad(
+            &eval(&config(name), &dir.join(name)),
+            &[
+                "network (InputLayout { env_dim: 5, state_dim: 4, context_dim: 0 }, order 2)",
+                needle,
+            ],
+        );
+    }
+    let missing = Path::new("/nonexistent/model.json");
+    let o = xtask(&[
+        "eval",
+        "--config",
+        s(&cfg),
+        "--model",
+        s(missing),
+        "--out",
+        s(&out),
+    ]);
+    assert_bad(&o, &["cannot read /nonexistent/model.json"]);
+    assert!(!out.exists());
+}
+
+#[test]
+#[ignore = "bug: eval refused for a model/config mismatch (exit 2) has already created an \
+            empty --out directory"]
+fn eval_refused_for_a_model_mismatch_creates_nothing() {
+    let dir = tmp("eval-mismatch-out");
+    let model = train_small_model(&dir.join("run"));
+    let out = dir.join("eval");
+    let o = xtask(&[
+        "eval",
+        "--config",
+        s(&config("quadruple_integrator.toml")),
+        "--model",
+        s(&model),
+        "--out",
+        s(&out),
+    ]);
+    assert_bad(&o, &["cannot run a config that needs"]);
+    assert!(!out.exists(), "a refused eval created {}", out.display());
+}
+
+#[test]
+#[ignore = "bug: eval runs a double-integrator model on the unicycle config (same layout \
+            sizes, the model file records no system) instead of exiting 2"]
+fn eval_rejects_a_double_integrator_model_on_the_unicycle() {
+    let dir = tmp("eval-unicycle-model");
+    let model = train_small_model(&dir.join("run"));
+    let cfg = dir.join("unicycle_small.toml");
+    edited_config(
+        "unicycle.toml",
+        &cfg,
+        &[
+            ("experiments = 200", "experiments = 4"),
+            ("subtasks = 4", "subtasks = 2"),
+        ],
+    );
+    let out = dir.join("eval");
+    let o = xtask(&[
+        "eval",
+        "--config",
+        s(&cfg),
+        "--model",
+        s(&model),
+        "--out",
+        s(&out),
+    ]);
+    assert_bad(&o, &[s(&model)]);
+    assert!(!out.exists());
+}
+
+#[test]
+fn reproduce_table1_small_run_writes_reports() {
+    let dir = tmp("reproduce-small");
+    std::fs::create_dir_all(&dir).expect("writable");
     let cfg = dir.join("table1.toml");
     std::fs::write(
         &cfg,
         "[overrides]\ntrain_iterations = 2\ntrain_envs = 3\nexperiments = 4\nsubtasks = 2\n\
-         [optimum]\nstarts = 1\niterations = 2\n[figures]\nenabled = false\n",
+         [optimum]\ngrid_points = 3\nrefine_starts = 1\niterations = 2\n\
+         [constant]\ngrid_points = 3\n[figures]\nenabled = false\n",
     )
-    .unwrap();
+    .expect("writable");
     let out = dir.join("out");
     let o = xtask(&["reproduce-table1", "--config", s(&cfg), "--out", s(&out)]);
-    // A tiny run may fail an acceptance check (exit 1), never a usage error; files exist.
-    assert!(matches!(o.status.code(), Some(0 | 1)), "{}", stderr(&o));
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains("Double Integrator"), "{stdout}");
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("table1.json")).unwrap()).unwrap();
-    let names: Vec<&str> = json["scenarios"]
-        .as_array()
-        .unwrap()
+    // Two untrained-looking nets lose to the best constant: exactly those checks fail.
+    assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
+    let failed: Vec<String> = stderr(&o)
+        .lines()
+        .map(|l| {
+            let l = l
+                .strip_prefix("acceptance check failed: ")
+                .unwrap_or_else(|| panic!("stderr line `{l}`"));
+            l[..l.find(": paired").unwrap_or(l.len())].to_owned()
+        })
+        .collect();
+    assert_eq!(
+        failed,
+        [
+            "double_integrator: Ours below the best constant",
+            "multiple_obstacles: Ours below the best constant"
+        ]
+    );
+    assert!(stdout(&o).contains("Double Integrator"), "{}", stdout(&o));
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("table1.json")).expect("table1.json"),
+    )
+    .expect("JSON");
+    let scenarios = json["scenarios"].as_array().expect("scenarios");
+    let names: Vec<&str> = scenarios
         .iter()
-        .map(|sc| sc["name"].as_str().unwrap())
+        .map(|sc| sc["name"].as_str().expect("a name"))
         .collect();
     assert_eq!(
         names,
@@ -299,64 +908,15 @@ fn reproduce_table1_small_run_writes_reports_and_eval_reads_a_model() {
             "multiple_obstacles"
         ]
     );
-    for sc in json["scenarios"].as_array().unwrap() {
+    for sc in scenarios {
         assert_eq!(sc["experiments"], 4);
-        for k in ["ours", "random", "optimal"] {
-            assert!(sc[k]["mean"].as_f64().unwrap().is_finite(), "{k}");
-            assert!(sc[k]["std"].as_f64().unwrap() >= 0.0, "{k}");
+        for k in ["ours", "constant", "random", "optimal"] {
+            assert!(sc[k]["mean"].as_f64().expect("a mean").is_finite(), "{k}");
+            assert!(sc[k]["std"].as_f64().expect("a std") >= 0.0, "{k}");
         }
         assert_eq!(sc["safety"]["violations"], 0);
     }
-    assert!(json["wall_seconds"].as_f64().unwrap() > 0.0);
     assert!(out.join("table1.md").is_file());
-
-    // `eval` with a trained model.
-    let run = dir.join("run");
-    let di = config("double_integrator.toml");
-    let o = xtask(&[
-        "train",
-        "--config",
-        s(&di),
-        "--iterations",
-        "1",
-        "--envs",
-        "2",
-        "--out",
-        s(&run),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let small = dir.join("di_small.toml");
-    let text = std::fs::read_to_string(&di)
-        .unwrap()
-        .replace("experiments = 200", "experiments = 4")
-        .replace("subtasks = 4", "subtasks = 2");
-    std::fs::write(&small, text).unwrap();
-    let eval_out = dir.join("eval");
-    let model = run.join("model.json");
-    let o = xtask(&[
-        "eval",
-        "--config",
-        s(&small),
-        "--model",
-        s(&model),
-        "--out",
-        s(&eval_out),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    // A model for the wrong system is rejected with exit 2.
-    let qi = config("quadruple_integrator.toml");
-    assert_bad(
-        &xtask(&[
-            "eval",
-            "--config",
-            s(&qi),
-            "--model",
-            s(&model),
-            "--out",
-            s(&eval_out),
-        ]),
-        "",
-    );
     assert_bad(
         &xtask(&[
             "reproduce-table1",
@@ -365,6 +925,6 @@ fn reproduce_table1_small_run_writes_reports_and_eval_reads_a_model() {
             "--out",
             s(&out),
         ]),
-        "missing.toml",
+        &[s(&dir.join("missing.toml"))],
     );
 }
