@@ -56,6 +56,10 @@ pub fn run(args: &EvalArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    if let Err(e) = eval::protocol::check_net(&cfg, &net) {
+        eprintln!("error: {}: {e}", args.model.display());
+        return ExitCode::from(2);
+    }
     let (optimum, constant) = match eval::Table1Config::embedded() {
         Ok(t) => (t.optimum().clone(), *t.constant()),
         Err(e) => {

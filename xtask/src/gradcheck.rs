@@ -21,19 +21,19 @@ pub struct GradcheckArgs {
     #[arg(long)]
     model: Option<PathBuf>,
     /// Number of sampled episodes.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 4)]
     episodes: usize,
     /// Random parameter directions per episode.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 3)]
     directions: usize,
     /// Seed of the episodes and directions.
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 7)]
     seed: u64,
     /// Check the test-time (hard) QP instead of the training (slack) QP.
     #[arg(long)]
     hard: bool,
     /// Largest accepted relative error.
-    #[arg(long, default_value_t = 1e-5)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1e-5)]
     tolerance: f64,
 }
 

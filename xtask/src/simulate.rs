@@ -99,15 +99,7 @@ fn poles(args: &SimulateArgs, problem: &dyn Problem, episode: &Episode) -> Resul
     match (&args.model, &args.p) {
         (Some(path), _) => {
             let net = AlphaNet::load_json(path).map_err(|e| e.to_string())?;
-            let want = trainer::train::layout(cfg);
-            if net.layout() != want || net.order() != r {
-                return Err(format!(
-                    "{}: network with layout {:?} and order {}, the config needs layout {want:?} and order {r}",
-                    path.display(),
-                    net.layout(),
-                    net.order()
-                ));
-            }
+            trainer::train::check_net(cfg, &net).map_err(|e| format!("{}: {e}", path.display()))?;
             let mut ws: Vec<_> = (0..m).map(|_| net.workspace()).collect();
             let mut p = vec![0.0; m * r];
             net_poles(problem, &net, episode, &mut ws, &mut p).map_err(|e| e.to_string())?;

@@ -25,13 +25,13 @@ pub struct TrainArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Override `train.iterations` (the total, counting iterations already done).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     iterations: Option<usize>,
     /// Override `train.envs` (new runs only).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     envs: Option<usize>,
     /// Override `train.seed` (new runs only).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     seed: Option<u64>,
     /// Output directory: `model.json`, `checkpoint.json`, `log.jsonl`, `config.toml`.
     #[arg(long)]

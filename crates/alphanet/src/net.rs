@@ -40,6 +40,8 @@ use crate::persist::{AlphaNetRecord, AlphaNetRecordRef};
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(try_from = "AlphaNetRecord")]
 pub struct AlphaNet {
+    /// What the net was trained for (free text set by the trainer; empty if unknown).
+    task: String,
     layout: InputLayout,
     mlp: Mlp,
     /// `offset` of `u = (l_0 - offset) .* scale`, length `input_dim`, finite.
@@ -188,6 +190,7 @@ impl AlphaNet {
     fn identity(layout: InputLayout, mlp: Mlp) -> Self {
         let n = mlp.input_dim();
         Self {
+            task: String::new(),
             layout,
             mlp,
             offset: vec![0.0; n],
@@ -401,6 +404,7 @@ impl AlphaNet {
     /// The borrowed serialisation record.
     pub(crate) fn record(&self) -> AlphaNetRecordRef<'_> {
         AlphaNetRecordRef {
+            task: &self.task,
             layout: self.layout,
             hidden: self.mlp.hidden_sizes(),
             order: self.order(),
@@ -415,7 +419,23 @@ impl AlphaNet {
         let input_dim = r.layout.input_dim()?;
         check_order(r.order)?;
         let mlp = Mlp::from_params(input_dim, &r.hidden, r.order, r.params)?;
-        Self::from_mlp(r.layout, mlp)?.with_normalization(r.input_offset, r.input_scale)
+        Ok(Self::from_mlp(r.layout, mlp)?
+            .with_normalization(r.input_offset, r.input_scale)?
+            .with_task(r.task))
+    }
+
+    /// The same net labelled with what it was trained for (a description the trainer
+    /// writes and checks, e.g. the system and the obstacle shapes; stored in the file).
+    #[must_use]
+    pub fn with_task(mut self, task: impl Into<String>) -> Self {
+        self.task = task.into();
+        self
+    }
+
+    /// What the net was trained for (empty if unknown, e.g. a version-1 file).
+    #[must_use]
+    pub fn task(&self) -> &str {
+        &self.task
     }
 }
 

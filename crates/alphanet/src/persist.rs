@@ -153,6 +153,8 @@ impl TryFrom<AdamRecord> for Adam {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct AlphaNetRecord {
+    #[serde(default)]
+    pub(crate) task: String,
     pub(crate) layout: InputLayout,
     pub(crate) hidden: Vec<usize>,
     pub(crate) order: usize,
@@ -164,6 +166,8 @@ pub(crate) struct AlphaNetRecord {
 /// Borrowed serde form of an [`AlphaNet`].
 #[derive(Serialize)]
 pub(crate) struct AlphaNetRecordRef<'a> {
+    #[serde(skip_serializing_if = "str::is_empty")]
+    pub(crate) task: &'a str,
     pub(crate) layout: InputLayout,
     pub(crate) hidden: &'a [usize],
     pub(crate) order: usize,

@@ -62,13 +62,10 @@ pub struct ScenarioEval {
 /// [`Error::NetMismatch`].
 pub fn check_net(cfg: &trainer::Config, net: &AlphaNet) -> Result<()> {
     let want = trainer::train::layout(cfg);
-    if net.layout() != want || net.order() != cfg.order() {
-        return Err(Error::NetMismatch {
-            net: format!("{:?}, order {}", net.layout(), net.order()),
-            config: format!("{want:?}, order {}", cfg.order()),
-        });
-    }
-    Ok(())
+    trainer::train::check_net(cfg, net).map_err(|_| Error::NetMismatch {
+        net: format!("{:?}, order {}, trained for `{}`", net.layout(), net.order(), net.task()),
+        config: format!("{want:?}, order {}, `{}`", cfg.order(), trainer::train::task_of(cfg)),
+    })
 }
 
 /// Episodes per parallel chunk (progress granularity).

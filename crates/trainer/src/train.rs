@@ -96,6 +96,53 @@ pub fn layout(cfg: &Config) -> InputLayout {
     }
 }
 
+/// The description of what a net is trained for that [`TrainState::new`] stores in the net
+/// and [`check_net`] compares: the system, the obstacle shapes, the relative degree and the
+/// context input.
+pub fn task_of(cfg: &Config) -> String {
+    let shapes: Vec<&str> = cfg.shapes().iter().map(|k| k.name()).collect();
+    format!(
+        "system {:?}; relative degree {}; obstacle shapes {}; context {:?}",
+        cfg.system(),
+        cfg.order(),
+        shapes.join(","),
+        cfg.net().context
+    )
+}
+
+/// Checks that `net` fits `cfg`: the input layout, the order and, when the net records one
+/// (every net this crate trains does), the task ([`task_of`]; the shapes part compares the
+/// first obstacle's shape, since one net serves every obstacle).
+///
+/// # Errors
+/// [`Error::Shape`] naming the mismatch.
+pub fn check_net(cfg: &Config, net: &AlphaNet) -> Result<()> {
+    if net.layout() != layout(cfg) || net.order() != cfg.order() {
+        return Err(Error::Shape(format!(
+            "network with layout {:?} and order {} cannot run a config with layout {:?} and order {}",
+            net.layout(),
+            net.order(),
+            layout(cfg),
+            cfg.order()
+        )));
+    }
+    let system = |t: &str| t.split("; obstacle shapes").next().map(str::to_owned);
+    let shape = |t: &str| {
+        t.split("obstacle shapes ")
+            .nth(1)
+            .and_then(|rest| rest.split([',', ';']).next())
+            .map(str::to_owned)
+    };
+    let want = task_of(cfg);
+    if !net.task().is_empty() && (system(net.task()) != system(&want) || shape(net.task()) != shape(&want)) {
+        return Err(Error::Shape(format!(
+            "network trained for `{}` cannot run a config for `{want}`",
+            net.task()
+        )));
+    }
+    Ok(())
+}
+
 /// Draws of the training distribution used to estimate the input normalisation.
 pub const NORMALIZATION_SAMPLES: usize = 512;
 
@@ -148,7 +195,7 @@ impl TrainState {
             hidden: cfg.net().hidden.clone(),
             init_scale: cfg.net().init_scale,
         };
-        let mut net = AlphaNet::new(layout(cfg), cfg.order(), &mlp, cfg.train().seed)?;
+        let mut net = AlphaNet::new(layout(cfg), cfg.order(), &mlp, cfg.train().seed)?.with_task(task_of(cfg));
         if cfg.net().normalize {
             let (offset, scale) = input_normalization(cfg)?;
             net = net.with_normalization(offset, scale)?;
@@ -172,16 +219,7 @@ impl TrainState {
     /// # Errors
     /// [`Error::Shape`] naming the mismatch.
     pub fn check_fits(&self, cfg: &Config) -> Result<()> {
-        if self.net.layout() != layout(cfg) || self.net.order() != cfg.order() {
-            return Err(Error::Shape(format!(
-                "network with layout {:?} and order {} cannot run a config with layout {:?} and order {}",
-                self.net.layout(),
-                self.net.order(),
-                layout(cfg),
-                cfg.order()
-            )));
-        }
-        Ok(())
+        check_net(cfg, &self.net)
     }
 }
 
