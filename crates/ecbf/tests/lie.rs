@@ -1044,9 +1044,9 @@ fn vjps_reject_a_non_finite_state() {
 
 #[test]
 fn unicycle_at_rest_tangent_to_the_level_set() {
-    // At (0, 1) on the unit circle's level set h = 0 ... moved out to radius 2 (h = 3),
-    // heading theta = 0 (along +x, tangent to the circle) and at rest:
-    // L_g L_f h = [grad h . (cos, sin), 0] = [(0, 4) . (1, 0), 0] = [0, 0] exactly.
+    // At (0, 2) outside the unit circle (h = 3), at rest, heading theta = 0 (along +x,
+    // tangent to the level set): L_g L_f h = [grad h . (cos, sin), v (...)] =
+    // [(0, 4) . (1, 0), 0] = [0, 0] exactly.
     let car = Unicycle::new(0.05, 1).unwrap();
     let c = Circle::new(&[0.0, 0.0, 1.0]).unwrap();
     let x = [0.0, 2.0, 0.0, 0.0];
