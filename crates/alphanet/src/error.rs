@@ -149,6 +149,21 @@ pub enum AlphaNetError {
         /// The error raised by `ecbf`.
         source: ecbf::Error,
     },
+    /// The upper cap of the poles is not positive.
+    #[error("the pole cap must be positive, got {0}")]
+    InvalidCap(f64),
+    /// A validity bound exceeds the poles' upper cap: the start needs poles the cap forbids.
+    #[error(
+        "validity bound b_{i} = {bound} exceeds the pole cap {cap} (the start state needs faster poles than the sampled-data limit allows)"
+    )]
+    BoundAboveCap {
+        /// 1-based index of the bound.
+        i: usize,
+        /// The bound.
+        bound: f64,
+        /// The cap.
+        cap: f64,
+    },
     /// A payload could not be serialised (for example a network with a NaN parameter).
     #[error("cannot serialise the {format} payload: {source}")]
     Serialize {

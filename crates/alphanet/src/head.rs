@@ -35,6 +35,12 @@
 //! The same head clamps any candidate poles to the validity bounds: passing scaled poles
 //! `c p` as `o` returns `max(c p_i, b_i)`, with [`HeadTape::bound_active`] telling which
 //! entries were clamped (the paper's ablation with scaled poles).
+//!
+//! **Optional upper cap** ([`HeadTape::set_cap`]): `p_i = min(max(o_i, b_i), p_max)`. Used
+//! for systems without a sampled-data guarantee, where large poles `p dt` make the
+//! zero-order-hold filter unsafe between samples. A capped entry passes no gradient
+//! (the `min` branch is constant); a bound above the cap is an error
+//! ([`AlphaNetError::BoundAboveCap`]): the start needs poles the cap forbids.
 
 use crate::error::{AlphaNetError, Result, check_finite, check_len, check_limit};
 use crate::limits::MAX_ORDER;
@@ -48,6 +54,8 @@ pub struct HeadTape {
     p: Vec<f64>,
     b: Vec<f64>,
     bound_active: Vec<bool>,
+    capped: Vec<bool>,
+    cap: f64,
     /// `p̄`, accumulated during the reverse sweep.
     p_bar: Vec<f64>,
     /// `η̄_0` of the bound VJPs, before it is added to the caller's slice.
@@ -91,6 +99,8 @@ impl HeadTape {
             p: vec![0.0; r],
             b: vec![0.0; r],
             bound_active: vec![false; r],
+            capped: vec![false; r],
+            cap: f64::INFINITY,
             p_bar: vec![0.0; r],
             eta0_bar: vec![0.0; r],
             filled: false,
@@ -119,6 +129,42 @@ impl HeadTape {
     #[must_use]
     pub fn bound_active(&self) -> &[bool] {
         &self.bound_active
+    }
+
+    /// For each `i`, whether the cap was the branch taken (`p_i = p_max`).
+    #[must_use]
+    pub fn capped(&self) -> &[bool] {
+        &self.capped
+    }
+
+    /// The upper cap `p_max` (`+inf`: none).
+    #[must_use]
+    pub fn cap(&self) -> f64 {
+        self.cap
+    }
+
+    /// Sets the upper cap `p_max` of the poles (`+inf` for none; module docs).
+    ///
+    /// # Errors
+    /// [`AlphaNetError::InvalidCap`] unless `p_max > 0` (NaN refused).
+    ///
+    /// # Example
+    /// ```
+    /// use alphanet::{HeadTape, head_forward};
+    /// let mut tape = HeadTape::new(2)?;
+    /// tape.set_cap(25.0)?;
+    /// let mut p = [0.0; 2];
+    /// head_forward(&[40.0, 3.0], &[1.0, 0.0], 0.1, &mut p, &mut tape)?;
+    /// assert_eq!(p, [25.0, 3.0]);
+    /// assert_eq!(tape.capped(), &[true, false]);
+    /// # Ok::<(), alphanet::AlphaNetError>(())
+    /// ```
+    pub fn set_cap(&mut self, p_max: f64) -> Result<()> {
+        if !(p_max > 0.0) {
+            return Err(AlphaNetError::InvalidCap(p_max));
+        }
+        self.cap = p_max;
+        Ok(())
     }
 
     /// Whether the tape holds a forward pass.
@@ -161,11 +207,16 @@ pub fn head_forward(
         let b = ecbf::validity_bound(i, eta0, &tape.p[..i - 1], eps)
             .map_err(|source| AlphaNetError::Bound { i, source })?;
         let k = i - 1;
+        if b > tape.cap {
+            return Err(AlphaNetError::BoundAboveCap { i, bound: b, cap: tape.cap });
+        }
         // Tie -> bound branch: ReLU'(0) = 0 in ReLU(o - b) + b.
         let bound = o[k] <= b;
         tape.b[k] = b;
         tape.bound_active[k] = bound;
-        tape.p[k] = if bound { b } else { o[k] };
+        let p = if bound { b } else { o[k] };
+        tape.capped[k] = p > tape.cap;
+        tape.p[k] = p.min(tape.cap);
     }
     p_out.copy_from_slice(&tape.p);
     tape.filled = true;
@@ -201,7 +252,7 @@ pub fn head_backward(
     for i in (1..=r).rev() {
         let k = i - 1;
         let g = tape.p_bar[k];
-        if tape.bound_active[k] && g != 0.0 {
+        if tape.bound_active[k] && !tape.capped[k] && g != 0.0 {
             ecbf::validity_bound_vjp(
                 i,
                 &tape.eta0,
@@ -214,8 +265,8 @@ pub fn head_backward(
             .map_err(|source| AlphaNetError::Bound { i, source })?;
         }
     }
-    for ((ob, pb), &bound) in o_bar.iter_mut().zip(&tape.p_bar).zip(&tape.bound_active) {
-        if !bound {
+    for (k, (ob, pb)) in o_bar.iter_mut().zip(&tape.p_bar).enumerate() {
+        if !tape.bound_active[k] && !tape.capped[k] {
             *ob += pb;
         }
     }

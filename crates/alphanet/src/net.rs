@@ -478,6 +478,14 @@ pub struct AlphaNetWorkspace {
 }
 
 impl AlphaNetWorkspace {
+    /// Sets the upper cap of the poles of this workspace's head ([`HeadTape::set_cap`]).
+    ///
+    /// # Errors
+    /// [`AlphaNetError::InvalidCap`].
+    pub fn set_cap(&mut self, p_max: f64) -> Result<()> {
+        self.tape.set_cap(p_max)
+    }
+
     /// The normalised input `u = (l_0 - offset) .* scale` of the last evaluation.
     #[must_use]
     pub fn input(&self) -> &[f64] {

@@ -155,6 +155,16 @@ pub enum Error {
         /// The rejected value.
         value: f64,
     },
+    /// A pole exceeds the filter's cap (or the cap itself is not positive).
+    #[error("pole {index} = {value} exceeds the filter's pole cap {cap} (fast poles are unsafe between samples on this system)")]
+    PoleAboveCap {
+        /// Flat index in the `m x r` poles.
+        index: usize,
+        /// The rejected value.
+        value: f64,
+        /// The cap.
+        cap: f64,
+    },
     /// A pole is below its validity bound at the start state.
     #[error(
         "barrier {barrier}: pole p{index} = {pole} is below its validity bound b{index} = {bound} at the start state (forward invariance needs p_i >= b_i)"

@@ -62,6 +62,10 @@ pub struct FilterConfig {
     pub rows: RowOptions,
     /// Margin `eps` of the validity bounds checked by [`SafetyFilter::check_start`].
     pub eps: f64,
+    /// Largest pole accepted (`+inf`: none). Systems without the sampled-data row (every
+    /// system but integrator chains with convex barriers) are only safe between samples
+    /// for poles small against `1 / dt`; a cap of `0.5 / dt` is what the trainer uses.
+    pub pole_cap: f64,
 }
 
 impl Default for FilterConfig {
@@ -72,6 +76,7 @@ impl Default for FilterConfig {
             },
             rows: RowOptions::default(),
             eps: 0.1,
+            pole_cap: f64::INFINITY,
         }
     }
 }
@@ -192,6 +197,13 @@ where
         if !(config.eps.is_finite() && config.eps > 0.0) {
             return Err(Error::InvalidEps { eps: config.eps });
         }
+        if !(config.pole_cap > 0.0) {
+            return Err(Error::PoleAboveCap {
+                index: 0,
+                value: config.pole_cap,
+                cap: config.pole_cap,
+            });
+        }
         match config.mode {
             FilterMode::Hard { fallback_zeta } => check_zeta(fallback_zeta)?,
             FilterMode::Slack { zeta } => check_zeta(zeta)?,
@@ -228,6 +240,13 @@ where
             return Err(Error::InvalidPoles {
                 index,
                 value: poles[index],
+            });
+        }
+        if let Some(index) = poles.iter().position(|p| *p > self.config.pole_cap) {
+            return Err(Error::PoleAboveCap {
+                index,
+                value: poles[index],
+                cap: self.config.pole_cap,
             });
         }
         for j in 0..m {

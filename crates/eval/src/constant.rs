@@ -77,6 +77,7 @@ fn batch(problem: &dyn Problem, episodes: &[Episode], c: &[f64], grad: bool) -> 
             |rollout, ep| {
                 let rollout = rollout.as_mut().map_err(|e| Error::Trainer(trainer::Error::Shape(e.to_string())))?;
                 let tape = &mut HeadTape::new(r)?;
+                tape.set_cap(cfg.pole_cap())?;
                 let m = ep.envs.len();
                 let mut p = vec![0.0; m * r];
                 let mut eta0s = Vec::with_capacity(m);

@@ -113,8 +113,9 @@ pub fn ours_poles(
 }
 
 /// Random valid poles (`m x r`): for every obstacle in turn and `i = 1..r`,
-/// `p_i = b_i + width U`, `U ~ U[0, 1)` from `rng`, with `b_i` the sequential validity
-/// bound at `x_0` (margin `eps`, filter barrier `h - h_margin`).
+/// `p_i = min(b_i + width U, p_max)`, `U ~ U[0, 1)` from `rng`, with `b_i` the sequential
+/// validity bound at `x_0` (margin `eps`, filter barrier `h - h_margin`) and `p_max` the
+/// config's pole cap.
 ///
 /// # Errors
 /// Those of [`Problem::eta0`] and [`ecbf::sequential_poles`].
@@ -138,18 +139,22 @@ pub fn random_poles(
 ) -> Result<Vec<f64>> {
     let cfg = problem.config();
     let r = cfg.order();
+    let cap = cfg.pole_cap();
     let mut out = Vec::with_capacity(episode.envs.len() * r);
     for (j, e) in episode.envs.iter().enumerate() {
         let eta0 = problem.eta0(j, e, &episode.x0)?;
-        let (p, _) = ecbf::sequential_poles(&eta0, cfg.ecbf().eps, |_, b| b + width * rng.random::<f64>())?;
+        let (p, b) = ecbf::sequential_poles(&eta0, cfg.ecbf().eps, |_, b| (b + width * rng.random::<f64>()).min(cap))?;
+        if let Some(i) = (0..r).find(|&i| b[i] > cap) {
+            return Err(crate::Error::Net(alphanet::AlphaNetError::BoundAboveCap { i: i + 1, bound: b[i], cap }));
+        }
         out.extend_from_slice(&p[..r]);
     }
     Ok(out)
 }
 
 /// Candidate poles `o` (`m x r`, one row per obstacle) clamped to the validity bounds
-/// sequentially (`p_i = max(o_i, b_i)`, the alpha-net's head), with the number of clamped
-/// entries.
+/// sequentially (`p_i = max(o_i, b_i)`, the alpha-net's head, and below the config's pole
+/// cap), with the number of entries clamped to a bound.
 ///
 /// # Errors
 /// Those of [`Problem::eta0`] and the head.
@@ -161,6 +166,7 @@ pub fn clamp_to_bounds(
 ) -> Result<(Vec<f64>, usize)> {
     let cfg = problem.config();
     let r = cfg.order();
+    tape.set_cap(cfg.pole_cap())?;
     let mut out = vec![0.0; o.len()];
     let mut clamped = 0;
     for (j, e) in episode.envs.iter().enumerate() {

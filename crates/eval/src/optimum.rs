@@ -147,6 +147,8 @@ fn softplus_inv(y: f64) -> f64 {
 pub(crate) struct Param {
     r: usize,
     eps: f64,
+    /// The pole cap (`+inf`: none). With a cap, `p_i = b_i + (cap - b_i) sigmoid(z_i)`.
+    cap: f64,
     /// `eta0` of each obstacle, `m x r`.
     eta0: Vec<f64>,
 }
@@ -162,6 +164,7 @@ impl Param {
         Ok(Self {
             r,
             eps: cfg.ecbf().eps,
+            cap: cfg.pole_cap(),
             eta0,
         })
     }
@@ -173,7 +176,11 @@ impl Param {
             let (zj, pj) = (&z[j * r..(j + 1) * r], &mut p[j * r..(j + 1) * r]);
             for i in 1..=r {
                 let b = ecbf::validity_bound(i, eta0, &pj[..i - 1], self.eps)?;
-                pj[i - 1] = b + softplus(zj[i - 1]);
+                pj[i - 1] = if self.cap.is_finite() {
+                    b + (self.cap - b).max(0.0) * sigmoid(zj[i - 1])
+                } else {
+                    b + softplus(zj[i - 1])
+                };
             }
         }
         Ok(())
@@ -186,7 +193,12 @@ impl Param {
             let (pj, zj) = (&p[j * r..(j + 1) * r], &mut z[j * r..(j + 1) * r]);
             for i in 1..=r {
                 let b = ecbf::validity_bound(i, eta0, &pj[..i - 1], self.eps)?;
-                zj[i - 1] = softplus_inv((pj[i - 1] - b).max(MIN_OFFSET));
+                zj[i - 1] = if self.cap.is_finite() {
+                    let f = ((pj[i - 1] - b) / (self.cap - b)).clamp(1e-6, 1.0 - 1e-6);
+                    (f / (1.0 - f)).ln()
+                } else {
+                    softplus_inv((pj[i - 1] - b).max(MIN_OFFSET))
+                };
             }
         }
         Ok(())
@@ -203,9 +215,17 @@ impl Param {
             let zbj = &mut z_bar[range];
             for i in (1..=r).rev() {
                 let g = gj[i - 1];
-                zbj[i - 1] = g * sigmoid(zj[i - 1]);
+                let sg = sigmoid(zj[i - 1]);
+                // Through the bound: dp_i/db_i = 1 (softplus) or 1 - sigmoid (capped).
+                let (dz, db) = if self.cap.is_finite() {
+                    let b = ecbf::validity_bound(i, eta0, &pj[..i - 1], self.eps)?;
+                    ((self.cap - b).max(0.0) * sg * (1.0 - sg), 1.0 - sg)
+                } else {
+                    (sg, 1.0)
+                };
+                zbj[i - 1] = g * dz;
                 if g != 0.0 {
-                    ecbf::validity_bound_vjp(i, eta0, &pj[..i - 1], self.eps, g, &mut eta0_bar[..r], &mut gj[..i - 1])?;
+                    ecbf::validity_bound_vjp(i, eta0, &pj[..i - 1], self.eps, g * db, &mut eta0_bar[..r], &mut gj[..i - 1])?;
                 }
             }
         }
@@ -441,6 +461,7 @@ mod tests {
         let param = Param {
             r: 2,
             eps: 0.1,
+            cap: f64::INFINITY,
             eta0: vec![3.0, 0.0],
         };
         let z = [0.0, 0.0];
@@ -476,9 +497,10 @@ mod tests {
             eta0 in order_and_eta0(),
             seed_z in prop::collection::vec(-3.0..3.0f64, 4),
             seed_w in prop::collection::vec(-2.0..2.0f64, 4),
+            cap in any::<bool>(),
         ) {
             let r = eta0.len();
-            let param = Param { r, eps: 0.1, eta0: eta0.clone() };
+            let param = Param { r, eps: 0.1, cap: if cap { 50.0 } else { f64::INFINITY }, eta0: eta0.clone() };
             let (z, w) = (&seed_z[..r], &seed_w[..r]);
             let mut p = vec![0.0; r];
             param.decode(z, &mut p).unwrap();

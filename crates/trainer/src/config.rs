@@ -309,6 +309,11 @@ pub struct EcbfConfig {
     /// Merge the sampled-data row (integrator chains with convex barriers): `h >= 0`
     /// between samples for any poles.
     pub sampled_data: bool,
+    /// Upper cap of `p dt` for the poles of systems without the sampled-data guarantee
+    /// (every system but the integrator chains): there a zero-order-hold filter with fast
+    /// poles can leave the safe set between samples. Enforced by the alpha-net's head, the
+    /// baselines and the filter.
+    pub pole_cap_dt: f64,
     /// Slack weight `zeta` of the training QP (and of the test-time fallback).
     pub zeta: f64,
     /// Weight `lambda_delta` of the slack penalty in the loss.
@@ -321,6 +326,7 @@ impl Default for EcbfConfig {
             eps: 0.1,
             h_margin: 1e-3,
             sampled_data: true,
+            pole_cap_dt: 0.5,
             zeta: 1e3,
             lambda_delta: 1e2,
         }
@@ -893,6 +899,7 @@ impl Config {
             ));
         }
         positive("ecbf.zeta", c.zeta)?;
+        positive("ecbf.pole_cap_dt", c.pole_cap_dt)?;
         non_negative("ecbf.lambda_delta", c.lambda_delta)?;
 
         let net = &raw.net;
@@ -1069,6 +1076,15 @@ impl Config {
         x[..self.position_dim()].copy_from_slice(&self.raw.task.goal);
         x
     }
+    /// The upper cap of the poles: `ecbf.pole_cap_dt / dt` for systems without the
+    /// sampled-data guarantee, `+inf` for integrator chains.
+    pub fn pole_cap(&self) -> f64 {
+        match self.spec {
+            SystemSpec::Integrator { .. } => f64::INFINITY,
+            _ => self.raw.ecbf.pole_cap_dt / self.raw.task.dt,
+        }
+    }
+
     /// Length of every obstacle's parameter vector (the alpha-net's `env_dim`).
     pub fn env_dim(&self) -> usize {
         param_len(self.shapes[0], &self.raw.env.obstacles[0])

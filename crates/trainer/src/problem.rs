@@ -134,7 +134,9 @@ pub fn net_poles(
         )));
     }
     let mut ctx = vec![0.0; net.layout().context_dim];
+    let cap = cfg.pole_cap();
     for (j, e) in episode.envs.iter().enumerate() {
+        ws[j].set_cap(cap)?;
         let eta0 = problem.eta0(j, e, &episode.x0)?;
         context_into(cfg.net().context, &episode.envs, j, &mut ctx);
         net.poles(
@@ -329,6 +331,7 @@ fn settings<const N: usize>(cfg: &Config) -> PlantSettings<N> {
             margin: cfg.ecbf().h_margin,
             sampled_data: cfg.ecbf().sampled_data,
         },
+        pole_cap: cfg.pole_cap(),
         shapes: cfg.shapes().to_vec(),
     }
 }

@@ -50,6 +50,7 @@ pub struct Plant<Sys, Ctrl, const N: usize, const M: usize> {
     eps: f64,
     r: usize,
     rows: RowOptions,
+    pole_cap: f64,
     shapes: Vec<ShapeKind>,
 }
 
@@ -74,6 +75,8 @@ pub struct PlantSettings<const N: usize> {
     pub r: usize,
     /// Row margin and sampled-data option.
     pub rows: RowOptions,
+    /// Upper cap of the poles (`+inf`: none).
+    pub pole_cap: f64,
     /// Shape of every obstacle.
     pub shapes: Vec<ShapeKind>,
 }
@@ -127,6 +130,7 @@ where
             eps: settings.eps,
             r: settings.r,
             rows: settings.rows,
+            pole_cap: settings.pole_cap,
             shapes: settings.shapes,
         }
     }
@@ -240,6 +244,7 @@ where
             },
             rows: plant.rows,
             eps: plant.eps,
+            pole_cap: plant.pole_cap,
         };
         let filter = SafetyFilter::new(plant.system.clone(), barriers, r, &vec![1.0; m * r], config)?;
         let tape = RowTape {
