@@ -359,12 +359,10 @@ where
         tapes: &mut [RowTape<M>],
     ) -> Result<()> {
         let (m, r) = (self.barriers.len(), self.r);
-        if a.len() != m * M || b.len() != m || tapes.len() != m {
-            return Err(Error::LengthMismatch {
-                name: "row buffers",
-                expected: m,
-                got: b.len(),
-            });
+        for (name, got, expected) in [("a", a.len(), m * M), ("b", b.len(), m), ("tapes", tapes.len(), m)] {
+            if got != expected {
+                return Err(Error::LengthMismatch { name, expected, got });
+            }
         }
         for (j, bar) in self.barriers.iter().enumerate() {
             let (row, tape) =

@@ -26,7 +26,7 @@
 //! `N`-direction duals gives `ds/dx`. The VJP in the parameters `theta` seeds them instead,
 //! one direction per pass.
 //!
-//! **Closed form on integrator chains.** For a [`Quadric`] barier
+//! **Closed form on integrator chains.** For a [`Quadric`] barrier
 //! `h(y) = w^T Q w + g^T w + k` (`w = y - c`) on the chain of order `r` (`w_0 = y - c`,
 //! `w_j = y^(j)`), Leibniz' rule gives
 //! `h^(k) = sum_{j=0..k} C(k, j) w_j^T Q w_{k-j} + g^T w_k` (plus `k` for `k = 0`),
@@ -182,6 +182,19 @@ where
             barrier: k,
             system: sys.position_dim(),
         }),
+        _ => Ok(()),
+    }
+}
+
+/// A barrier on the position of a chain of order `rc` has relative degree `rc`; any other
+/// `r` is [`Error::OrderMismatch`] (whatever the path that would compute it).
+fn check_chain_order<Sys, B, const N: usize, const M: usize>(sys: &Sys, bar: &B, r: usize) -> Result<()>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    match (sys.chain_order(), bar.position_dim()) {
+        (Some(rc), Some(_)) if rc != r => Err(Error::OrderMismatch { barrier: r, chain: rc }),
         _ => Ok(()),
     }
 }
@@ -366,7 +379,8 @@ where
 }
 
 /// How the input enters the VJP passes (module docs): one pass at `u = lg_bar / lf_bar`, or
-/// two at `u = lg_bar` and `u = 0` when `lf_bar` is (nearly) zero.
+/// two when `lf_bar` is (nearly) zero: `r! c_r(lg_bar)` with weight 1 and `r! c_r(0)` with
+/// weight `lf_bar - 1` (`lf_bar c_r(0) + D_u c_r[lg_bar]` by the affinity of `c_r`).
 #[derive(Clone, Copy)]
 enum UPasses<const M: usize> {
     One([f64; M], f64),
@@ -429,7 +443,11 @@ where
     };
     match u_passes(lie_bar) {
         UPasses::One(u, w) => vjp_combine(&lie_bar.eta, r, &[(pass(u), w)]),
-        UPasses::Two(lg) => vjp_combine(&lie_bar.eta, r, &[(pass(lg), 1.0), (pass([0.0; M]), -1.0)]),
+        UPasses::Two(lg) => vjp_combine(
+            &lie_bar.eta,
+            r,
+            &[(pass(lg), 1.0), (pass([0.0; M]), lie_bar.lf_r - 1.0)],
+        ),
     }
 }
 
@@ -458,9 +476,11 @@ fn generic_vjp_theta<Sys, B, const N: usize, const M: usize, const K: usize>(
         };
         let g = match u_passes(lie_bar) {
             UPasses::One(u, w) => vjp_combine(&lie_bar.eta, r, &[(pass(u), w)]),
-            UPasses::Two(lg) => {
-                vjp_combine(&lie_bar.eta, r, &[(pass(lg), 1.0), (pass([0.0; M]), -1.0)])
-            }
+            UPasses::Two(lg) => vjp_combine(
+                &lie_bar.eta,
+                r,
+                &[(pass(lg), 1.0), (pass([0.0; M]), lie_bar.lf_r - 1.0)],
+            ),
         };
         *tb += g[0];
     }
@@ -513,6 +533,7 @@ where
 {
     crate::error::check_order(r)?;
     check_dims(sys, bar)?;
+    check_chain_order(sys, bar, r)?;
     if let Some(q) = chain_quadric(sys, bar, r)? {
         let lie = chain_lie::<N, M>(&q, x, margin);
         return if lie.eta.iter().all(|v| v.is_finite()) && lie.lf_r.is_finite() {
@@ -547,6 +568,7 @@ where
 {
     crate::error::check_order(r)?;
     check_dims(sys, bar)?;
+    check_chain_order(sys, bar, r)?;
     crate::error::check_finite("x", x)?;
     dispatch_order!(r, generic_lie::<Sys, B, N, M>(sys, bar, x, margin))?
 }
@@ -583,9 +605,17 @@ where
     let r = lie_bar.order();
     check_bar(lie_bar, r)?;
     check_dims(sys, bar)?;
+    check_chain_order(sys, bar, r)?;
     if let Some(q) = chain_quadric(sys, bar, r)? {
-        return Ok(chain_lie_vjp_x::<N, M>(&q, x, lie_bar));
+        let out = chain_lie_vjp_x::<N, M>(&q, x, lie_bar);
+        // Finite inputs give a finite result unless it overflows; name the input if not.
+        if !out.iter().all(|v| v.is_finite()) {
+            crate::error::check_finite("x", x)?;
+            crate::error::check_finite("Lie derivative gradient", &out)?;
+        }
+        return Ok(out);
     }
+    crate::error::check_finite("x", x)?;
     dispatch_order!(r, generic_vjp_x::<Sys, B, N, M>(sys, bar, x, lie_bar))
 }
 
@@ -606,6 +636,8 @@ where
     let r = lie_bar.order();
     check_bar(lie_bar, r)?;
     check_dims(sys, bar)?;
+    check_chain_order(sys, bar, r)?;
+    crate::error::check_finite("x", x)?;
     dispatch_order!(r, generic_vjp_x::<Sys, B, N, M>(sys, bar, x, lie_bar))
 }
 
@@ -629,6 +661,8 @@ where
     let r = lie_bar.order();
     check_bar(lie_bar, r)?;
     check_dims(sys, bar)?;
+    check_chain_order(sys, bar, r)?;
+    crate::error::check_finite("x", x)?;
     crate::error::check_len("theta_bar", theta_bar, bar.params().len())?;
     dispatch_order!(r, generic_vjp_theta::<Sys, B, N, M>(sys, bar, x, lie_bar, theta_bar))
 }

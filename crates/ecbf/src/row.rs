@@ -110,7 +110,8 @@ where
         sampled_active: false,
     };
     if opts.sampled_data && applies(sys, bar) {
-        let h0 = lie.eta[0] + opts.margin;
+        // The true h, not (h - margin) + margin, which loses h next to the boundary.
+        let h0 = bar.h(x);
         if let Some(s) = sampled_row(sys, x, h0, &lie.lg) {
             tape.sampled = Some(s);
             if s.b < row.b {
@@ -296,6 +297,9 @@ where
     check_order(p.len())?;
     opts.validate()?;
     check_len("p_bar", p_bar, p.len())?;
+    if let Some(tb) = &theta_bar {
+        check_len("theta_bar", tb, bar.params().len())?;
+    }
     crate::error::check_finite("row_bar.a", &row_bar.a)?;
     crate::error::check_finite("row_bar.b", &[row_bar.b])?;
     let r = p.len();

@@ -483,14 +483,17 @@ impl ConvexPolygon {
             });
         }
         let count = n / 2;
+        // Strictly convex and counter-clockwise: every vertex strictly on the left of every
+        // edge it is not on (local left turns alone would accept a star polygon).
         for i in 0..count {
             let j = (i + 1) % count;
-            let k = (i + 2) % count;
             let (ax, ay) = (vertices[2 * j] - vertices[2 * i], vertices[2 * j + 1] - vertices[2 * i + 1]);
-            let (bx, by) = (vertices[2 * k] - vertices[2 * j], vertices[2 * k + 1] - vertices[2 * j + 1]);
-            let cross = ax * by - ay * bx;
-            if cross <= 0.0 || ax * ax + ay * ay == 0.0 {
-                return Err(Error::NotConvex { vertex: j, cross });
+            for k in (0..count).filter(|&k| k != i && k != j) {
+                let (bx, by) = (vertices[2 * k] - vertices[2 * i], vertices[2 * k + 1] - vertices[2 * i + 1]);
+                let cross = ax * by - ay * bx;
+                if !(cross > 0.0) {
+                    return Err(Error::NotConvex { vertex: k, cross });
+                }
             }
         }
         let mut v = [0.0; 2 * MAX_VERTICES];

@@ -358,8 +358,6 @@ fn row_arguments() {
 }
 
 #[test]
-#[ignore = "bug: constraint_row_vjp checks theta_bar's length only after it has added into \
-            x_bar and p_bar, so a rejected call leaves the caller's accumulators modified"]
 fn row_vjp_leaves_the_buffers_alone_on_a_bad_theta_bar() {
     let di = DoubleIntegrator2D::new(0.02).unwrap();
     let c = Circle::new(&[0.0, 0.0, 0.5]).unwrap();

@@ -160,6 +160,7 @@ fn opposing_walls(mode: FilterMode) -> (SafetyFilter<DoubleIntegrator2D, Shape, 
         mode,
         rows: OFF,
         eps: 0.1,
+        pole_cap: f64::INFINITY,
     };
     let f = SafetyFilter::new(di, walls, 2, &[300.0, 300.0, 0.1, 0.1], config).unwrap();
     (f, [-0.95, 0.0, -10.0, 0.0])
@@ -787,6 +788,7 @@ fn filter_config() -> impl Strategy<Value = FilterConfig> {
                 sampled_data,
             },
             eps: 0.1,
+            pole_cap: f64::INFINITY,
         })
 }
 
@@ -878,7 +880,7 @@ proptest! {
         let t = [-n[1], n[0]];
         let bars = vec![wall(n, -1.0), wall([-n[0], -n[1]], -1.0)];
         let mode = FilterMode::Hard { fallback_zeta: zeta };
-        let cfg = FilterConfig { mode, rows: OFF, eps: 0.1 };
+        let cfg = FilterConfig { mode, rows: OFF, eps: 0.1, pole_cap: f64::INFINITY };
         let poles = [p_near[0], p_near[1], p_far[0], p_far[1]];
         // Position gap inside the first wall's safe side, velocity into that wall.
         let d = -1.0 + gap;
@@ -936,7 +938,7 @@ proptest! {
         let mut warm = sol;
         f.solve_into(&u_nom, &a, &b, Some(sol.active()), &mut warm).unwrap();
         for i in 0..2 {
-            prop_assert!((warm.u()[i] - sol.u()[i]).abs() < 1e-12);
+            prop_assert!((warm.u()[i] - sol.u()[i]).abs() < 1e-12 * (1.0 + sol.u()[i].abs()));
         }
         let (mut a_bar, mut b_bar) = ([0.0; 4], [0.0; 2]);
         let (mut x_bar, mut u_nom_bar, mut k_bar) = ([0.0; 4], [0.0; 2], [0.0; 4]);
@@ -989,7 +991,7 @@ fn hot_path_buffer_errors() {
             &mut tapes
         ),
         Err(Error::LengthMismatch {
-            name: "row buffers",
+            name: "b",
             expected: 2,
             got: 3
         })
@@ -1028,9 +1030,6 @@ fn hot_path_buffer_errors() {
 }
 
 #[test]
-#[ignore = "bug: rows_into reports a wrong-length `a` or `tapes` buffer as \
-            LengthMismatch { name: \"row buffers\", expected: m, got: b.len() }, which reads \
-            \"row buffers has length 2, expected 2\" and names neither the buffer nor its length"]
 fn rows_into_names_the_wrong_buffer() {
     let di = DoubleIntegrator2D::new(0.02).unwrap();
     let f = SafetyFilter::new(

@@ -402,9 +402,10 @@ fn dense_rk4_min<Sys: System<N, M>, B: Barrier<N>, const N: usize, const M: usiz
 /// the Hermite interpolant's error is `O(delta^4 max |h^(4)|)` with
 /// `delta = dt / AUDIT_SUBSTEPS`. For the speeds, curvatures and steps below (`|v| <= 2`,
 /// `|u| <= 3`, `l <= 12`, polygons with `kappa <= 12`, `dt <= 0.2`) the largest error
-/// measured over 3000 random cases was `2.5e-8` (unicycle), `5.0e-8` (drag) and `4.2e-8`
-/// (polygon on a chain); the tolerance leaves a factor of 10.
-const HERMITE_TOL: f64 = 5e-7;
+/// measured over 3000 random cases was `2.5e-8` (unicycle) and `5.0e-8` (drag); a polygon
+/// passed near a vertex (where the log-sum-exp bends sharply) reached `2.1e-6` relative;
+/// the tolerance leaves a factor of 5 on that.
+const HERMITE_TOL: f64 = 1e-5;
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]

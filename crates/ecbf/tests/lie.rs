@@ -624,9 +624,6 @@ proptest! {
 /// The generic VJP is linear in the cotangent: splitting off `lf_bar` must not change the
 /// result. With `|lf_bar| < 1e-6 |lg_bar|` the two-pass branch is taken.
 #[test]
-#[ignore = "bug: generic lie_vjp_x/lie_vjp_theta drop lf_bar when 0 < |lf_bar| < 1e-6 max|lg_bar| \
-            (two-pass branch weights the passes 1 and -1 instead of 1 and lf_bar - 1), so the \
-            VJP is off by lf_bar dL_f^r h/dx; the closed form on chains is exact"]
 fn generic_vjp_keeps_a_tiny_lf_bar() {
     let di = DoubleIntegrator2D::new(0.02).unwrap();
     let obs = Ellipse::new([0.1, -0.2, 6.0, 4.0, 0.4]).unwrap();
@@ -677,7 +674,6 @@ proptest! {
     /// `vjp(eta, 0, lg) + vjp(0, lf, 0)` and against central differences, for the unicycle,
     /// the point mass with drag and the double integrator with every planar shape.
     #[test]
-    #[ignore = "bug: generic VJPs drop a tiny lf_bar (see generic_vjp_keeps_a_tiny_lf_bar)"]
     fn tiny_lf_bar_vjp(s in planar_shape(), x in unicycle_state(), cot in tiny_lf_bar_cotangent()) {
         let no_lf = cotangent::<2>(2, cot.eta(), 0.0, &cot.lg);
         let lf_only = cotangent::<2>(2, &[0.0, 0.0], cot.lf_r, &[0.0, 0.0]);
@@ -782,24 +778,15 @@ fn relative_degree_errors_and_what_a_too_low_order_gives() {
     assert_eq!(l1.lg, [0.0, 0.0]);
     assert_eq!(l1.eta(), &[l2.eta[0]]);
     assert_eq!(l1.lf_r, l2.eta[1]);
-    // The same for a polygon on the double integrator (generic path, chain order unchecked).
+    // On a chain the order of a position barrier is checked whatever the path: a polygon
+    // (generic path) on the double integrator with r = 3.
     let di = DoubleIntegrator2D::new(0.05).unwrap();
     let sq = ConvexPolygon::new(&[0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0], 20.0).unwrap();
     let xd = [2.0, 0.5, -1.0, 0.2];
-    assert_eq!(
-        lie(&di, &sq, &xd, 3, 0.0),
-        Err(Error::RelativeDegree {
-            barrier: "polygon",
-            r: 3,
-            order: 2
-        })
-    );
+    assert_eq!(lie(&di, &sq, &xd, 3, 0.0), Err(Error::OrderMismatch { barrier: 3, chain: 2 }));
 }
 
 #[test]
-#[ignore = "bug: lie() checks the chain order only on the closed-form path: a barrier without \
-            a quadric (polygon) on the double integrator with r = 1 returns Ok with \
-            L_g h = [0, 0] instead of the documented Error::OrderMismatch"]
 fn order_mismatch_for_non_quadric_barriers_on_chains() {
     let di = DoubleIntegrator2D::new(0.05).unwrap();
     let sq = ConvexPolygon::new(&[0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0], 20.0).unwrap();
@@ -1003,8 +990,6 @@ fn non_finite_inputs() {
 }
 
 #[test]
-#[ignore = "bug: lie_vjp_x and lie_vjp_theta do not check the state: a NaN in x returns Ok \
-            with NaN gradients (documented: the errors of lie, which include NonFinite in x)"]
 fn vjps_reject_a_non_finite_state() {
     let di = DoubleIntegrator2D::new(0.05).unwrap();
     let car = Unicycle::new(0.05, 1).unwrap();

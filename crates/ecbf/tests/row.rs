@@ -221,8 +221,16 @@ where
     let r = p.len();
     let (row, b_ecbf, b_s, sampled_active) = branches(sys, bar, x, p, opts);
     if let Some(bs) = b_s {
-        // Away from the kink of min(b_ecbf, b_s).
+        // Away from the kink of min(b_ecbf, b_s): a relative gap at x, and the same branch
+        // at every point of the difference stencil.
         prop_assume!((b_ecbf - bs).abs() > 1e-4 * (1.0 + b_ecbf.abs().max(bs.abs())));
+        for k in 0..N {
+            for t in [-2.0, -1.0, 1.0, 2.0] {
+                let mut xt = *x;
+                xt[k] += t * common::FD_STEP;
+                prop_assume!(branches(sys, bar, &xt, p, opts).3 == sampled_active);
+            }
+        }
     }
     let obj = |row: ConstraintRow<M>| {
         row.a

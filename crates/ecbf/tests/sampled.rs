@@ -736,10 +736,6 @@ fn lie_of_the_chain_gives_the_gradient_used_by_the_row() {
 }
 
 #[test]
-#[ignore = "bug: row_with_gains recovers h(x) as (h - margin) + margin, off by up to \
-            eps * margin: 1e-18 m from a wall with margin 0.01 the row sees h = 1.7e-18 and \
-            b_s = -2.9e17 instead of -5e17 (less conservative than the guarantee needs); at \
-            h = 1e-19 it sees h = 0 and drops the sampled-data row (None)"]
 fn sampled_row_survives_a_margin_larger_than_h() {
     // The wall x >= 0 (h = x) on the double integrator, moving in at 1 m/s.
     let di = DoubleIntegrator2D::new(0.02).unwrap();

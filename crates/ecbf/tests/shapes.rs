@@ -394,39 +394,41 @@ fn parameter_validation_polygon() {
 
 #[test]
 fn polygon_convexity_and_orientation() {
-    // Clockwise square: the first turn (at vertex 1) has cross product -1.
+    // Clockwise square: vertex 2 = (1, 1) lies on the right of the first edge (0,0)->(0,1),
+    // cross product -1.
     let cw = [0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 0.0];
     assert_eq!(
         ConvexPolygon::new(&cw, 10.0),
         Err(Error::NotConvex {
-            vertex: 1,
+            vertex: 2,
             cross: -1.0
         })
     );
-    // A reflex vertex: (0,0), (2,0), (2,2), (1,0.5) turns right at vertex 3.
+    // A reflex vertex: (0,0), (2,0), (2,2), (1,0.5): vertex 0 lies on the right of the edge
+    // (2,2) -> (1,0.5), cross (-1)(-2) - (-1.5)(-2) = -1.
     let dart = [0.0, 0.0, 2.0, 0.0, 2.0, 2.0, 1.0, 0.5];
     assert_eq!(
         ConvexPolygon::new(&dart, 10.0),
         Err(Error::NotConvex {
-            vertex: 3,
+            vertex: 0,
             cross: -1.0
         })
     );
-    // Collinear vertices are not strictly convex.
+    // Collinear vertices are not strictly convex: vertex 2 on the line of edge 0.
     let flat = [0.0, 0.0, 1.0, 0.0, 2.0, 0.0, 1.0, 1.0];
     assert_eq!(
         ConvexPolygon::new(&flat, 10.0),
         Err(Error::NotConvex {
-            vertex: 1,
+            vertex: 2,
             cross: 0.0
         })
     );
-    // A repeated vertex gives a zero-length edge.
+    // A repeated vertex: vertex 2 coincides with the end of edge 0.
     let dup = [0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 1.0];
     assert_eq!(
         ConvexPolygon::new(&dup, 10.0),
         Err(Error::NotConvex {
-            vertex: 1,
+            vertex: 2,
             cross: 0.0
         })
     );
@@ -449,9 +451,6 @@ fn pentagram() -> Vec<f64> {
 }
 
 #[test]
-#[ignore = "bug: ConvexPolygon::new checks only that each turn is a strict left turn, not \
-            that the boundary winds once; a pentagram (regular pentagon visited 0,2,4,1,3) \
-            is accepted and its h describes the inner pentagon, not the given polygon"]
 fn polygon_rejects_a_self_intersecting_star() {
     assert!(
         matches!(
@@ -705,7 +704,7 @@ fn shape_new_for_every_kind() {
             &[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 0.0]
         ),
         Err(Error::NotConvex {
-            vertex: 1,
+            vertex: 2,
             cross: -1.0
         })
     );
