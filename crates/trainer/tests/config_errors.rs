@@ -54,6 +54,22 @@ fn refuses(toml: &str, field: &str, value: &str, reason: &str) {
     }
 }
 
+/// As [`refuses`], for a reason written by a lower crate (`ecbf`'s shape checks): the
+/// field and the value exactly, the reason by its start.
+fn refuses_starting(toml: &str, field: &str, value: &str, reason_start: &str) {
+    match Config::from_toml_str(toml) {
+        Err(Error::Config {
+            field: f,
+            value: v,
+            reason: r,
+        }) => {
+            assert_eq!((f.as_str(), v.as_str()), (field, value), "for\n{toml}");
+            assert!(r.starts_with(reason_start), "reason `{r}` for\n{toml}");
+        }
+        other => panic!("expected a config error on `{field}`, got {other:?} for\n{toml}"),
+    }
+}
+
 #[test]
 fn shipped_configs_load_and_round_trip() {
     let mut names: Vec<String> = std::fs::read_dir(configs_dir())
@@ -615,11 +631,11 @@ fn bad_upper_limit_names_u_max() {
 
 #[test]
 fn shapes_and_their_dimensions() {
-    refuses(
+    refuses_starting(
         &format!("{BASE}[[env.obstacles]]\nshape = \"blob\"\n"),
         "env.obstacles[0].shape",
         "blob",
-        "unknown shape `blob` (known: ellipse, ellipsoid, circle, sphere, half_plane, half_space, polygon)",
+        "unknown shape `blob` (known: ellipse, ellipsoid, circle, sphere, half_plane, half_space, polygon",
     );
     for shape in ["sphere", "ellipsoid", "half_space"] {
         refuses(
@@ -719,13 +735,13 @@ fn obstacle_fields() {
         "-1",
         "must be non-negative",
     );
-    refuses(
+    refuses_starting(
         &format!(
             "{BASE}[[env.obstacles]]\nshape = \"polygon\"\nvertices = [0.0, 0.0, 0.0, 1.0, 1.0, 0.0]\n"
         ),
         "env.obstacles[0].vertices",
         "[0.0, 0.0, 0.0, 1.0, 1.0, 0.0]",
-        "polygon: the vertices must be in counter-clockwise order and strictly convex; the turn at vertex 1 has cross product -1",
+        "polygon: the vertices must be in counter-clockwise order and strictly convex",
     );
     refuses(
         &format!(
@@ -755,6 +771,23 @@ fn start_box_and_margins() {
         "0",
         "must be positive",
     );
+    refuses(
+        &format!("{BASE}[ecbf]\npole_cap_dt = 0.0\n"),
+        "ecbf.pole_cap_dt",
+        "0",
+        "must be positive",
+    );
+    refuses(
+        &format!("{BASE}[ecbf]\npole_cap_dt = inf\n"),
+        "ecbf.pole_cap_dt",
+        "inf",
+        "must be finite",
+    );
+    // The cap p dt <= pole_cap_dt applies where the sampled-data row does not.
+    assert_eq!(common::toml(BASE).pole_cap(), f64::INFINITY);
+    let uni = common::toml(&format!("{}[ecbf]\npole_cap_dt = 0.4\n", common::UNICYCLE));
+    assert_eq!(uni.pole_cap(), 0.4 / 0.02);
+    assert_eq!(common::toml(common::DRAG).pole_cap(), 0.5 / 0.02);
     refuses(
         &format!("{BASE}[ecbf]\nh_margin = 0.5\n"),
         "ecbf.h_margin",

@@ -91,53 +91,68 @@ fn drag_hard() {
     check("drag", &common::toml(common::DRAG), QpKind::Hard);
 }
 
-/// Poles of the gradcheck's episodes that sit exactly on their validity bound
-/// (`max(o_i, b_i) = b_i`), out of all poles.
-fn binding_bounds(c: &Config) -> (usize, usize) {
+/// Over the gradcheck's episodes: the poles that sit exactly on their validity bound
+/// (`max(o_i, b_i) = b_i`), those of them whose bound depends on a free earlier pole
+/// (`i >= 2` with `p_1..p_(i-1)` not all on their bounds, so `dL/dp_i` reaches the
+/// network through `db_i/dp_j`), and all poles.
+fn binding_bounds(c: &Config) -> (usize, usize, usize) {
     let problem = problem(c).unwrap();
     let state = TrainState::new(c).unwrap();
     let opts = GradcheckOptions::default();
-    let (mut binding, mut total) = (0, 0);
+    let (mut binding, mut through, mut total) = (0, 0, 0);
     for ep in sample_episodes(c, opts.seed, Stream::Other(1), opts.episodes).unwrap() {
         let p = common::poles(&*problem, &state.net, &ep);
         let r = c.order();
         for (j, e) in ep.envs.iter().enumerate() {
             let eta0 = problem.eta0(j, e, &ep.x0).unwrap();
             let pj = &p[j * r..(j + 1) * r];
+            let mut free_before = false;
             for i in 1..=r {
                 let b = ecbf::validity_bound(i, &eta0, &pj[..i - 1], c.ecbf().eps).unwrap();
                 assert!(pj[i - 1] >= b);
-                binding += usize::from(pj[i - 1] == b);
+                let on_bound = pj[i - 1] == b;
+                binding += usize::from(on_bound);
+                through += usize::from(on_bound && free_before && i < r);
+                free_before |= !on_bound;
                 total += 1;
             }
         }
     }
-    (binding, total)
+    (binding, through, total)
 }
 
-/// Moving starts (a whole-state start box over the velocities): the approach raises
-/// `b_1 = -h'/h + eps` above the fresh net's output, so the head returns the bound, and
-/// the gradient through it (to the earlier poles) is checked too. At rest every bound
-/// is `eps` and never binds.
+/// Moving starts (whole-state start boxes): with an approach velocity the bound
+/// `b_1 = -h'/h + eps` exceeds the fresh net's output, so the head returns the bound and
+/// no gradient may reach `o_1`; with an approach acceleration on the triple integrator
+/// (`h' = 0`, `h'' < 0`) `b_2 = -v_1'/v_1 + eps = -h''/(p_1 h) + eps` binds while `p_1`
+/// is the network's, so `dL/dp_2` reaches the network through `db_2/dp_1`. At rest every
+/// bound is `eps` and none binds.
 #[test]
 fn moving_starts_bind_the_bounds_and_match() {
     let rest = common::config("double_integrator.toml");
-    let (binding, total) = binding_bounds(&rest);
     assert_eq!(
-        (binding, total),
-        (0, 8),
+        binding_bounds(&rest),
+        (0, 0, 8),
         "at rest the bounds should not bind"
     );
-    for text in [
-        common::MOVING_DI.to_owned(),
-        "[system]\norder = 3\n[task]\nstart_low = [-1.2, -0.2, 0.5, -0.5, 0.0, 0.0]\nstart_high = [-0.8, 0.2, 1.5, 0.5, 0.0, 0.0]\n".to_owned(),
-    ] {
-        let moving = common::toml(&text);
-        let (binding, total) = binding_bounds(&moving);
-        eprintln!("{binding} of {total} poles on their bound");
-        assert!(binding >= 2, "only {binding} of {total} poles on their bound");
+    let moving = common::toml(common::MOVING_DI);
+    let (binding, _, total) = binding_bounds(&moving);
+    assert!(
+        binding >= 2,
+        "only {binding} of {total} poles on their bound"
+    );
+    let accelerating = common::toml(
+        "[system]\norder = 3\n[task]\nstart_low = [-1.2, -0.2, 0.0, 0.0, 1.0, -0.5]\nstart_high = [-0.8, 0.2, 0.0, 0.0, 3.0, 0.5]\n",
+    );
+    let (binding, through, total) = binding_bounds(&accelerating);
+    eprintln!("{binding} of {total} poles on their bound, {through} through a free pole");
+    assert!(
+        through >= 2,
+        "only {through} of {total} bounds bind on a free earlier pole"
+    );
+    for cfg in [&moving, &accelerating] {
         for kind in [QpKind::Slack, QpKind::Hard] {
-            check("moving starts", &moving, kind);
+            check("moving starts", cfg, kind);
         }
     }
 }

@@ -408,8 +408,25 @@ fn a_state_of_another_config_is_refused() {
         );
     }
     // The unicycle's state has 4 entries like the double integrator's, and an ellipse: the
-    // same layout and order, so the net can run it.
-    state.check_fits(&common::toml(common::UNICYCLE)).unwrap();
+    // same layout and order, but the net records the system it was trained for.
+    let err = state
+        .check_fits(&common::toml(common::UNICYCLE))
+        .unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "shape mismatch: network trained for `system Integrator { order: 2, dim: 2 }; relative degree 2; obstacle shapes ellipse; context None` cannot run a config for `system Unicycle; relative degree 2; obstacle shapes ellipse; context None`"
+    );
+    // Circles and walls have parameter vectors of the same length; the shape is recorded.
+    let circle = "[system]\norder = 2\n[[env.obstacles]]\nshape = \"circle\"\n";
+    let wall = "[system]\norder = 2\n[[env.obstacles]]\nshape = \"half_plane\"\n";
+    let on_circles = TrainState::new(&common::toml(circle)).unwrap();
+    let err = on_circles.check_fits(&common::toml(wall)).unwrap_err();
+    assert!(err.to_string().contains("obstacle shapes circle; context None` cannot run a config for `system Integrator { order: 2, dim: 2 }; relative degree 2; obstacle shapes half_plane"), "{err}");
+    // The one-obstacle net serves every obstacle of the two-obstacle scenario (the paper's
+    // protocol).
+    state
+        .check_fits(&common::config("multiple_obstacles.toml"))
+        .unwrap();
 }
 
 /// `check_fits` documents that it checks the learning rate too.

@@ -75,29 +75,33 @@ struct Case {
     kind: QpKind,
 }
 
-/// A sampled episode of `cfg` with poles `p_(j,i) = b_i + offsets[j r + i - 1]` chosen
-/// sequentially from the bounds at its start.
-fn case(cfg: Config, seed: u64, hard: bool, offsets: &[f64]) -> Case {
+/// A sampled episode of `cfg` with poles `p_(j,i) = min(b_i + offsets[j r + i - 1], cap)`
+/// chosen sequentially from the bounds at its start (`cap`: the config's pole cap, `+inf`
+/// on chains); `None` when a bound exceeds the cap (no valid poles exist).
+fn case(cfg: Config, seed: u64, hard: bool, offsets: &[f64]) -> Option<Case> {
     let problem = problem(&cfg).unwrap();
     let episode = sample_episode(&cfg, &mut episode_rng(seed, Stream::Other(77), 0)).unwrap();
-    let r = cfg.order();
+    let (r, cap) = (cfg.order(), cfg.pole_cap());
     let mut p = vec![0.0; episode.envs.len() * r];
     for (j, e) in episode.envs.iter().enumerate() {
         let eta0 = problem.eta0(j, e, &episode.x0).unwrap();
         let (pj, bj) = ecbf::sequential_poles(&eta0, cfg.ecbf().eps, |i, b| {
-            b + offsets[(j * r + i - 1) % offsets.len()]
+            (b + offsets[(j * r + i - 1) % offsets.len()]).min(cap)
         })
         .unwrap();
-        assert!((0..r).all(|i| pj[i] >= bj[i]));
+        if (0..r).any(|i| bj[i] > cap) {
+            return None;
+        }
+        assert!((0..r).all(|i| pj[i] >= bj[i] && pj[i] <= cap));
         p[j * r..(j + 1) * r].copy_from_slice(&pj[..r]);
     }
     let kind = if hard { QpKind::Hard } else { QpKind::Slack };
-    Case {
+    Some(Case {
         cfg,
         episode,
         p,
         kind,
-    }
+    })
 }
 
 /// What one check covered.
@@ -203,7 +207,9 @@ macro_rules! fd_property {
             fn $name(seed in any::<u64>(), hard in any::<bool>(), moving in any::<bool>(), offsets in $offsets) {
                 // Non-vacuity is asserted over many cases below, not per case: with poles
                 // of 1000 and more a whole case can be too kinked to check.
-                check(&case(config($scenario, moving), seed, hard, &offsets));
+                let c = case(config($scenario, moving), seed, hard, &offsets);
+                prop_assume!(c.is_some(), "a validity bound above the pole cap");
+                check(&c.unwrap());
             }
         }
     };
@@ -293,7 +299,8 @@ fn large_poles_exercise_the_sampled_data_branch() {
             seed,
             seed % 3 == 0,
             &offsets,
-        );
+        )
+        .expect("chains have no pole cap");
         let sampled = sampled_active_steps(&c);
         let cov = check(&c);
         if sampled > 0 {
@@ -335,7 +342,10 @@ fn finite_difference_cases_exercise_the_qp() {
         for seed in 0..cases {
             let (hard, moving) = (seed % 2 == 0, seed / 2 % 2 == 0);
             let offsets: Vec<f64> = (0..8).map(|i| ((seed + i) % 4) as f64 * 2.5).collect();
-            let cov = check(&case(config(scenario, moving), seed, hard, &offsets));
+            let c = case(config(scenario, moving), seed, hard, &offsets);
+            let cov = check(
+                &c.unwrap_or_else(|| panic!("{scenario:?} seed {seed}: a bound above the cap")),
+            );
             checked += cov.checked;
             coordinates += cov.coordinates;
             with_active += usize::from(cov.active_steps > 0);
@@ -368,7 +378,7 @@ fn moving_starts_raise_the_bounds() {
     let problem = problem(&cfg).unwrap();
     let mut raised = 0;
     for seed in 0..16 {
-        let c = case(cfg.clone(), seed, false, &[0.0]);
+        let c = case(cfg.clone(), seed, false, &[0.0]).expect("chains have no pole cap");
         let eta0 = problem.eta0(0, &c.episode.envs[0], &c.episode.x0).unwrap();
         raised += usize::from(eta0[1] < 0.0 && c.p[0] > 1.0);
     }

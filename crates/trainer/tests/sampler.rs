@@ -135,12 +135,45 @@ fn admissible(c: &Config, seed: u64, index: u64) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+/// An obstacle whose distribution often covers the goal: the rejection rule at the goal
+/// (not only at the start) decides which draws are kept.
+const NEAR_GOAL: &str = "[system]\norder = 2\n[[env.obstacles]]\nshape = \"circle\"\ncenter_mean = [1.0, 0.3]\ncenter_std = 0.2\n";
+
+/// The goal rule matters for [`NEAR_GOAL`]: the kept draws crowd the threshold at the
+/// goal (the smallest `h` there is just above `min_h_start_goal`), while the same centres
+/// unconditioned would cover the goal in many draws.
+#[test]
+fn draws_near_the_goal_are_rejected() {
+    let c = common::toml(NEAR_GOAL);
+    let eps = sample_episodes(&c, 9, Stream::Test, 400).unwrap();
+    let goal = &c.task().goal;
+    let min = eps
+        .iter()
+        .map(|e| h_at(&c, 0, &e.envs[0], goal))
+        .fold(f64::INFINITY, f64::min);
+    assert!((0.1..0.3).contains(&min), "smallest h at the goal {min}");
+    // Unconditioned: |c - goal| < r for a large share of c ~ N((1, 0.3), 0.2^2 I), r ~ 0.4.
+    let mut rng = episode_rng(9, Stream::Other(5), 0);
+    let covered = (0..1000)
+        .filter(|_| {
+            let dx: f64 = rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut rng);
+            let dy: f64 = rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut rng);
+            (0.2 * dx).hypot(0.3 + 0.2 * dy) < 0.4
+        })
+        .count();
+    assert!(
+        covered > 300,
+        "only {covered} of 1000 centres cover the goal"
+    );
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(128))]
     #[test]
-    fn every_draw_is_admissible(seed in any::<u64>(), index in any::<u64>(), which in 0usize..6) {
+    fn every_draw_is_admissible(seed in any::<u64>(), index in any::<u64>(), which in 0usize..7) {
         let c = match which {
             0 => common::config("multiple_obstacles.toml"),
+            6 => common::toml(NEAR_GOAL),
             1 => common::config("quadruple_integrator.toml"),
             2 => common::toml(common::MOVING_DI),
             3 => common::toml(common::DI3D_ELLIPSOID),
@@ -284,4 +317,31 @@ fn h_at_and_barrier_of_bad_parameters() {
         err.to_string(),
         "shape mismatch: obstacle 1 of a config with 1 obstacles"
     );
+}
+
+/// Systems without the sampled-data row cap the poles at `pole_cap_dt / dt`; a start whose
+/// validity bound `b_1 = -h'/h + eps` exceeds the cap admits no valid poles, so the net's
+/// head refuses it and the whole training batch (or evaluation) fails. With moving starts
+/// (about 1 in 5000 draws here: close to the obstacle and fast) the sampler must reject
+/// such starts like those too close to an obstacle.
+#[test]
+#[ignore = "bug: the sampler accepts starts whose validity bound exceeds the pole cap (moving starts on the unicycle or the drag point mass); net_poles then fails with BoundAboveCap and the training iteration or evaluation aborts"]
+fn every_draw_admits_poles_under_the_cap() {
+    for text in [
+        format!(
+            "{}start_low = [-1.2, -0.2, -0.3, 0.5]\nstart_high = [-0.8, 0.2, 0.3, 1.2]\n",
+            common::UNICYCLE
+        ),
+        "[system]\nkind = \"drag\"\n[task]\nstart_low = [-1.2, -0.2, 0.5, -0.3]\nstart_high = [-0.8, 0.2, 1.5, 0.3]\n".to_owned(),
+    ] {
+        let c = common::toml(&text);
+        let problem = trainer::problem::problem(&c).unwrap();
+        let cap = c.pole_cap();
+        assert!(cap.is_finite());
+        for (i, ep) in sample_episodes(&c, 0, Stream::Test, 5000).unwrap().iter().enumerate() {
+            let eta0 = problem.eta0(0, &ep.envs[0], &ep.x0).unwrap();
+            let (_, b) = ecbf::sequential_poles(&eta0, c.ecbf().eps, |_, b| b).unwrap();
+            assert!(b[0] <= cap && b[1] <= cap, "{:?} episode {i}: bounds {:?} above the cap {cap}: {ep:?}", c.system(), &b[..2]);
+        }
+    }
 }

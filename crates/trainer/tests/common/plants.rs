@@ -31,6 +31,7 @@ pub fn settings<const N: usize>(cfg: &Config) -> PlantSettings<N> {
             margin: cfg.ecbf().h_margin,
             sampled_data: cfg.ecbf().sampled_data,
         },
+        pole_cap: cfg.pole_cap(),
         shapes: cfg.shapes().to_vec(),
     }
 }
