@@ -37,7 +37,10 @@ pub fn run(args: &EvalArgs) -> ExitCode {
         "--out",
         &args.out,
         true,
-        &[("--config", args.config.as_path()), ("--model", args.model.as_path())],
+        &[
+            ("--config", args.config.as_path()),
+            ("--model", args.model.as_path()),
+        ],
     ) {
         eprintln!("error: {e}");
         return ExitCode::from(2);

@@ -46,7 +46,10 @@ pub fn run(args: &GradcheckArgs) -> ExitCode {
         return fail("--episodes and --directions must be at most 10000");
     }
     if !(args.tolerance.is_finite() && args.tolerance > 0.0) {
-        return fail(format!("--tolerance must be finite and positive, got {}", args.tolerance));
+        return fail(format!(
+            "--tolerance must be finite and positive, got {}",
+            args.tolerance
+        ));
     }
     let cfg = match Config::load(&args.config) {
         Ok(c) => c,

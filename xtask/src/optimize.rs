@@ -61,7 +61,9 @@ pub fn run(args: &OptimizeArgs) -> ExitCode {
         Ok((msg, violated)) => {
             println!("{msg}");
             if violated {
-                eprintln!("error: safety violation: the best poles' trajectory has h < 0 over continuous time");
+                eprintln!(
+                    "error: safety violation: the best poles' trajectory has h < 0 over continuous time"
+                );
                 ExitCode::from(EXIT_VIOLATION)
             } else {
                 ExitCode::SUCCESS
@@ -92,24 +94,38 @@ fn optimize(args: &OptimizeArgs) -> Result<(String, bool), String> {
         .map_err(|e| format!("--env: {m} obstacles: {e}"))?
     };
     let settings = match &args.protocol {
-        Some(p) => eval::Table1Config::load(p).map_err(|e| e.to_string())?.optimum().clone(),
-        None => eval::Table1Config::embedded().map_err(|e| e.to_string())?.optimum().clone(),
+        Some(p) => eval::Table1Config::load(p)
+            .map_err(|e| e.to_string())?
+            .optimum()
+            .clone(),
+        None => eval::Table1Config::embedded()
+            .map_err(|e| e.to_string())?
+            .optimum()
+            .clone(),
     };
     let problem = problem(&cfg).map_err(|e| e.to_string())?;
     let mut envs = Vec::with_capacity(m);
     for (j, text) in args.envs.iter().enumerate() {
         let v = parse_list(&format!("--env #{}", j + 1), text)?;
-        trainer::sampler::barrier(&cfg, j, &v).map_err(|err| format!("--env #{} `{text}`: {err}", j + 1))?;
+        trainer::sampler::barrier(&cfg, j, &v)
+            .map_err(|err| format!("--env #{} `{text}`: {err}", j + 1))?;
         envs.push(v);
     }
     let x0 = parse_list("--x0", &args.x0)?;
     if x0.len() != cfg.state_dim() {
-        return Err(format!("--x0: the config's system has n = {} states, got {}", cfg.state_dim(), x0.len()));
+        return Err(format!(
+            "--x0: the config's system has n = {} states, got {}",
+            cfg.state_dim(),
+            x0.len()
+        ));
     }
     for (j, e) in envs.iter().enumerate() {
         let eta0 = problem.eta0(j, e, &x0).map_err(|e| e.to_string())?;
         if eta0[0] <= 0.0 {
-            return Err(format!("--x0 starts inside or on obstacle #{} (within the margin)", j + 1));
+            return Err(format!(
+                "--x0 starts inside or on obstacle #{} (within the margin)",
+                j + 1
+            ));
         }
     }
     let episode = Episode { envs, x0 };
@@ -117,15 +133,20 @@ fn optimize(args: &OptimizeArgs) -> Result<(String, bool), String> {
     let ours = match &args.model {
         Some(path) => {
             let net = AlphaNet::load_json(path).map_err(|e| e.to_string())?;
-            eval::protocol::check_net(&cfg, &net).map_err(|e| format!("{}: {e}", path.display()))?;
+            eval::protocol::check_net(&cfg, &net)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
             let mut ws: Vec<_> = (0..m).map(|_| net.workspace()).collect();
             let p = ours_poles(&*problem, &net, &episode, &mut ws).map_err(|e| e.to_string())?;
             Some(run_episode(&*problem, &mut *rollout, &episode, &p).map_err(|e| e.to_string())?)
         }
         None => None,
     };
-    let incumbents: Vec<Incumbent<'_>> = ours.iter().map(|eval| Incumbent { name: "ours", eval }).collect();
-    let out = global_optimum(&*problem, &mut *rollout, &episode, &incumbents, &settings).map_err(|e| e.to_string())?;
+    let incumbents: Vec<Incumbent<'_>> = ours
+        .iter()
+        .map(|eval| Incumbent { name: "ours", eval })
+        .collect();
+    let out = global_optimum(&*problem, &mut *rollout, &episode, &incumbents, &settings)
+        .map_err(|e| e.to_string())?;
     let r = cfg.order();
     let result = Output {
         loss: out.eval.loss,
@@ -141,7 +162,9 @@ fn optimize(args: &OptimizeArgs) -> Result<(String, bool), String> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
     alphanet::write_atomic(&args.out, text.as_bytes()).map_err(|e| e.to_string())?;
-    let ours_text = ours.as_ref().map_or(String::new(), |o| format!(" (Ours {:.4})", o.loss));
+    let ours_text = ours
+        .as_ref()
+        .map_or(String::new(), |o| format!(" (Ours {:.4})", o.loss));
     Ok((
         format!(
             "wrote {}: loss {:.4}{ours_text}, poles {:?}, {} rollouts, from {}",

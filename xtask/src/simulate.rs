@@ -93,7 +93,11 @@ fn with_obstacles(cfg: &Config, m: usize) -> Result<Config, String> {
     .map_err(|e| format!("--env: {m} obstacles: {e}"))
 }
 
-fn poles(args: &SimulateArgs, problem: &dyn Problem, episode: &Episode) -> Result<Vec<f64>, String> {
+fn poles(
+    args: &SimulateArgs,
+    problem: &dyn Problem,
+    episode: &Episode,
+) -> Result<Vec<f64>, String> {
     let cfg = problem.config();
     let (r, m) = (cfg.order(), episode.envs.len());
     match (&args.model, &args.p) {
@@ -108,7 +112,10 @@ fn poles(args: &SimulateArgs, problem: &dyn Problem, episode: &Episode) -> Resul
         (None, Some(text)) => {
             let p = parse_list("--p", text)?;
             if p.len() != r {
-                return Err(format!("--p: the system has relative degree r = {r}, got {} poles in `{text}`", p.len()));
+                return Err(format!(
+                    "--p: the system has relative degree r = {r}, got {} poles in `{text}`",
+                    p.len()
+                ));
             }
             if let Some(v) = p.iter().find(|v| **v <= 0.0) {
                 return Err(format!("--p: poles must be positive, got {v} in `{text}`"));
@@ -146,12 +153,18 @@ fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
     let mut envs = Vec::new();
     for (j, text) in args.envs.iter().enumerate() {
         let v = parse_list(&format!("--env #{}", j + 1), text)?;
-        trainer::sampler::barrier(&cfg, j, &v).map_err(|err| format!("--env #{} `{text}`: {err}", j + 1))?;
+        trainer::sampler::barrier(&cfg, j, &v)
+            .map_err(|err| format!("--env #{} `{text}`: {err}", j + 1))?;
         envs.push(v);
     }
     let x0 = parse_list("--x0", &args.x0)?;
     if x0.len() != n {
-        return Err(format!("--x0: the config's system has n = {n} states, got {} in `{}`", x0.len(), args.x0).into());
+        return Err(format!(
+            "--x0: the config's system has n = {n} states, got {} in `{}`",
+            x0.len(),
+            args.x0
+        )
+        .into());
     }
     let margin = cfg.ecbf().h_margin;
     for (j, e) in envs.iter().enumerate() {
@@ -168,8 +181,14 @@ fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
     let episode = Episode { envs, x0 };
     let poles = poles(args, &*problem, &episode)?;
     let mut rollout = problem.rollout().map_err(|e| e.to_string())?;
-    let kind = if args.slack { QpKind::Slack } else { QpKind::Hard };
-    let out = rollout.forward(&episode, &poles, kind).map_err(|e| e.to_string())?;
+    let kind = if args.slack {
+        QpKind::Slack
+    } else {
+        QpKind::Hard
+    };
+    let out = rollout
+        .forward(&episode, &poles, kind)
+        .map_err(|e| e.to_string())?;
     let audit = rollout.audit().map_err(|e| e.to_string())?;
     let tr = rollout.trajectory();
     let (mi, m) = (tr.inputs, tr.obstacles);
@@ -197,7 +216,10 @@ fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
             let _ = write!(csv, ",{v}");
         }
         if t < steps {
-            for v in tr.u_perf[t * mi..(t + 1) * mi].iter().chain(&tr.u[t * mi..(t + 1) * mi]) {
+            for v in tr.u_perf[t * mi..(t + 1) * mi]
+                .iter()
+                .chain(&tr.u[t * mi..(t + 1) * mi])
+            {
                 let _ = write!(csv, ",{v}");
             }
             for v in &tr.delta[t * m..(t + 1) * m] {
@@ -216,7 +238,11 @@ fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
     }
     alphanet::write_atomic(&args.out, csv.as_bytes()).map_err(|e| e.to_string())?;
     let p_text: Vec<String> = poles.chunks(r).map(|c| format!("{c:.4?}")).collect();
-    let method = if audit.exact { "exact" } else { "sampled estimate" };
+    let method = if audit.exact {
+        "exact"
+    } else {
+        "sampled estimate"
+    };
     let summary = format!(
         "wrote {} ({} samples): loss {:.4}, poles {}, min h over continuous time {:.4e} ({method}), infeasible hard-QP steps {}",
         args.out.display(),

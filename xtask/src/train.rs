@@ -70,7 +70,9 @@ fn prepare(args: &TrainArgs) -> Result<(Config, TrainState, PathBuf), String> {
             }
         }
         let cfg = match args.iterations {
-            Some(n) => ck_cfg.with(|r| r.train.iterations = n).map_err(|e| e.to_string())?,
+            Some(n) => ck_cfg
+                .with(|r| r.train.iterations = n)
+                .map_err(|e| e.to_string())?,
             None => ck_cfg,
         };
         state.check_fits(&cfg).map_err(|e| e.to_string())?;
@@ -141,7 +143,10 @@ pub fn run(args: &TrainArgs) -> ExitCode {
                     last.loss
                 );
             } else {
-                println!("nothing to do: {} of {total} iterations already done", state.iteration);
+                println!(
+                    "nothing to do: {} of {total} iterations already done",
+                    state.iteration
+                );
             }
             println!("wrote {}", RunFiles::in_dir(&out).model.display());
             ExitCode::SUCCESS

@@ -160,7 +160,7 @@ impl HeadTape {
     /// # Ok::<(), alphanet::AlphaNetError>(())
     /// ```
     pub fn set_cap(&mut self, p_max: f64) -> Result<()> {
-        if !(p_max > 0.0) {
+        if p_max.is_nan() || p_max <= 0.0 {
             return Err(AlphaNetError::InvalidCap(p_max));
         }
         self.cap = p_max;
@@ -208,7 +208,11 @@ pub fn head_forward(
             .map_err(|source| AlphaNetError::Bound { i, source })?;
         let k = i - 1;
         if b > tape.cap {
-            return Err(AlphaNetError::BoundAboveCap { i, bound: b, cap: tape.cap });
+            return Err(AlphaNetError::BoundAboveCap {
+                i,
+                bound: b,
+                cap: tape.cap,
+            });
         }
         // Tie -> bound branch: ReLU'(0) = 0 in ReLU(o - b) + b.
         let bound = o[k] <= b;

@@ -174,7 +174,13 @@ impl<const N: usize, const D: usize> System<N, D> for IntegratorChain<N, D> {
     #[inline]
     fn input_matrix<S: Scalar>(&self, _x: &[S; N]) -> [[S; D]; N] {
         std::array::from_fn(|i| {
-            std::array::from_fn(|j| if i + D >= N && i - (N - D) == j { S::one() } else { S::zero() })
+            std::array::from_fn(|j| {
+                if i + D >= N && i - (N - D) == j {
+                    S::one()
+                } else {
+                    S::zero()
+                }
+            })
         })
     }
 
@@ -214,7 +220,12 @@ impl<const N: usize, const D: usize> System<N, D> for IntegratorChain<N, D> {
     /// `(Phi^T x_next_bar, Gamma^T x_next_bar)`; the step is linear, so `x` and `u` are not
     /// read.
     #[inline]
-    fn step_vjp(&self, _x: &[f64; N], _u: &[f64; D], x_next_bar: &[f64; N]) -> ([f64; N], [f64; D]) {
+    fn step_vjp(
+        &self,
+        _x: &[f64; N],
+        _u: &[f64; D],
+        x_next_bar: &[f64; N],
+    ) -> ([f64; N], [f64; D]) {
         let r = N / D;
         let c = &self.coef;
         let mut x_bar = [0.0; N];

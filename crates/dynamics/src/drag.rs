@@ -120,7 +120,13 @@ impl<const N: usize, const D: usize> System<N, D> for PointMassDrag<N, D> {
     #[inline]
     fn input_matrix<S: Scalar>(&self, _x: &[S; N]) -> [[S; D]; N] {
         std::array::from_fn(|i| {
-            std::array::from_fn(|j| if i >= D && i - D == j { S::one() } else { S::zero() })
+            std::array::from_fn(|j| {
+                if i >= D && i - D == j {
+                    S::one()
+                } else {
+                    S::zero()
+                }
+            })
         })
     }
 

@@ -460,7 +460,12 @@ pub fn lqr_feedback<Sys: System<N, M> + ?Sized, const N: usize, const M: usize>(
     let g = sys.input_matrix(x_ref);
     let f = sys.drift(x_ref);
     for i in 0..N {
-        let scale: f64 = f[i].abs() + g[i].iter().zip(u_ref).map(|(a, b)| (a * b).abs()).sum::<f64>();
+        let scale: f64 = f[i].abs()
+            + g[i]
+                .iter()
+                .zip(u_ref)
+                .map(|(a, b)| (a * b).abs())
+                .sum::<f64>();
         if phi[i].abs() > 1e-9 * scale.max(f64::MIN_POSITIVE) && phi[i] != 0.0 {
             return Err(Error::NotEquilibrium {
                 index: i,

@@ -12,6 +12,9 @@
 //! inside. Barriers on the position read the first [`Barrier::position_dim`] state entries
 //! (the position of every shipped system).
 
+// Index loops over small fixed dimensions mirror the formulas (sums over k, j, a).
+#![allow(clippy::needless_range_loop)]
+
 use dynamics::Scalar;
 
 /// Most parameters a barrier may have (the stack buffer of the default [`Barrier::h`]).

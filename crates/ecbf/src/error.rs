@@ -156,7 +156,9 @@ pub enum Error {
         value: f64,
     },
     /// A pole exceeds the filter's cap (or the cap itself is not positive).
-    #[error("pole {index} = {value} exceeds the filter's pole cap {cap} (fast poles are unsafe between samples on this system)")]
+    #[error(
+        "pole {index} = {value} exceeds the filter's pole cap {cap} (fast poles are unsafe between samples on this system)"
+    )]
     PoleAboveCap {
         /// Flat index in the `m x r` poles.
         index: usize,

@@ -71,9 +71,7 @@ pub struct FilterConfig {
 impl Default for FilterConfig {
     fn default() -> Self {
         Self {
-            mode: FilterMode::Hard {
-                fallback_zeta: 1e3,
-            },
+            mode: FilterMode::Hard { fallback_zeta: 1e3 },
             rows: RowOptions::default(),
             eps: 0.1,
             pole_cap: f64::INFINITY,
@@ -197,7 +195,7 @@ where
         if !(config.eps.is_finite() && config.eps > 0.0) {
             return Err(Error::InvalidEps { eps: config.eps });
         }
-        if !(config.pole_cap > 0.0) {
+        if config.pole_cap.is_nan() || config.pole_cap <= 0.0 {
             return Err(Error::PoleAboveCap {
                 index: 0,
                 value: config.pole_cap,
@@ -359,14 +357,27 @@ where
         tapes: &mut [RowTape<M>],
     ) -> Result<()> {
         let (m, r) = (self.barriers.len(), self.r);
-        for (name, got, expected) in [("a", a.len(), m * M), ("b", b.len(), m), ("tapes", tapes.len(), m)] {
+        for (name, got, expected) in [
+            ("a", a.len(), m * M),
+            ("b", b.len(), m),
+            ("tapes", tapes.len(), m),
+        ] {
             if got != expected {
-                return Err(Error::LengthMismatch { name, expected, got });
+                return Err(Error::LengthMismatch {
+                    name,
+                    expected,
+                    got,
+                });
             }
         }
         for (j, bar) in self.barriers.iter().enumerate() {
-            let (row, tape) =
-                row_with_gains(&self.system, bar, x, &self.gains[j * r..(j + 1) * r], &self.config.rows)?;
+            let (row, tape) = row_with_gains(
+                &self.system,
+                bar,
+                x,
+                &self.gains[j * r..(j + 1) * r],
+                &self.config.rows,
+            )?;
             a[j * M..(j + 1) * M].copy_from_slice(&row.a);
             b[j] = row.b;
             tapes[j] = tape;
@@ -390,15 +401,22 @@ where
     ) -> Result<bool> {
         match self.config.mode {
             FilterMode::Slack { zeta } => {
-                self.qp.solve_in_place(u_nom, a, b, Mode::Slack(zeta), warm, sol)?;
+                self.qp
+                    .solve_in_place(u_nom, a, b, Mode::Slack(zeta), warm, sol)?;
                 Ok(false)
             }
             FilterMode::Hard { fallback_zeta } => {
                 match self.qp.solve_in_place(u_nom, a, b, Mode::Hard, warm, sol) {
                     Ok(()) => Ok(false),
                     Err(QpError::Infeasible(_)) => {
-                        self.qp
-                            .solve_in_place(u_nom, a, b, Mode::Slack(fallback_zeta), None, sol)?;
+                        self.qp.solve_in_place(
+                            u_nom,
+                            a,
+                            b,
+                            Mode::Slack(fallback_zeta),
+                            None,
+                            sol,
+                        )?;
                         Ok(true)
                     }
                     Err(e) => Err(e.into()),
@@ -534,7 +552,11 @@ where
         let mut params = Vec::with_capacity(m);
         for j in 0..m {
             let range = j * r..(j + 1) * r;
-            k_alpha_vjp(&self.poles[range.clone()], &k_bar[range.clone()], &mut poles[range])?;
+            k_alpha_vjp(
+                &self.poles[range.clone()],
+                &k_bar[range.clone()],
+                &mut poles[range],
+            )?;
             let bar = &self.barriers[j];
             let mut tb = vec![0.0; bar.params().len()];
             if out.sol.active().contains(j) {

@@ -31,6 +31,9 @@
 //! `1e-16 sum_k |c_k| s^k`); the returned value is `h` evaluated at the located point. A
 //! root of even multiplicity of `h'` (no sign change) is not a minimum and is skipped.
 
+// Index loops over small fixed dimensions mirror the formulas (sums over k, j, a).
+#![allow(clippy::needless_range_loop)]
+
 use dynamics::System;
 use dynamics::ad::Dual;
 
@@ -51,7 +54,6 @@ pub struct StepMin {
     /// Whether the minimum is exact (chain and quadric) or the sampled estimate.
     pub exact: bool,
 }
-
 
 /// Largest supported polynomial degree (`2 MAX_ORDER`, a quadratic barrier on the chain).
 pub const MAX_POLY_DEGREE: usize = 2 * MAX_ORDER;

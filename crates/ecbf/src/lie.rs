@@ -39,6 +39,9 @@
 //! Degenerate states: where `L_g L_f^(r-1) h = 0` the row does not depend on `u`; it is
 //! returned as is (never a NaN), and the QP either satisfies it or reports infeasibility.
 
+// Index loops over small fixed dimensions mirror the formulas (sums over k, j, a).
+#![allow(clippy::needless_range_loop)]
+
 use dynamics::ad::{Dual, Taylor};
 use dynamics::{Scalar, System};
 
@@ -188,13 +191,20 @@ where
 
 /// A barrier on the position of a chain of order `rc` has relative degree `rc`; any other
 /// `r` is [`Error::OrderMismatch`] (whatever the path that would compute it).
-fn check_chain_order<Sys, B, const N: usize, const M: usize>(sys: &Sys, bar: &B, r: usize) -> Result<()>
+fn check_chain_order<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    r: usize,
+) -> Result<()>
 where
     Sys: System<N, M> + ?Sized,
     B: Barrier<N> + ?Sized,
 {
     match (sys.chain_order(), bar.position_dim()) {
-        (Some(rc), Some(_)) if rc != r => Err(Error::OrderMismatch { barrier: r, chain: rc }),
+        (Some(rc), Some(_)) if rc != r => Err(Error::OrderMismatch {
+            barrier: r,
+            chain: rc,
+        }),
         _ => Ok(()),
     }
 }
@@ -255,7 +265,10 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
         lg: [0.0; M],
     };
     for k in 0..r {
-        lie.eta[k] = (0..=k).map(|j| BINOM[k][j] * dot(&w[j], &qw[k - j])).sum::<f64>() + dot(&g, &w[k]);
+        lie.eta[k] = (0..=k)
+            .map(|j| BINOM[k][j] * dot(&w[j], &qw[k - j]))
+            .sum::<f64>()
+            + dot(&g, &w[k]);
     }
     lie.eta[0] += q.k - margin;
     lie.lf_r = (1..r).map(|j| BINOM[r][j] * dot(&w[j], &qw[r - j])).sum();
@@ -266,7 +279,11 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
 }
 
 #[inline]
-fn chain_lie_vjp_x<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], bar: &Lie<M>) -> [f64; N] {
+fn chain_lie_vjp_x<const N: usize, const M: usize>(
+    q: &Quadric,
+    x: &[f64; N],
+    bar: &Lie<M>,
+) -> [f64; N] {
     let r = N / M;
     let (_, qw) = chain_blocks::<N, M>(q, x);
     let ql = qv(q, &bar.lg);
@@ -467,7 +484,11 @@ fn generic_vjp_theta<Sys, B, const N: usize, const M: usize, const K: usize>(
     for (i, tb) in theta_bar.iter_mut().enumerate().take(params.len()) {
         let th: [Dual<f64, 1>; MAX_PARAMS] = std::array::from_fn(|j| {
             let v = params.get(j).copied().unwrap_or(0.0);
-            if j == i { Dual::variable(v, 0) } else { Dual::constant(v) }
+            if j == i {
+                Dual::variable(v, 0)
+            } else {
+                Dual::constant(v)
+            }
         });
         let th = &th[..params.len()];
         let pass = |u: [f64; M]| {
@@ -664,5 +685,8 @@ where
     check_chain_order(sys, bar, r)?;
     crate::error::check_finite("x", x)?;
     crate::error::check_len("theta_bar", theta_bar, bar.params().len())?;
-    dispatch_order!(r, generic_vjp_theta::<Sys, B, N, M>(sys, bar, x, lie_bar, theta_bar))
+    dispatch_order!(
+        r,
+        generic_vjp_theta::<Sys, B, N, M>(sys, bar, x, lie_bar, theta_bar)
+    )
 }

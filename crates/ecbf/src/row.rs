@@ -12,6 +12,9 @@
 //! `eta_bar = b_bar K_alpha`, `lf_bar = b_bar`, `K_bar = b_bar eta`; on the sampled-data
 //! branch `b_bar` flows through `b_s` instead (its kink: the branch taken, ties to ECBF).
 
+// Index loops over small fixed dimensions mirror the formulas (sums over k, j, a).
+#![allow(clippy::needless_range_loop)]
+
 use dynamics::System;
 use dynamics::ad::Dual;
 

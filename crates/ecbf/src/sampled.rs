@@ -115,7 +115,7 @@ where
     Sys: System<N, M> + ?Sized,
 {
     let r = sys.chain_order()?;
-    if !(h0 > 0.0) {
+    if h0.is_nan() || h0 <= 0.0 {
         return None;
     }
     let dt = sys.dt();

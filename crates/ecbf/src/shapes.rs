@@ -23,6 +23,9 @@
 //! with every edge moved outward by at most `ln(V) / kappa` (the approximation error, in
 //! length units since the normals are unit).
 
+// Index loops over small fixed dimensions mirror the formulas (sums over k, j, a).
+#![allow(clippy::needless_range_loop)]
+
 use dynamics::Scalar;
 
 use crate::barrier::{Barrier, MAX_POS_DIM, Quadric};
@@ -467,7 +470,7 @@ impl ConvexPolygon {
     /// ```
     pub fn new(vertices: &[f64], kappa: f64) -> Result<Self> {
         let n = vertices.len();
-        if n % 2 != 0 || !(6..=2 * MAX_VERTICES).contains(&n) {
+        if !n.is_multiple_of(2) || !(6..=2 * MAX_VERTICES).contains(&n) {
             return Err(Error::ParameterCount {
                 shape: "polygon",
                 expected: 2 * MAX_VERTICES,
@@ -487,11 +490,17 @@ impl ConvexPolygon {
         // edge it is not on (local left turns alone would accept a star polygon).
         for i in 0..count {
             let j = (i + 1) % count;
-            let (ax, ay) = (vertices[2 * j] - vertices[2 * i], vertices[2 * j + 1] - vertices[2 * i + 1]);
+            let (ax, ay) = (
+                vertices[2 * j] - vertices[2 * i],
+                vertices[2 * j + 1] - vertices[2 * i + 1],
+            );
             for k in (0..count).filter(|&k| k != i && k != j) {
-                let (bx, by) = (vertices[2 * k] - vertices[2 * i], vertices[2 * k + 1] - vertices[2 * i + 1]);
+                let (bx, by) = (
+                    vertices[2 * k] - vertices[2 * i],
+                    vertices[2 * k + 1] - vertices[2 * i + 1],
+                );
                 let cross = ax * by - ay * bx;
-                if !(cross > 0.0) {
+                if cross.is_nan() || cross <= 0.0 {
                     return Err(Error::NotConvex { vertex: k, cross });
                 }
             }

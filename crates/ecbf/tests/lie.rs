@@ -783,7 +783,13 @@ fn relative_degree_errors_and_what_a_too_low_order_gives() {
     let di = DoubleIntegrator2D::new(0.05).unwrap();
     let sq = ConvexPolygon::new(&[0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0], 20.0).unwrap();
     let xd = [2.0, 0.5, -1.0, 0.2];
-    assert_eq!(lie(&di, &sq, &xd, 3, 0.0), Err(Error::OrderMismatch { barrier: 3, chain: 2 }));
+    assert_eq!(
+        lie(&di, &sq, &xd, 3, 0.0),
+        Err(Error::OrderMismatch {
+            barrier: 3,
+            chain: 2
+        })
+    );
 }
 
 #[test]

@@ -61,7 +61,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map(|(_, p)| run_episode(problem, &mut *rollout, ep, p))
             .collect::<Result<_, _>>()?;
         for e in &evals {
-            incumbents.push(Incumbent { name: "dense", eval: e });
+            incumbents.push(Incumbent {
+                name: "dense",
+                eval: e,
+            });
         }
         let refine = OptimumConfig {
             grid_points: 1,
@@ -86,6 +89,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mean = worse.iter().sum::<f64>() / worse.len().max(1) as f64;
     let max = worse.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    println!("{scenario}: mean gap {mean:+.3} %, largest {max:+.3} % (positive: the Table I search is worse)");
+    println!(
+        "{scenario}: mean gap {mean:+.3} %, largest {max:+.3} % (positive: the Table I search is worse)"
+    );
     Ok(())
 }

@@ -96,7 +96,12 @@ pub(crate) fn run_ablations(
     let fixed = par_map_chunked(
         &base.episodes,
         reporter,
-        || Ok(((0..m).map(|_| fixed_net.workspace()).collect::<Vec<_>>(), problem.rollout()?)),
+        || {
+            Ok((
+                (0..m).map(|_| fixed_net.workspace()).collect::<Vec<_>>(),
+                problem.rollout()?,
+            ))
+        },
         |(ws, rollout), _, ep| {
             let p = ours_poles(problem, fixed_net, ep, ws)?;
             run_episode(problem, &mut **rollout, ep, &p)
@@ -110,7 +115,10 @@ pub(crate) fn run_ablations(
             || Ok((problem.rollout()?, HeadTape::new(cfg.order())?)),
             |(rollout, tape), i, rec| {
                 let (p, clamped) = scaled_poles(problem, &base.episodes[i], &rec.ours.p, c, tape)?;
-                Ok((run_episode(problem, &mut **rollout, &base.episodes[i], &p)?, clamped))
+                Ok((
+                    run_episode(problem, &mut **rollout, &base.episodes[i], &p)?,
+                    clamped,
+                ))
             },
         )?;
         let (evals, clamps): (Vec<EpisodeEval>, Vec<usize>) = runs.into_iter().unzip();

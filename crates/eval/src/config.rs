@@ -243,42 +243,82 @@ pub fn validate_search(o: &OptimumConfig, c: &ConstantConfig) -> Result<()> {
     positive("optimum.grid_min", o.grid_min)?;
     positive("optimum.grid_max", o.grid_max)?;
     if o.grid_max < o.grid_min {
-        return Err(invalid("optimum.grid_max", o.grid_max, "must be >= optimum.grid_min"));
+        return Err(invalid(
+            "optimum.grid_max",
+            o.grid_max,
+            "must be >= optimum.grid_min",
+        ));
     }
     if !(1..=1000).contains(&o.grid_points) {
-        return Err(invalid("optimum.grid_points", o.grid_points, "must be in 1..=1000"));
+        return Err(invalid(
+            "optimum.grid_points",
+            o.grid_points,
+            "must be in 1..=1000",
+        ));
     }
     if o.ratios.is_empty() || o.ratios.len() > 16 {
-        return Err(invalid("optimum.ratios", format!("{:?}", o.ratios), "needs 1 to 16 entries"));
+        return Err(invalid(
+            "optimum.ratios",
+            format!("{:?}", o.ratios),
+            "needs 1 to 16 entries",
+        ));
     }
     for (i, &rho) in o.ratios.iter().enumerate() {
         if !(rho.is_finite() && rho > 0.0 && rho <= 1.0) {
-            return Err(invalid(&format!("optimum.ratios[{i}]"), rho, "must be in (0, 1]"));
+            return Err(invalid(
+                &format!("optimum.ratios[{i}]"),
+                rho,
+                "must be in (0, 1]",
+            ));
         }
     }
     if o.sweeps > 100 {
         return Err(invalid("optimum.sweeps", o.sweeps, "must be at most 100"));
     }
     if !(1..=1_000_000).contains(&o.max_combinations) {
-        return Err(invalid("optimum.max_combinations", o.max_combinations, "must be in 1..=1000000"));
+        return Err(invalid(
+            "optimum.max_combinations",
+            o.max_combinations,
+            "must be in 1..=1000000",
+        ));
     }
     if o.iterations > 100_000 {
-        return Err(invalid("optimum.iterations", o.iterations, "must be at most 100000"));
+        return Err(invalid(
+            "optimum.iterations",
+            o.iterations,
+            "must be at most 100000",
+        ));
     }
     if o.refine_starts > 1000 {
-        return Err(invalid("optimum.refine_starts", o.refine_starts, "must be at most 1000"));
+        return Err(invalid(
+            "optimum.refine_starts",
+            o.refine_starts,
+            "must be at most 1000",
+        ));
     }
     positive("optimum.step_size", o.step_size)?;
     if !(o.tolerance.is_finite() && o.tolerance >= 0.0) {
-        return Err(invalid("optimum.tolerance", o.tolerance, "must be finite and non-negative"));
+        return Err(invalid(
+            "optimum.tolerance",
+            o.tolerance,
+            "must be finite and non-negative",
+        ));
     }
     positive("constant.grid_min", c.grid_min)?;
     positive("constant.grid_max", c.grid_max)?;
     if c.grid_max < c.grid_min {
-        return Err(invalid("constant.grid_max", c.grid_max, "must be >= constant.grid_min"));
+        return Err(invalid(
+            "constant.grid_max",
+            c.grid_max,
+            "must be >= constant.grid_min",
+        ));
     }
     if !(1..=1000).contains(&c.grid_points) {
-        return Err(invalid("constant.grid_points", c.grid_points, "must be in 1..=1000"));
+        return Err(invalid(
+            "constant.grid_points",
+            c.grid_points,
+            "must be in 1..=1000",
+        ));
     }
     positive("constant.learning_rate", c.learning_rate)
 }

@@ -66,7 +66,12 @@ pub struct ConstantOutcome {
 
 /// Mean loss and `dL/dc` of the constant `c` over `episodes` (slack QP), in parallel,
 /// reduced in episode order.
-fn batch(problem: &dyn Problem, episodes: &[Episode], c: &[f64], grad: bool) -> Result<(f64, Vec<f64>)> {
+fn batch(
+    problem: &dyn Problem,
+    episodes: &[Episode],
+    c: &[f64],
+    grad: bool,
+) -> Result<(f64, Vec<f64>)> {
     let cfg = problem.config();
     let r = cfg.order();
     let eps = cfg.ecbf().eps;
@@ -75,7 +80,9 @@ fn batch(problem: &dyn Problem, episodes: &[Episode], c: &[f64], grad: bool) -> 
         .map_init(
             || problem.rollout(),
             |rollout, ep| {
-                let rollout = rollout.as_mut().map_err(|e| Error::Trainer(trainer::Error::Shape(e.to_string())))?;
+                let rollout = rollout
+                    .as_mut()
+                    .map_err(|e| Error::Trainer(trainer::Error::Shape(e.to_string())))?;
                 let tape = &mut HeadTape::new(r)?;
                 tape.set_cap(cfg.pole_cap())?;
                 let m = ep.envs.len();
@@ -142,7 +149,11 @@ pub fn train_constant(problem: &dyn Problem, settings: &ConstantConfig) -> Resul
     let mut losses = Vec::with_capacity(cfg.train().iterations);
     for k in 0..cfg.train().iterations {
         let c: Vec<f64> = w.iter().map(|v| v.exp()).collect();
-        let episodes = if k == 0 { first.clone() } else { iteration_episodes(cfg, k)? };
+        let episodes = if k == 0 {
+            first.clone()
+        } else {
+            iteration_episodes(cfg, k)?
+        };
         let (loss, c_bar) = batch(problem, &episodes, &c, true)?;
         losses.push(loss);
         let w_bar: Vec<f64> = c_bar.iter().zip(&c).map(|(g, c)| g * c).collect();

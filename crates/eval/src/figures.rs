@@ -56,16 +56,33 @@ pub fn shape_outline(kind: ShapeKind, e: &[f64], points: usize) -> (Vec<(f64, f6
         ellipse_outline(&[cx, cy, 1.0 / (a1 * a1), 1.0 / (a2 * a2), 0.0], points)
     };
     match kind {
-        ShapeKind::Ellipse if e.len() == 5 => (ellipse_outline(&[e[0], e[1], e[2], e[3], e[4]], points), false),
-        ShapeKind::Ellipsoid if e.len() == 6 => (circle(e[0], e[1], 1.0 / e[3].sqrt(), 1.0 / e[4].sqrt()), false),
+        ShapeKind::Ellipse if e.len() == 5 => (
+            ellipse_outline(&[e[0], e[1], e[2], e[3], e[4]], points),
+            false,
+        ),
+        ShapeKind::Ellipsoid if e.len() == 6 => (
+            circle(e[0], e[1], 1.0 / e[3].sqrt(), 1.0 / e[4].sqrt()),
+            false,
+        ),
         ShapeKind::Circle if e.len() == 3 => (circle(e[0], e[1], e[2], e[2]), false),
         ShapeKind::Sphere if e.len() == 4 => (circle(e[0], e[1], e[3], e[3]), false),
         ShapeKind::HalfPlane | ShapeKind::HalfSpace if e.len() >= 3 => {
             let d = e.len() - 1;
-            let norm = e[..d].iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+            let norm = e[..d]
+                .iter()
+                .map(|v| v * v)
+                .sum::<f64>()
+                .sqrt()
+                .max(f64::MIN_POSITIVE);
             let (nx, ny) = (e[0] / norm, e[1] / norm);
             let (px, py) = (e[d] * nx, e[d] * ny);
-            (vec![(px - 100.0 * ny, py + 100.0 * nx), (px + 100.0 * ny, py - 100.0 * nx)], true)
+            (
+                vec![
+                    (px - 100.0 * ny, py + 100.0 * nx),
+                    (px + 100.0 * ny, py - 100.0 * nx),
+                ],
+                true,
+            )
         }
         _ => {
             let mut v: Vec<(f64, f64)> = e.chunks_exact(2).map(|c| (c[0], c[1])).collect();

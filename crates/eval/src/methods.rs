@@ -81,7 +81,10 @@ pub fn run_episode(
     let k = cfg.position_dim();
     let x_t = rollout.final_state();
     let goal = &cfg.task().goal;
-    let final_distance = (0..k).map(|i| (x_t[i] - goal[i]).powi(2)).sum::<f64>().sqrt();
+    let final_distance = (0..k)
+        .map(|i| (x_t[i] - goal[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
     Ok(EpisodeEval {
         loss: out.loss,
         state_cost: out.state_cost,
@@ -143,9 +146,15 @@ pub fn random_poles(
     let mut out = Vec::with_capacity(episode.envs.len() * r);
     for (j, e) in episode.envs.iter().enumerate() {
         let eta0 = problem.eta0(j, e, &episode.x0)?;
-        let (p, b) = ecbf::sequential_poles(&eta0, cfg.ecbf().eps, |_, b| (b + width * rng.random::<f64>()).min(cap))?;
+        let (p, b) = ecbf::sequential_poles(&eta0, cfg.ecbf().eps, |_, b| {
+            (b + width * rng.random::<f64>()).min(cap)
+        })?;
         if let Some(i) = (0..r).find(|&i| b[i] > cap) {
-            return Err(crate::Error::Net(alphanet::AlphaNetError::BoundAboveCap { i: i + 1, bound: b[i], cap }));
+            return Err(crate::Error::Net(alphanet::AlphaNetError::BoundAboveCap {
+                i: i + 1,
+                bound: b[i],
+                cap,
+            }));
         }
         out.extend_from_slice(&p[..r]);
     }
@@ -171,7 +180,13 @@ pub fn clamp_to_bounds(
     let mut clamped = 0;
     for (j, e) in episode.envs.iter().enumerate() {
         let eta0 = problem.eta0(j, e, &episode.x0)?;
-        head_forward(&o[j * r..(j + 1) * r], &eta0, cfg.ecbf().eps, &mut out[j * r..(j + 1) * r], tape)?;
+        head_forward(
+            &o[j * r..(j + 1) * r],
+            &eta0,
+            cfg.ecbf().eps,
+            &mut out[j * r..(j + 1) * r],
+            tape,
+        )?;
         clamped += tape.bound_active().iter().filter(|&&b| b).count();
     }
     Ok((out, clamped))
@@ -198,7 +213,12 @@ pub fn scaled_poles(
 ///
 /// # Errors
 /// Those of [`clamp_to_bounds`].
-pub fn constant_poles(problem: &dyn Problem, episode: &Episode, c: &[f64], tape: &mut HeadTape) -> Result<Vec<f64>> {
+pub fn constant_poles(
+    problem: &dyn Problem,
+    episode: &Episode,
+    c: &[f64],
+    tape: &mut HeadTape,
+) -> Result<Vec<f64>> {
     let o = c.repeat(episode.envs.len());
     Ok(clamp_to_bounds(problem, episode, &o, tape)?.0)
 }

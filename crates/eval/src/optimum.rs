@@ -108,7 +108,17 @@ impl OptimumConfig {
         let mut out = Vec::new();
         for &rho in ratios {
             for v in self.grid() {
-                out.push((0..r).map(|i| v * rho.powf(if r > 1 { i as f64 / (r - 1) as f64 } else { 0.0 })).collect());
+                out.push(
+                    (0..r)
+                        .map(|i| {
+                            v * rho.powf(if r > 1 {
+                                i as f64 / (r - 1) as f64
+                            } else {
+                                0.0
+                            })
+                        })
+                        .collect(),
+                );
             }
         }
         out
@@ -205,7 +215,13 @@ impl Param {
     }
 
     /// `dL/dz` from `dL/dp` (consumed: `p_bar` is overwritten by the total derivatives).
-    pub(crate) fn backward(&self, z: &[f64], p: &[f64], p_bar: &mut [f64], z_bar: &mut [f64]) -> Result<()> {
+    pub(crate) fn backward(
+        &self,
+        z: &[f64],
+        p: &[f64],
+        p_bar: &mut [f64],
+        z_bar: &mut [f64],
+    ) -> Result<()> {
         let r = self.r;
         let mut eta0_bar = [0.0; ecbf::MAX_ORDER];
         for (j, eta0) in self.eta0.chunks_exact(r).enumerate() {
@@ -225,7 +241,15 @@ impl Param {
                 };
                 zbj[i - 1] = g * dz;
                 if g != 0.0 {
-                    ecbf::validity_bound_vjp(i, eta0, &pj[..i - 1], self.eps, g * db, &mut eta0_bar[..r], &mut gj[..i - 1])?;
+                    ecbf::validity_bound_vjp(
+                        i,
+                        eta0,
+                        &pj[..i - 1],
+                        self.eps,
+                        g * db,
+                        &mut eta0_bar[..r],
+                        &mut gj[..i - 1],
+                    )?;
                 }
             }
         }
@@ -313,14 +337,20 @@ pub fn global_optimum(
     let cands = settings.candidates(r);
     let g = cands.len();
     let mut scored: Vec<(f64, Vec<f64>)> = Vec::new();
-    let mut eval_choice = |s: &mut Search<'_>, choice: &[usize], scored: &mut Vec<(f64, Vec<f64>)>| -> Result<f64> {
-        let o: Vec<f64> = choice.iter().flat_map(|&k| cands[k].iter().copied()).collect();
-        let (p, _) = clamp_to_bounds(s.problem, s.episode, &o, &mut tape)?;
-        let loss = s.loss(&p, || "grid".to_owned())?;
-        scored.push((loss, p));
-        Ok(loss)
-    };
-    let combos = g.checked_pow(m as u32).filter(|&c| c <= settings.max_combinations);
+    let mut eval_choice =
+        |s: &mut Search<'_>, choice: &[usize], scored: &mut Vec<(f64, Vec<f64>)>| -> Result<f64> {
+            let o: Vec<f64> = choice
+                .iter()
+                .flat_map(|&k| cands[k].iter().copied())
+                .collect();
+            let (p, _) = clamp_to_bounds(s.problem, s.episode, &o, &mut tape)?;
+            let loss = s.loss(&p, || "grid".to_owned())?;
+            scored.push((loss, p));
+            Ok(loss)
+        };
+    let combos = g
+        .checked_pow(m as u32)
+        .filter(|&c| c <= settings.max_combinations);
     if let Some(total) = combos {
         let mut choice = vec![0usize; m];
         for idx in 0..total {
@@ -390,7 +420,11 @@ pub fn global_optimum(
             .enumerate()
             .map(|(k, v)| {
                 let i = k % r;
-                let t = if r > 1 { i as f64 / (r - 1) as f64 - 0.5 } else { 0.0 };
+                let t = if r > 1 {
+                    i as f64 / (r - 1) as f64 - 0.5
+                } else {
+                    0.0
+                };
                 v * (1.0 + ASYMMETRY * t)
             })
             .collect();

@@ -81,7 +81,12 @@ pub(crate) fn scene(cfg: &trainer::Config, episode: &Episode, title: String) -> 
     let goal = &cfg.task().goal;
     Scene {
         title,
-        obstacles: cfg.shapes().iter().copied().zip(episode.envs.iter().cloned()).collect(),
+        obstacles: cfg
+            .shapes()
+            .iter()
+            .copied()
+            .zip(episode.envs.iter().cloned())
+            .collect(),
         goal: [goal[0], goal.get(1).copied().unwrap_or(0.0)],
         dt: cfg.dt(),
     }

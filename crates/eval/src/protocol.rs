@@ -63,8 +63,17 @@ pub struct ScenarioEval {
 pub fn check_net(cfg: &trainer::Config, net: &AlphaNet) -> Result<()> {
     let want = trainer::train::layout(cfg);
     trainer::train::check_net(cfg, net).map_err(|_| Error::NetMismatch {
-        net: format!("{:?}, order {}, trained for `{}`", net.layout(), net.order(), net.task()),
-        config: format!("{want:?}, order {}, `{}`", cfg.order(), trainer::train::task_of(cfg)),
+        net: format!(
+            "{:?}, order {}, trained for `{}`",
+            net.layout(),
+            net.order(),
+            net.task()
+        ),
+        config: format!(
+            "{want:?}, order {}, `{}`",
+            cfg.order(),
+            trainer::train::task_of(cfg)
+        ),
     })
 }
 
@@ -75,7 +84,12 @@ fn chunk_len() -> usize {
 
 /// Maps `f` over `items` in parallel, in chunks, reporting progress between chunks; the
 /// output is in input order. Each worker gets its own scratch from `init`.
-pub(crate) fn par_map_chunked<T, R, S, I, F>(items: &[T], reporter: &mut Reporter<'_>, init: I, f: F) -> Result<Vec<R>>
+pub(crate) fn par_map_chunked<T, R, S, I, F>(
+    items: &[T],
+    reporter: &mut Reporter<'_>,
+    init: I,
+    f: F,
+) -> Result<Vec<R>>
 where
     T: Sync,
     R: Send,
@@ -116,7 +130,12 @@ pub fn safety_of(evals: &[&EpisodeEval]) -> Safety {
 /// # Errors
 /// Those of the sampler.
 pub fn test_set(cfg: &trainer::Config) -> Result<Vec<Episode>> {
-    Ok(sample_episodes(cfg, cfg.eval().seed, Stream::Test, cfg.eval().experiments)?)
+    Ok(sample_episodes(
+        cfg,
+        cfg.eval().seed,
+        Stream::Test,
+        cfg.eval().experiments,
+    )?)
 }
 
 /// Ours', the constant's and Random's evaluations of every episode.
@@ -134,7 +153,13 @@ fn baselines(
     par_map_chunked(
         episodes,
         reporter,
-        || Ok(((0..m).map(|_| net.workspace()).collect::<Vec<_>>(), problem.rollout()?, HeadTape::new(r)?)),
+        || {
+            Ok((
+                (0..m).map(|_| net.workspace()).collect::<Vec<_>>(),
+                problem.rollout()?,
+                HeadTape::new(r)?,
+            ))
+        },
         |(ws, rollout, tape), i, ep| {
             let p = ours_poles(problem, net, ep, ws)?;
             let ours = run_episode(problem, &mut **rollout, ep, &p)?;
@@ -177,7 +202,10 @@ pub(crate) fn evaluate_scenario(
         |rollout, i, ep| {
             let [ours, cons, _] = &base[i];
             let incumbents = [
-                Incumbent { name: "ours", eval: ours },
+                Incumbent {
+                    name: "ours",
+                    eval: ours,
+                },
                 Incumbent {
                     name: "constant",
                     eval: cons,
@@ -192,17 +220,19 @@ pub(crate) fn evaluate_scenario(
         .zip(base)
         .zip(opt)
         .enumerate()
-        .map(|(index, ((ep, [ours, constant, random]), o))| EpisodeRecord {
-            index,
-            envs: ep.envs.clone(),
-            x0: ep.x0.clone(),
-            ours,
-            constant,
-            random,
-            optimal: o.eval,
-            optimal_source: o.source,
-            optimal_evaluations: o.evaluations,
-        })
+        .map(
+            |(index, ((ep, [ours, constant, random]), o))| EpisodeRecord {
+                index,
+                envs: ep.envs.clone(),
+                x0: ep.x0.clone(),
+                ours,
+                constant,
+                random,
+                optimal: o.eval,
+                optimal_source: o.source,
+                optimal_evaluations: o.evaluations,
+            },
+        )
         .collect();
     let report = summarise(name, cfg, &records, constant, final_train_loss);
     Ok(ScenarioEval {
@@ -221,9 +251,15 @@ pub fn summarise(
     final_train_loss: Option<f64>,
 ) -> ScenarioReport {
     let k = cfg.eval().subtasks;
-    let losses = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| records.iter().map(|r| f(r).loss).collect::<Vec<f64>>();
-    let evals = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| records.iter().map(f).collect::<Vec<&EpisodeEval>>();
-    let deadlocks = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| records.iter().filter(|r| f(r).deadlocked()).count();
+    let losses = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| {
+        records.iter().map(|r| f(r).loss).collect::<Vec<f64>>()
+    };
+    let evals = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| {
+        records.iter().map(f).collect::<Vec<&EpisodeEval>>()
+    };
+    let deadlocks = |f: &dyn Fn(&EpisodeRecord) -> &EpisodeEval| {
+        records.iter().filter(|r| f(r).deadlocked()).count()
+    };
     let ours_l = losses(&|r| &r.ours);
     let safety_by_method = PerMethod {
         ours: safety_of(&evals(&|r| &r.ours)),
@@ -258,7 +294,11 @@ pub fn summarise(
             Paired::of("optimal", &ours_l, &losses(&|r| &r.optimal)),
         ],
         constant_poles: constant.to_vec(),
-        optimum_evaluations: records.iter().map(|r| r.optimal_evaluations as f64).sum::<f64>() / records.len().max(1) as f64,
+        optimum_evaluations: records
+            .iter()
+            .map(|r| r.optimal_evaluations as f64)
+            .sum::<f64>()
+            / records.len().max(1) as f64,
         ours_p_max,
         dt_p_max: cfg.dt() * ours_p_max,
         final_train_loss,

@@ -217,7 +217,12 @@ impl Table1 {
             out.push(Check {
                 name: format!("{}: optimum no worse than Ours", sc.name),
                 passed: sc.optimal.mean <= sc.ours.mean,
-                detail: format!("{:.4} vs {:.4} (Ours {:+.2} % above)", sc.optimal.mean, sc.ours.mean, sc.ours_vs(&sc.optimal)),
+                detail: format!(
+                    "{:.4} vs {:.4} (Ours {:+.2} % above)",
+                    sc.optimal.mean,
+                    sc.ours.mean,
+                    sc.ours_vs(&sc.optimal)
+                ),
             });
             out.push(Check {
                 name: format!("{}: no continuous-time safety violation", sc.name),
@@ -251,7 +256,14 @@ impl Table1 {
 pub fn checks_markdown(checks: &[Check]) -> String {
     checks
         .iter()
-        .map(|c| format!("- [{}] {}: {}\n", if c.passed { "x" } else { " " }, c.name, c.detail))
+        .map(|c| {
+            format!(
+                "- [{}] {}: {}\n",
+                if c.passed { "x" } else { " " },
+                c.name,
+                c.detail
+            )
+        })
         .collect()
 }
 
@@ -367,14 +379,21 @@ pub fn title(name: &str) -> String {
 impl Table1 {
     /// [`Table1::markdown_body`] followed by the wall time.
     pub fn markdown(&self) -> String {
-        format!("{}\nWall time: {:.1} s\n", self.markdown_body(), self.wall_seconds)
+        format!(
+            "{}\nWall time: {:.1} s\n",
+            self.markdown_body(),
+            self.wall_seconds
+        )
     }
 
     /// The loss table (with the paper's values where it has them), the paired comparisons,
     /// the deadlocks and the safety audit, as Markdown, with the checks (no wall time, so
     /// it is identical between runs).
     pub fn markdown_body(&self) -> String {
-        let paper = self.scenarios.iter().any(|s| paper_values(&s.name).is_some());
+        let paper = self
+            .scenarios
+            .iter()
+            .any(|s| paper_values(&s.name).is_some());
         let mut out = String::new();
         out.push_str("| Scenario | Random | Best constant | Ours | Global optimum | Ours vs constant (paired) | Ours vs optimum |");
         if paper {
@@ -387,9 +406,12 @@ impl Table1 {
         }
         out.push('\n');
         for sc in &self.scenarios {
-            let vs_c = sc
-                .paired_with("constant")
-                .map_or("-".to_owned(), |p| format!("{:+.2} % ({:+.3} ± {:.3}, wins {}/{})", p.percent, p.mean_diff, p.std_err, p.wins, p.n));
+            let vs_c = sc.paired_with("constant").map_or("-".to_owned(), |p| {
+                format!(
+                    "{:+.2} % ({:+.3} ± {:.3}, wins {}/{})",
+                    p.percent, p.mean_diff, p.std_err, p.wins, p.n
+                )
+            });
             out.push_str(&format!(
                 "| {} | {} | {} | **{}** | {} | {} | {:+.2} % |",
                 title(&sc.name),
@@ -410,7 +432,10 @@ impl Table1 {
         }
         out.push_str("\nLoss: mean ± std of the subtask means (");
         if let Some(sc) = self.scenarios.first() {
-            out.push_str(&format!("{} experiments in {} subtasks per scenario, ", sc.experiments, sc.subtasks));
+            out.push_str(&format!(
+                "{} experiments in {} subtasks per scenario, ",
+                sc.experiments, sc.subtasks
+            ));
         }
         out.push_str("hard QP at test time).\n");
         out.push_str("\nPaired differences Ours - baseline over the same episodes (mean ± standard error; wins of Ours / of the baseline), deadlocks (final distance to the goal > 0.5) per method:\n\n");
@@ -419,7 +444,10 @@ impl Table1 {
         for sc in &self.scenarios {
             let cell = |b: &str| {
                 sc.paired_with(b).map_or("-".to_owned(), |p| {
-                    format!("{:+.3} ± {:.3} ({}/{})", p.mean_diff, p.std_err, p.wins, p.losses)
+                    format!(
+                        "{:+.3} ± {:.3} ({}/{})",
+                        p.mean_diff, p.std_err, p.wins, p.losses
+                    )
                 })
             };
             let d = &sc.deadlocks;

@@ -103,7 +103,11 @@ fn train_net(
     constant: &ConstantConfig,
     rep: &mut Reporter<'_>,
 ) -> Result<Trained> {
-    rep.start(StageKind::Train, format!("train {label}"), cfg.train().iterations);
+    rep.start(
+        StageKind::Train,
+        format!("train {label}"),
+        cfg.train().iterations,
+    );
     let (state, log) = train(cfg, TrainState::new(cfg)?, None, |r| {
         rep.tick(1, Some(format!("loss {:.3}", r.loss)));
     })?;
@@ -157,8 +161,18 @@ fn run(
         cfg.scenario(Scenario::MultipleObstacles),
     );
 
-    let di_net = train_net(Scenario::DoubleIntegrator.name(), di_cfg, cfg.constant(), &mut rep)?;
-    let qi_net = train_net(Scenario::QuadrupleIntegrator.name(), qi_cfg, cfg.constant(), &mut rep)?;
+    let di_net = train_net(
+        Scenario::DoubleIntegrator.name(),
+        di_cfg,
+        cfg.constant(),
+        &mut rep,
+    )?;
+    let qi_net = train_net(
+        Scenario::QuadrupleIntegrator.name(),
+        qi_cfg,
+        cfg.constant(),
+        &mut rep,
+    )?;
     let opt = cfg.optimum();
     let di = evaluate_scenario(
         Scenario::DoubleIntegrator.name(),
@@ -191,7 +205,12 @@ fn run(
     let mut ablation = None;
     let fixed_cfg = if paper {
         let fixed_cfg = fixed_obstacle_config(qi_cfg)?;
-        let fixed = train_net("quadruple_integrator fixed obstacle", &fixed_cfg, cfg.constant(), &mut rep)?;
+        let fixed = train_net(
+            "quadruple_integrator fixed obstacle",
+            &fixed_cfg,
+            cfg.constant(),
+            &mut rep,
+        )?;
         let (report, runs) = run_ablations(
             qi_cfg,
             &qi,
@@ -266,7 +285,10 @@ fn run(
     ] {
         w.net(models.join(format!("{}.json", s.name())), &t.net)?;
         w.log(models.join(format!("{}_train_log.jsonl", s.name())), &t.log)?;
-        w.json(models.join(format!("{}_constant.json", s.name())), &t.constant)?;
+        w.json(
+            models.join(format!("{}_constant.json", s.name())),
+            &t.constant,
+        )?;
     }
     for ev in [&di, &qi, &mo] {
         w.json(

@@ -24,7 +24,9 @@ fn bounds(problem: &dyn Problem, ep: &Episode, p: &[f64]) -> Vec<f64> {
     for (j, e) in ep.envs.iter().enumerate() {
         let eta0 = problem.eta0(j, e, &ep.x0).unwrap();
         for i in 1..=r {
-            b.push(ecbf::validity_bound(i, &eta0, &p[j * r..j * r + i - 1], cfg.ecbf().eps).unwrap());
+            b.push(
+                ecbf::validity_bound(i, &eta0, &p[j * r..j * r + i - 1], cfg.ecbf().eps).unwrap(),
+            );
         }
     }
     b
@@ -35,7 +37,12 @@ const MOVING: &str = "[system]\norder = 2\n[task]\nstart_low = [-1.2, -0.2, 0.5,
 
 #[test]
 fn random_poles_are_valid_and_within_the_width() {
-    for toml in ["[system]\norder = 2\n", "[system]\norder = 4\n", TWO, MOVING] {
+    for toml in [
+        "[system]\norder = 2\n",
+        "[system]\norder = 4\n",
+        TWO,
+        MOVING,
+    ] {
         let (problem, eps) = setup(toml, 20);
         let r = problem.config().order();
         for (i, ep) in eps.iter().enumerate() {
@@ -43,7 +50,10 @@ fn random_poles_are_valid_and_within_the_width() {
             let p = random_poles(&*problem, ep, 5.0, &mut rng).unwrap();
             assert_eq!(p.len(), ep.envs.len() * r);
             for (pi, bi) in p.iter().zip(bounds(&*problem, ep, &p)) {
-                assert!(*pi >= bi && *pi < bi + 5.0, "p {pi} outside [{bi}, {bi} + 5)");
+                assert!(
+                    *pi >= bi && *pi < bi + 5.0,
+                    "p {pi} outside [{bi}, {bi} + 5)"
+                );
             }
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(i as u64);
             assert_eq!(random_poles(&*problem, ep, 5.0, &mut rng).unwrap(), p);
@@ -58,7 +68,10 @@ fn moving_starts_make_the_bounds_bind() {
         .iter()
         .filter(|ep| bounds(&*problem, ep, &[10.0, 10.0])[0] > 0.1 + 1e-9)
         .count();
-    assert!(bound_above_eps >= 5, "only {bound_above_eps} of 20 moving starts have b_1 > eps");
+    assert!(
+        bound_above_eps >= 5,
+        "only {bound_above_eps} of 20 moving starts have b_1 > eps"
+    );
 }
 
 #[test]
@@ -78,9 +91,15 @@ fn scaled_and_constant_poles_clamp_to_the_bounds_and_count() {
     let (mixed, k) = scaled_poles(&*problem, ep, &[0.15, 3.0, 0.1, 5.0], 0.5, &mut tape).unwrap();
     assert_eq!(k, 2);
     assert_eq!(mixed, vec![0.1, 1.5, 0.1, 2.5]);
-    assert_eq!(constant_poles(&*problem, ep, &[0.05, 7.0, 1.0, 2.0], &mut tape).unwrap(), vec![0.1, 7.0, 1.0, 2.0]);
+    assert_eq!(
+        constant_poles(&*problem, ep, &[0.05, 7.0, 1.0, 2.0], &mut tape).unwrap(),
+        vec![0.1, 7.0, 1.0, 2.0]
+    );
     let (two, eps2) = setup(TWO, 2);
-    assert_eq!(constant_poles(&*two, &eps2[0], &[3.0, 4.0], &mut HeadTape::new(2).unwrap()).unwrap(), vec![3.0, 4.0, 3.0, 4.0]);
+    assert_eq!(
+        constant_poles(&*two, &eps2[0], &[3.0, 4.0], &mut HeadTape::new(2).unwrap()).unwrap(),
+        vec![3.0, 4.0, 3.0, 4.0]
+    );
 }
 
 #[test]
@@ -99,7 +118,12 @@ fn run_episode_reports_the_hard_qp_test_loss_and_audit() {
     let sum: f64 = tr
         .states
         .chunks_exact(tr.n)
-        .map(|x| x.iter().zip(&goal).map(|(a, b)| (a - b) * (a - b)).sum::<f64>())
+        .map(|x| {
+            x.iter()
+                .zip(&goal)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+        })
         .sum();
     let w = cfg.dt() / cfg.task().dt_ref;
     assert!((ev.loss - w * sum).abs() <= 1e-9 * ev.loss);
@@ -124,9 +148,20 @@ fn the_optimum_improves_a_poor_start_and_never_loses_to_its_incumbents() {
         };
         let mut improved = 0;
         for ep in &eps {
-            let poor: EpisodeEval = run_episode(&*problem, &mut *rollout, ep, &vec![0.3; 2 * m]).unwrap();
-            let other: EpisodeEval = run_episode(&*problem, &mut *rollout, ep, &vec![40.0; 2 * m]).unwrap();
-            let inc = [Incumbent { name: "ours", eval: &poor }, Incumbent { name: "constant", eval: &other }];
+            let poor: EpisodeEval =
+                run_episode(&*problem, &mut *rollout, ep, &vec![0.3; 2 * m]).unwrap();
+            let other: EpisodeEval =
+                run_episode(&*problem, &mut *rollout, ep, &vec![40.0; 2 * m]).unwrap();
+            let inc = [
+                Incumbent {
+                    name: "ours",
+                    eval: &poor,
+                },
+                Incumbent {
+                    name: "constant",
+                    eval: &other,
+                },
+            ];
             let out = global_optimum(&*problem, &mut *rollout, ep, &inc, &settings).unwrap();
             assert!(out.eval.loss <= poor.loss.min(other.loss));
             let grid = if m == 1 { 6 } else { 36 };
@@ -139,6 +174,9 @@ fn the_optimum_improves_a_poor_start_and_never_loses_to_its_incumbents() {
             improved += usize::from(out.eval.loss < poor.loss.min(other.loss));
             assert!(out.eval.min_h >= 0.0);
         }
-        assert!(improved >= 4, "the search improved only {improved} of 6 episodes");
+        assert!(
+            improved >= 4,
+            "the search improved only {improved} of 6 episodes"
+        );
     }
 }

@@ -132,15 +132,27 @@ fn end_to_end_reproduction_is_complete_and_deterministic() {
         for col in ["ours", "constant", "random", "optimal"] {
             assert!(s[col]["mean"].as_f64().unwrap() > 0.0, "{col}");
             assert!(s[col]["std"].as_f64().unwrap() >= 0.0, "{col}");
-            assert!(s["deadlocks"][col].as_u64().unwrap() <= 6, "deadlocks.{col}");
+            assert!(
+                s["deadlocks"][col].as_u64().unwrap() <= 6,
+                "deadlocks.{col}"
+            );
         }
         // Known outcome of these small runs: no violation and no infeasible step; the
         // smallest h over continuous time is positive (the sampled-data row keeps h > 0,
         // not the filter margin, when large grid poles approach fast).
         assert_eq!(s["safety"]["violations"].as_u64(), Some(0));
         assert_eq!(s["safety"]["infeasible_steps"].as_u64(), Some(0));
-        assert!(s["safety"]["min_h"].as_f64().unwrap() > 0.0, "{}", s["safety"]["min_h"]);
-        let baselines: Vec<&str> = s["paired"].as_array().unwrap().iter().map(|p| p["baseline"].as_str().unwrap()).collect();
+        assert!(
+            s["safety"]["min_h"].as_f64().unwrap() > 0.0,
+            "{}",
+            s["safety"]["min_h"]
+        );
+        let baselines: Vec<&str> = s["paired"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["baseline"].as_str().unwrap())
+            .collect();
         assert_eq!(baselines, ["random", "constant", "optimal"]);
     }
 
@@ -261,7 +273,16 @@ fn evaluate_writes_its_report_for_a_trained_net() {
     .unwrap();
     let out = TempDir::new("evaluate");
     let mut sink = |_: Progress| {};
-    let report = eval::evaluate("di", &di, &state.net, cfg.optimum(), cfg.constant(), &out.0, &mut sink).unwrap();
+    let report = eval::evaluate(
+        "di",
+        &di,
+        &state.net,
+        cfg.optimum(),
+        cfg.constant(),
+        &out.0,
+        &mut sink,
+    )
+    .unwrap();
     assert_eq!((report.name.as_str(), report.experiments), ("di", 6));
     assert!(report.optimal.mean <= report.ours.mean);
     for f in [
@@ -281,7 +302,16 @@ fn evaluate_writes_its_report_for_a_trained_net() {
     // A quadruple-integrator net cannot run the double integrator's config.
     let qi = cfg.scenario(eval::Scenario::QuadrupleIntegrator);
     let qi_net = trainer::train::TrainState::new(qi).unwrap().net;
-    let err = eval::evaluate("di", &di, &qi_net, cfg.optimum(), cfg.constant(), &out.0, &mut sink).unwrap_err();
+    let err = eval::evaluate(
+        "di",
+        &di,
+        &qi_net,
+        cfg.optimum(),
+        cfg.constant(),
+        &out.0,
+        &mut sink,
+    )
+    .unwrap_err();
     assert!(
         matches!(
             err,

@@ -611,39 +611,70 @@ fn system_spec(s: &SystemConfig) -> Result<SystemSpec> {
     match s.kind {
         SystemKind::Integrator => {
             let Some(order) = s.order else {
-                return Err(invalid("system.order", "missing", "an integrator chain needs its order"));
+                return Err(invalid(
+                    "system.order",
+                    "missing",
+                    "an integrator chain needs its order",
+                ));
             };
             if !(1..=MAX_ORDER).contains(&order) {
-                return Err(invalid("system.order", order, &format!("must be in 1..={MAX_ORDER}")));
+                return Err(invalid(
+                    "system.order",
+                    order,
+                    &format!("must be in 1..={MAX_ORDER}"),
+                ));
             }
             let max_order = if s.dim == 2 { MAX_ORDER } else { 4 };
             if !(1..=3).contains(&s.dim) {
-                return Err(invalid("system.dim", s.dim, "integrator chains support dim 1, 2 or 3"));
+                return Err(invalid(
+                    "system.dim",
+                    s.dim,
+                    "integrator chains support dim 1, 2 or 3",
+                ));
             }
             if order > max_order {
                 return Err(invalid(
                     "system.order",
                     order,
-                    &format!("chains in {} dimensions support orders 1..={max_order}", s.dim),
+                    &format!(
+                        "chains in {} dimensions support orders 1..={max_order}",
+                        s.dim
+                    ),
                 ));
             }
             Ok(SystemSpec::Integrator { order, dim: s.dim })
         }
         SystemKind::Unicycle => {
             if let Some(order) = s.order {
-                return Err(invalid("system.order", order, "the unicycle has no order to set"));
+                return Err(invalid(
+                    "system.order",
+                    order,
+                    "the unicycle has no order to set",
+                ));
             }
             if s.dim != 2 {
-                return Err(invalid("system.dim", s.dim, "the unicycle is planar (dim = 2)"));
+                return Err(invalid(
+                    "system.dim",
+                    s.dim,
+                    "the unicycle is planar (dim = 2)",
+                ));
             }
             Ok(SystemSpec::Unicycle)
         }
         SystemKind::Drag => {
             if let Some(order) = s.order {
-                return Err(invalid("system.order", order, "the drag point mass has no order to set"));
+                return Err(invalid(
+                    "system.order",
+                    order,
+                    "the drag point mass has no order to set",
+                ));
             }
             if !(2..=3).contains(&s.dim) {
-                return Err(invalid("system.dim", s.dim, "the drag point mass supports dim 2 or 3"));
+                return Err(invalid(
+                    "system.dim",
+                    s.dim,
+                    "the drag point mass supports dim 2 or 3",
+                ));
             }
             Ok(SystemSpec::Drag { dim: s.dim })
         }
@@ -652,7 +683,8 @@ fn system_spec(s: &SystemConfig) -> Result<SystemSpec> {
 
 fn check_obstacle(j: usize, o: &ObstacleConfig, pos_dim: usize) -> Result<ShapeKind> {
     let f = |s: &str| format!("env.obstacles[{j}].{s}");
-    let kind = ShapeKind::parse(&o.shape).map_err(|e| invalid(&f("shape"), &o.shape, &e.to_string()))?;
+    let kind =
+        ShapeKind::parse(&o.shape).map_err(|e| invalid(&f("shape"), &o.shape, &e.to_string()))?;
     if kind.dim() != pos_dim {
         return Err(invalid(
             &f("shape"),
@@ -673,7 +705,11 @@ fn check_obstacle(j: usize, o: &ObstacleConfig, pos_dim: usize) -> Result<ShapeK
             positive(&f("l_min"), o.l_min)?;
             positive(&f("l_max"), o.l_max)?;
             if o.l_min > o.l_max {
-                return Err(invalid(&f("l_max"), o.l_max, &format!("must be >= l_min = {}", o.l_min)));
+                return Err(invalid(
+                    &f("l_max"),
+                    o.l_max,
+                    &format!("must be >= l_min = {}", o.l_min),
+                ));
             }
             finite(&f("theta_mean"), o.theta_mean)?;
             non_negative(&f("theta_std"), o.theta_std)?;
@@ -695,18 +731,27 @@ fn check_obstacle(j: usize, o: &ObstacleConfig, pos_dim: usize) -> Result<ShapeK
             exact_len(&f("normal"), &o.normal, pos_dim)?;
             finite_all(&f("normal"), &o.normal)?;
             if o.normal.iter().all(|v| *v == 0.0) {
-                return Err(invalid(&f("normal"), format!("{:?}", o.normal), "must not be zero"));
+                return Err(invalid(
+                    &f("normal"),
+                    format!("{:?}", o.normal),
+                    "must not be zero",
+                ));
             }
             finite(&f("offset_mean"), o.offset_mean)?;
             non_negative(&f("offset_std"), o.offset_std)?;
         }
         ShapeKind::Polygon => {
             finite_all(&f("vertices"), &o.vertices)?;
-            ecbf::ConvexPolygon::new(&o.vertices, ecbf::DEFAULT_KAPPA)
-                .map_err(|e| invalid(&f("vertices"), format!("{:?}", o.vertices), &e.to_string()))?;
+            ecbf::ConvexPolygon::new(&o.vertices, ecbf::DEFAULT_KAPPA).map_err(|e| {
+                invalid(&f("vertices"), format!("{:?}", o.vertices), &e.to_string())
+            })?;
         }
         _ => {
-            return Err(invalid(&f("shape"), &o.shape, "this shape cannot be sampled"));
+            return Err(invalid(
+                &f("shape"),
+                &o.shape,
+                "this shape cannot be sampled",
+            ));
         }
     }
     Ok(kind)
@@ -768,8 +813,16 @@ impl Config {
                 exact_len("system.u_min", lo, m)?;
                 exact_len("system.u_max", hi, m)?;
                 for i in 0..m {
-                    if lo[i].is_nan() || hi[i].is_nan() || lo[i] == f64::INFINITY || hi[i] == f64::NEG_INFINITY {
-                        return Err(invalid(&format!("system.u_min[{i}]"), lo[i], "limits must be numbers, u_min < +inf, u_max > -inf"));
+                    if lo[i].is_nan()
+                        || hi[i].is_nan()
+                        || lo[i] == f64::INFINITY
+                        || hi[i] == f64::NEG_INFINITY
+                    {
+                        return Err(invalid(
+                            &format!("system.u_min[{i}]"),
+                            lo[i],
+                            "limits must be numbers, u_min < +inf, u_max > -inf",
+                        ));
                     }
                     if lo[i] > hi[i] {
                         return Err(invalid(
@@ -789,12 +842,13 @@ impl Config {
             positive("system.drag.sigma", d.sigma)?;
         }
         let controller = match (raw.controller.kind, spec) {
-            (None, SystemSpec::Unicycle) | (Some(ControllerKind::Unicycle), SystemSpec::Unicycle) => {
-                ControllerKind::Unicycle
-            }
-            (None, _) | (Some(ControllerKind::Lqr), SystemSpec::Integrator { .. } | SystemSpec::Drag { .. }) => {
-                ControllerKind::Lqr
-            }
+            (None, SystemSpec::Unicycle)
+            | (Some(ControllerKind::Unicycle), SystemSpec::Unicycle) => ControllerKind::Unicycle,
+            (None, _)
+            | (
+                Some(ControllerKind::Lqr),
+                SystemSpec::Integrator { .. } | SystemSpec::Drag { .. },
+            ) => ControllerKind::Lqr,
             (Some(kind), _) => {
                 return Err(invalid(
                     "controller.kind",
@@ -805,7 +859,13 @@ impl Config {
         };
         if controller == ControllerKind::Unicycle {
             let c = &raw.controller;
-            for (name, v) in [("k_v", c.k_v), ("k_a", c.k_a), ("k_omega", c.k_omega), ("v_max", c.v_max), ("rho", c.rho)] {
+            for (name, v) in [
+                ("k_v", c.k_v),
+                ("k_a", c.k_a),
+                ("k_omega", c.k_omega),
+                ("v_max", c.v_max),
+                ("rho", c.rho),
+            ] {
                 positive(&format!("controller.{name}"), v)?;
             }
         }
@@ -845,7 +905,10 @@ impl Config {
             return Err(invalid(
                 "task.horizon",
                 t.horizon,
-                &format!("gives {steps_f} steps of dt = {}; need 1..={MAX_STEPS}", t.dt),
+                &format!(
+                    "gives {steps_f} steps of dt = {}; need 1..={MAX_STEPS}",
+                    t.dt
+                ),
             ));
         }
         let steps = steps_f as usize;
@@ -855,7 +918,11 @@ impl Config {
 
         let e = &raw.env;
         if e.obstacles.is_empty() {
-            return Err(invalid("env.obstacles", "[]", "needs at least one obstacle"));
+            return Err(invalid(
+                "env.obstacles",
+                "[]",
+                "needs at least one obstacle",
+            ));
         }
         at_most("env.obstacles", e.obstacles.len(), MAX_OBSTACLES)?;
         if steps * e.obstacles.len() > MAX_TAPE {
@@ -872,7 +939,9 @@ impl Config {
         for (j, o) in e.obstacles.iter().enumerate() {
             shapes.push(check_obstacle(j, o, k)?);
         }
-        if let Some(i) = (1..shapes.len()).find(|&i| param_len(shapes[i], &e.obstacles[i]) != param_len(shapes[0], &e.obstacles[0])) {
+        if let Some(i) = (1..shapes.len()).find(|&i| {
+            param_len(shapes[i], &e.obstacles[i]) != param_len(shapes[0], &e.obstacles[0])
+        }) {
             return Err(invalid(
                 &format!("env.obstacles[{i}].shape"),
                 &e.obstacles[i].shape,
@@ -904,7 +973,11 @@ impl Config {
 
         let net = &raw.net;
         if let Some(i) = net.hidden.iter().position(|&h| h == 0) {
-            return Err(invalid(&format!("net.hidden[{i}]"), 0, "must be at least 1"));
+            return Err(invalid(
+                &format!("net.hidden[{i}]"),
+                0,
+                "must be at least 1",
+            ));
         }
         at_most("net.hidden", net.hidden.len(), alphanet::MAX_LAYERS)?;
         for (i, &h) in net.hidden.iter().enumerate() {
@@ -932,7 +1005,10 @@ impl Config {
             return Err(invalid(
                 "eval.experiments",
                 ev.experiments,
-                &format!("must be a positive multiple of eval.subtasks = {}", ev.subtasks),
+                &format!(
+                    "must be a positive multiple of eval.subtasks = {}",
+                    ev.subtasks
+                ),
             ));
         }
         if ev.seed == tr.seed {
@@ -1040,7 +1116,9 @@ impl Config {
     }
     /// Input limits `(u_min, u_max)`, if any.
     pub fn limits(&self) -> Option<(&[f64], &[f64])> {
-        self.limits.as_ref().map(|(a, b)| (a.as_slice(), b.as_slice()))
+        self.limits
+            .as_ref()
+            .map(|(a, b)| (a.as_slice(), b.as_slice()))
     }
     /// The task section.
     pub fn task(&self) -> &TaskConfig {

@@ -60,7 +60,11 @@ pub struct DirectionCheck {
 ///
 /// # Errors
 /// Those of the sampler, the rollout and the net.
-pub fn gradcheck(cfg: &Config, state: &TrainState, opts: &GradcheckOptions) -> Result<Vec<DirectionCheck>> {
+pub fn gradcheck(
+    cfg: &Config,
+    state: &TrainState,
+    opts: &GradcheckOptions,
+) -> Result<Vec<DirectionCheck>> {
     state.check_fits(cfg)?;
     let problem = problem(cfg)?;
     let episodes = sample_episodes(cfg, opts.seed, Stream::Other(1), opts.episodes)?;
@@ -72,7 +76,14 @@ pub fn gradcheck(cfg: &Config, state: &TrainState, opts: &GradcheckOptions) -> R
     let mut net = state.net.clone();
     for (i, ep) in episodes.iter().enumerate() {
         let mut grad = vec![0.0; np];
-        episode_loss_grad(&*problem, &state.net, ep, opts.kind, &mut ws, Some(&mut grad))?;
+        episode_loss_grad(
+            &*problem,
+            &state.net,
+            ep,
+            opts.kind,
+            &mut ws,
+            Some(&mut grad),
+        )?;
         for _ in 0..opts.directions {
             let mut v: Vec<f64> = (0..np).map(|_| StandardNormal.sample(&mut rng)).collect();
             // Mix in a sparse component so single large-gradient weights are exercised too.

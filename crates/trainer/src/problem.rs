@@ -10,8 +10,8 @@ use std::sync::Arc;
 
 use alphanet::{AlphaNet, AlphaNetWorkspace};
 use dynamics::{
-    Controller, Drag, IntegratorChain, LinearFeedback, PointMassDrag, System, Unicycle, UnicycleGains,
-    UnicycleGoal, lqr_feedback,
+    Controller, Drag, IntegratorChain, LinearFeedback, PointMassDrag, System, Unicycle,
+    UnicycleGains, UnicycleGoal, lqr_feedback,
 };
 use ecbf::RowOptions;
 use rayon::prelude::*;
@@ -191,7 +191,8 @@ where
     Ctrl: Controller<N, M> + 'static,
 {
     fn forward(&mut self, episode: &Episode, p: &[f64], kind: QpKind) -> Result<Outcome> {
-        self.rollout.forward(&self.plant, &episode.envs, &episode.x0, p, kind)
+        self.rollout
+            .forward(&self.plant, &episode.envs, &episode.x0, p, kind)
     }
 
     fn backward(&mut self, p_bar: &mut [f64], x0_bar: &mut [f64]) -> Result<()> {
@@ -208,7 +209,11 @@ where
         let states: Vec<f64> = r.states().iter().flatten().copied().collect();
         let u_perf: Vec<f64> = r.u_perf().iter().flatten().copied().collect();
         let u: Vec<f64> = r.solutions().iter().flat_map(|s| s.u().to_vec()).collect();
-        let delta: Vec<f64> = r.solutions().iter().flat_map(|s| s.delta().to_vec()).collect();
+        let delta: Vec<f64> = r
+            .solutions()
+            .iter()
+            .flat_map(|s| s.delta().to_vec())
+            .collect();
         let mut h = Vec::with_capacity(r.states().len() * m);
         for x in r.states() {
             for b in r.filter().barriers() {
@@ -234,12 +239,21 @@ where
             .solutions()
             .iter()
             .zip(r.u_perf())
-            .map(|(s, up)| s.u().iter().zip(up).map(|(u, v)| (u - v) * (u - v)).sum::<f64>())
+            .map(|(s, up)| {
+                s.u()
+                    .iter()
+                    .zip(up)
+                    .map(|(u, v)| (u - v) * (u - v))
+                    .sum::<f64>()
+            })
             .sum::<f64>()
     }
 
     fn final_state(&self) -> Vec<f64> {
-        self.rollout.states().last().map_or_else(Vec::new, |x| x.to_vec())
+        self.rollout
+            .states()
+            .last()
+            .map_or_else(Vec::new, |x| x.to_vec())
     }
 }
 
@@ -336,7 +350,11 @@ fn settings<const N: usize>(cfg: &Config) -> PlantSettings<N> {
     }
 }
 
-fn typed<Sys, Ctrl, const N: usize, const M: usize>(cfg: &Config, system: Sys, controller: Ctrl) -> Arc<dyn Problem>
+fn typed<Sys, Ctrl, const N: usize, const M: usize>(
+    cfg: &Config,
+    system: Sys,
+    controller: Ctrl,
+) -> Arc<dyn Problem>
 where
     Sys: System<N, M> + Clone + 'static,
     Ctrl: Controller<N, M> + Clone + 'static,
@@ -407,7 +425,11 @@ pub fn problem(cfg: &Config) -> Result<Arc<dyn Problem>> {
             };
             let ctrl = UnicycleGoal::new(goal, gains)?;
             debug_assert_eq!(cfg.controller(), ControllerKind::Unicycle);
-            Ok(typed::<_, _, 4, 2>(cfg, Unicycle::new(cfg.dt(), substeps)?, ctrl))
+            Ok(typed::<_, _, 4, 2>(
+                cfg,
+                Unicycle::new(cfg.dt(), substeps)?,
+                ctrl,
+            ))
         }
         (SystemSpec::Drag { dim }, _) => {
             let d = cfg.raw().system.drag;

@@ -166,7 +166,10 @@ where
     /// [`Error::Shape`] for `j` out of range, the shape's validation error.
     pub fn barrier(&self, j: usize, env: &[f64]) -> Result<Shape> {
         let kind = *self.shapes.get(j).ok_or_else(|| {
-            Error::Shape(format!("obstacle {j} of a plant with {} obstacles", self.shapes.len()))
+            Error::Shape(format!(
+                "obstacle {j} of a plant with {} obstacles",
+                self.shapes.len()
+            ))
         })?;
         Ok(Shape::new(kind, env)?)
     }
@@ -246,13 +249,15 @@ where
             eps: plant.eps,
             pole_cap: plant.pole_cap,
         };
-        let filter = SafetyFilter::new(plant.system.clone(), barriers, r, &vec![1.0; m * r], config)?;
+        let filter =
+            SafetyFilter::new(plant.system.clone(), barriers, r, &vec![1.0; m * r], config)?;
         let tape = RowTape {
             lie: Lie::zeros(r)?,
             sampled: None,
             sampled_active: false,
         };
-        let sol = diffqp::EcbfQp::new(M, 0)?.solve(&[0.0; M], &[], &[], diffqp::Mode::Hard, None)?;
+        let sol =
+            diffqp::EcbfQp::new(M, 0)?.solve(&[0.0; M], &[], &[], diffqp::Mode::Hard, None)?;
         Ok(Self {
             filter,
             m,
@@ -348,7 +353,10 @@ where
             u.copy_from_slice(sol.u());
             let x_next = plant.system.step(&x, &u);
             if !x_next.iter().all(|v| v.is_finite()) {
-                return Err(Error::NonFinite(format!("state at step {} overflowed", t + 1)));
+                return Err(Error::NonFinite(format!(
+                    "state at step {} overflowed",
+                    t + 1
+                )));
             }
             self.xs[t + 1] = x_next;
         }
@@ -379,10 +387,17 @@ where
     /// # Errors
     /// [`Error::Shape`] before a forward or for wrong lengths, the filter's errors,
     /// [`Error::NonFinite`] for an overflowing gradient.
-    pub fn backward(&mut self, plant: &Plant<Sys, Ctrl, N, M>, p_bar: &mut [f64], x0_bar: &mut [f64]) -> Result<()> {
+    pub fn backward(
+        &mut self,
+        plant: &Plant<Sys, Ctrl, N, M>,
+        p_bar: &mut [f64],
+        x0_bar: &mut [f64],
+    ) -> Result<()> {
         let (m, r) = (self.m, self.r);
         if !self.has_forward {
-            return Err(Error::Shape("rollout backward before a successful forward".to_owned()));
+            return Err(Error::Shape(
+                "rollout backward before a successful forward".to_owned(),
+            ));
         }
         if p_bar.len() != m * r || x0_bar.len() != N {
             return Err(Error::Shape(format!(
@@ -434,7 +449,11 @@ where
         let poles = self.filter.poles();
         for j in 0..m {
             let rows = j * r..(j + 1) * r;
-            ecbf::k_alpha_vjp(&poles[rows.clone()], &self.k_bar[rows.clone()], &mut p_bar[rows])?;
+            ecbf::k_alpha_vjp(
+                &poles[rows.clone()],
+                &self.k_bar[rows.clone()],
+                &mut p_bar[rows],
+            )?;
         }
         if p_bar.iter().chain(x0_bar.iter()).any(|v| !v.is_finite()) {
             return Err(Error::NonFinite("BPTT gradient".to_owned()));

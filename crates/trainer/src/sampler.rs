@@ -75,11 +75,21 @@ fn truncated_normal(
         .find(|v| (lo..=hi).contains(v))
 }
 
-fn truncation_error(which: usize, field: &str, mean: f64, std: f64, lo: f64, hi: f64, tries: usize) -> Error {
+fn truncation_error(
+    which: usize,
+    field: &str,
+    mean: f64,
+    std: f64,
+    lo: f64,
+    hi: f64,
+    tries: usize,
+) -> Error {
     Error::Config {
         field: format!("env.obstacles[{which}].{field}"),
         value: mean.to_string(),
-        reason: format!("N({mean}, {std}^2) truncated to [{lo}, {hi}] rejected {tries} draws in a row"),
+        reason: format!(
+            "N({mean}, {std}^2) truncated to [{lo}, {hi}] rejected {tries} draws in a row"
+        ),
     }
 }
 
@@ -90,10 +100,15 @@ fn sample_obstacle(
     tries: usize,
     which: usize,
 ) -> Result<Vec<f64>> {
-    let center: Vec<f64> = o.center_mean.iter().map(|&m| normal(rng, m, o.center_std)).collect();
+    let center: Vec<f64> = o
+        .center_mean
+        .iter()
+        .map(|&m| normal(rng, m, o.center_std))
+        .collect();
     let weight = |rng: &mut Xoshiro256PlusPlus| {
-        truncated_normal(rng, o.l_mean, o.l_std, o.l_min, o.l_max, tries)
-            .ok_or_else(|| truncation_error(which, "l_mean", o.l_mean, o.l_std, o.l_min, o.l_max, tries))
+        truncated_normal(rng, o.l_mean, o.l_std, o.l_min, o.l_max, tries).ok_or_else(|| {
+            truncation_error(which, "l_mean", o.l_mean, o.l_std, o.l_min, o.l_max, tries)
+        })
     };
     Ok(match kind {
         ShapeKind::Ellipse => {
@@ -110,10 +125,25 @@ fn sample_obstacle(
             e
         }
         ShapeKind::Circle | ShapeKind::Sphere => {
-            let r = truncated_normal(rng, o.radius_mean, o.radius_std, o.radius_min, o.radius_max, tries)
-                .ok_or_else(|| {
-                    truncation_error(which, "radius_mean", o.radius_mean, o.radius_std, o.radius_min, o.radius_max, tries)
-                })?;
+            let r = truncated_normal(
+                rng,
+                o.radius_mean,
+                o.radius_std,
+                o.radius_min,
+                o.radius_max,
+                tries,
+            )
+            .ok_or_else(|| {
+                truncation_error(
+                    which,
+                    "radius_mean",
+                    o.radius_mean,
+                    o.radius_std,
+                    o.radius_min,
+                    o.radius_max,
+                    tries,
+                )
+            })?;
             let mut e = center;
             e.push(r);
             e
@@ -137,10 +167,12 @@ fn sample_obstacle(
 /// # Errors
 /// The shape's validation error (for example a non-positive axis).
 pub fn barrier(cfg: &Config, j: usize, env: &[f64]) -> Result<Shape> {
-    let kind = *cfg.shapes().get(j).ok_or_else(|| Error::Shape(format!(
-        "obstacle {j} of a config with {} obstacles",
-        cfg.shapes().len()
-    )))?;
+    let kind = *cfg.shapes().get(j).ok_or_else(|| {
+        Error::Shape(format!(
+            "obstacle {j} of a config with {} obstacles",
+            cfg.shapes().len()
+        ))
+    })?;
     Ok(Shape::new(kind, env)?)
 }
 
@@ -177,7 +209,8 @@ pub fn sample_episode(cfg: &Config, rng: &mut Xoshiro256PlusPlus) -> Result<Epis
             envs.push(sample_obstacle(rng, kind, o, tries, j)?);
         }
         let ok = envs.iter().enumerate().all(|(j, e)| {
-            h_at(cfg, j, e, &x0[..k]) >= env.min_h_start_goal && h_at(cfg, j, e, goal) >= env.min_h_start_goal
+            h_at(cfg, j, e, &x0[..k]) >= env.min_h_start_goal
+                && h_at(cfg, j, e, goal) >= env.min_h_start_goal
         });
         if ok {
             return Ok(Episode { envs, x0 });
@@ -196,7 +229,12 @@ pub fn sample_episode(cfg: &Config, rng: &mut Xoshiro256PlusPlus) -> Result<Epis
 ///
 /// # Errors
 /// Those of [`sample_episode`].
-pub fn sample_episodes(cfg: &Config, seed: u64, stream: Stream, count: usize) -> Result<Vec<Episode>> {
+pub fn sample_episodes(
+    cfg: &Config,
+    seed: u64,
+    stream: Stream,
+    count: usize,
+) -> Result<Vec<Episode>> {
     (0..count as u64)
         .map(|i| sample_episode(cfg, &mut episode_rng(seed, stream, i)))
         .collect()

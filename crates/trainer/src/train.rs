@@ -134,7 +134,9 @@ pub fn check_net(cfg: &Config, net: &AlphaNet) -> Result<()> {
             .map(str::to_owned)
     };
     let want = task_of(cfg);
-    if !net.task().is_empty() && (system(net.task()) != system(&want) || shape(net.task()) != shape(&want)) {
+    if !net.task().is_empty()
+        && (system(net.task()) != system(&want) || shape(net.task()) != shape(&want))
+    {
         return Err(Error::Shape(format!(
             "network trained for `{}` cannot run a config for `{want}`",
             net.task()
@@ -156,7 +158,12 @@ pub const NORMALIZATION_SAMPLES: usize = 512;
 pub fn input_normalization(cfg: &Config) -> Result<(Vec<f64>, Vec<f64>)> {
     let l = layout(cfg);
     let dim = l.env_dim + l.state_dim + l.context_dim;
-    let episodes = sample_episodes(cfg, cfg.train().seed, Stream::Other(0x6e6f726d), NORMALIZATION_SAMPLES)?;
+    let episodes = sample_episodes(
+        cfg,
+        cfg.train().seed,
+        Stream::Other(0x6e6f726d),
+        NORMALIZATION_SAMPLES,
+    )?;
     let mut sum = vec![0.0; dim];
     let mut sq = vec![0.0; dim];
     let mut count = 0.0;
@@ -165,7 +172,12 @@ pub fn input_normalization(cfg: &Config) -> Result<(Vec<f64>, Vec<f64>)> {
         for (j, e) in ep.envs.iter().enumerate() {
             row[..l.env_dim].copy_from_slice(e);
             row[l.env_dim..l.env_dim + l.state_dim].copy_from_slice(&ep.x0);
-            crate::problem::context_into(cfg.net().context, &ep.envs, j, &mut row[l.env_dim + l.state_dim..]);
+            crate::problem::context_into(
+                cfg.net().context,
+                &ep.envs,
+                j,
+                &mut row[l.env_dim + l.state_dim..],
+            );
             for (i, v) in row.iter().enumerate() {
                 sum[i] += v;
                 sq[i] += v * v;
@@ -195,7 +207,8 @@ impl TrainState {
             hidden: cfg.net().hidden.clone(),
             init_scale: cfg.net().init_scale,
         };
-        let mut net = AlphaNet::new(layout(cfg), cfg.order(), &mlp, cfg.train().seed)?.with_task(task_of(cfg));
+        let mut net = AlphaNet::new(layout(cfg), cfg.order(), &mlp, cfg.train().seed)?
+            .with_task(task_of(cfg));
         if cfg.net().normalize {
             let (offset, scale) = input_normalization(cfg)?;
             net = net.with_normalization(offset, scale)?;
@@ -228,7 +241,12 @@ impl TrainState {
 /// # Errors
 /// Those of the sampler.
 pub fn iteration_episodes(cfg: &Config, k: usize) -> Result<Vec<Episode>> {
-    sample_episodes(cfg, cfg.train().seed, Stream::Train(k as u64), cfg.train().envs)
+    sample_episodes(
+        cfg,
+        cfg.train().seed,
+        Stream::Train(k as u64),
+        cfg.train().envs,
+    )
 }
 
 /// One iteration of Algorithm 1 on `state`. Nothing in `state` changes on error.
@@ -250,7 +268,10 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
         slack_cost: mean(&|o| o.slack_cost),
         grad_norm: batch.grad.iter().map(|g| g * g).sum::<f64>().sqrt(),
         p_min: eps.iter().map(|e| e.p_min).fold(f64::INFINITY, f64::min),
-        p_max: eps.iter().map(|e| e.p_max).fold(f64::NEG_INFINITY, f64::max),
+        p_max: eps
+            .iter()
+            .map(|e| e.p_max)
+            .fold(f64::NEG_INFINITY, f64::max),
     };
     if !report.grad_norm.is_finite() {
         return Err(Error::NonFinite(format!(
@@ -311,9 +332,14 @@ impl Checkpoint {
     /// # Errors
     /// [`Error::Net`] for the file's errors, [`Error::Io`] for inconsistent content.
     pub fn load(path: &Path) -> Result<(TrainState, Config)> {
-        let (_, ck): (u32, Checkpoint) = load_checked_json(path, CHECKPOINT_FORMAT, &[CHECKPOINT_VERSION])?;
-        let cfg = Config::from_toml_str(&ck.config)
-            .map_err(|e| io_err(path, format!("the checkpoint's configuration is invalid: {e}")))?;
+        let (_, ck): (u32, Checkpoint) =
+            load_checked_json(path, CHECKPOINT_FORMAT, &[CHECKPOINT_VERSION])?;
+        let cfg = Config::from_toml_str(&ck.config).map_err(|e| {
+            io_err(
+                path,
+                format!("the checkpoint's configuration is invalid: {e}"),
+            )
+        })?;
         if ck.adam.num_params() != ck.net.num_params() {
             return Err(io_err(
                 path,
@@ -425,7 +451,9 @@ fn trim_log(path: &Path, iteration: usize) -> Result<()> {
     };
     let kept: String = text
         .lines()
-        .filter(|l| serde_json::from_str::<IterationReport>(l).is_ok_and(|r| r.iteration < iteration))
+        .filter(|l| {
+            serde_json::from_str::<IterationReport>(l).is_ok_and(|r| r.iteration < iteration)
+        })
         .map(|l| format!("{l}\n"))
         .collect();
     write_atomic(path, kept.as_bytes())?;
