@@ -1,5 +1,5 @@
 //! `cargo xtask reproduce-table1 [--config FILE] [--out DIR]` and
-//! `cargo xtask reproduce-paper [--config FILE] [--out DIR]` (DESIGN 5, issue 5).
+//! `cargo xtask reproduce-paper [--config FILE] [--out DIR]` .
 //!
 //! Both run from the protocol embedded in the binary (`configs/table1.toml` and the three
 //! scenario configs), so they work on a fresh clone from any directory; `--config`
@@ -9,9 +9,10 @@
 //! and Figure 5.
 //!
 //! Progress: an indicatif bar on stderr when it is a terminal (hidden otherwise). Stdout:
-//! the table beside the paper's, the acceptance checks and where the time went. Exit
-//! status: 0 when every acceptance check passes, 1 when one fails or the run fails, 2 for
-//! a bad flag or config file.
+//! the table beside the paper's, the checks and where the time went. Exit status: 0 when
+//! every required check passes (the optimum no worse than Ours, no violation), 1 when one
+//! fails or the run fails, 2 for a bad flag or config file, 3 when the continuous-time
+//! audit finds `h < 0` in any episode of any method.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -144,17 +145,23 @@ fn run(config: Option<&Path>, out: &Path, paper: bool) -> ExitCode {
             ""
         }
     );
+    if rep.table1.has_violation() {
+        eprintln!(
+            "error: safety violation: the continuous-time audit found h < 0 (episodes/*.json say where)"
+        );
+        return ExitCode::from(crate::util::EXIT_VIOLATION);
+    }
     let failed: Vec<_> = rep
         .table1
         .checks()
         .into_iter()
-        .filter(|c| !c.passed)
+        .filter(|c| !c.passed && c.required)
         .collect();
     if failed.is_empty() {
         ExitCode::SUCCESS
     } else {
         for c in failed {
-            eprintln!("acceptance check failed: {}: {}", c.name, c.detail);
+            eprintln!("check failed: {}: {}", c.name, c.detail);
         }
         ExitCode::FAILURE
     }

@@ -180,6 +180,31 @@ impl Default for AblationConfig {
     }
 }
 
+/// `[curve]`: training curves (held-out loss against iterations) of the trained scenarios.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CurveConfig {
+    /// Scenarios to draw (names of the trained ones; empty: none).
+    pub scenarios: Vec<Scenario>,
+    /// Iterations of the curve's own training run.
+    pub iterations: usize,
+    /// Evaluate every this many iterations.
+    pub every: usize,
+    /// Held-out episodes.
+    pub validation: usize,
+}
+
+impl Default for CurveConfig {
+    fn default() -> Self {
+        Self {
+            scenarios: vec![Scenario::DoubleIntegrator, Scenario::QuadrupleIntegrator],
+            iterations: 1000,
+            every: 50,
+            validation: 60,
+        }
+    }
+}
+
 /// `[figures]`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -206,6 +231,8 @@ pub struct RawTable1Config {
     pub optimum: OptimumConfig,
     /// `[constant]`: the best constant poles.
     pub constant: ConstantConfig,
+    /// `[curve]`: training curves.
+    pub curve: CurveConfig,
     /// `[ablations]`.
     pub ablations: AblationConfig,
     /// `[figures]`.
@@ -369,6 +396,39 @@ impl Table1Config {
     /// Validates a parsed document (relative scenario paths against `base_dir`).
     pub fn validate(raw: RawTable1Config, base_dir: &Path) -> Result<Self> {
         validate_search(&raw.optimum, &raw.constant)?;
+        let cu = &raw.curve;
+        if cu.every == 0 || cu.every > cu.iterations.max(1) {
+            return Err(invalid(
+                "curve.every",
+                cu.every,
+                "must be in 1..=curve.iterations",
+            ));
+        }
+        if cu.validation == 0 || cu.validation > 10_000 {
+            return Err(invalid(
+                "curve.validation",
+                cu.validation,
+                "must be in 1..=10000",
+            ));
+        }
+        if cu.iterations > trainer::config::MAX_ITERATIONS {
+            return Err(invalid(
+                "curve.iterations",
+                cu.iterations,
+                "too many iterations",
+            ));
+        }
+        if let Some(s) = cu
+            .scenarios
+            .iter()
+            .find(|s| **s == Scenario::MultipleObstacles)
+        {
+            return Err(invalid(
+                "curve.scenarios",
+                s,
+                "only trained scenarios have a curve (double_integrator, quadruple_integrator)",
+            ));
+        }
         for (i, &s) in raw.ablations.scales.iter().enumerate() {
             if !(s.is_finite() && s > 0.0) {
                 return Err(invalid(
@@ -446,6 +506,11 @@ impl Table1Config {
     /// The constant baseline's settings.
     pub fn constant(&self) -> &ConstantConfig {
         &self.raw.constant
+    }
+
+    /// The training curves' settings.
+    pub fn curve(&self) -> &CurveConfig {
+        &self.raw.curve
     }
 
     /// Ablation 2's scales.

@@ -28,6 +28,7 @@
 pub mod ablation;
 pub mod config;
 pub mod constant;
+pub mod curve;
 pub mod figures;
 pub mod methods;
 pub mod optimum;

@@ -22,6 +22,8 @@ pub enum StageKind {
     Optimum,
     /// Ablation runs (units: episodes).
     Ablation,
+    /// Training curves (units: iterations).
+    Curve,
     /// Figures (units: figures).
     Figures,
     /// Reports, configs and models written to disk (units: files).
@@ -30,12 +32,13 @@ pub enum StageKind {
 
 impl StageKind {
     /// All kinds, in the order of a run.
-    pub const ALL: [StageKind; 7] = [
+    pub const ALL: [StageKind; 8] = [
         StageKind::Train,
         StageKind::Constant,
         StageKind::Evaluate,
         StageKind::Optimum,
         StageKind::Ablation,
+        StageKind::Curve,
         StageKind::Figures,
         StageKind::Reports,
     ];
@@ -48,6 +51,7 @@ impl StageKind {
             StageKind::Evaluate => "Ours/constant/Random evaluation + audit",
             StageKind::Optimum => "global per-environment optimum",
             StageKind::Ablation => "ablations",
+            StageKind::Curve => "training curves",
             StageKind::Figures => "figures",
             StageKind::Reports => "reports",
         }

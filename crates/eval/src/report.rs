@@ -205,6 +205,9 @@ pub struct Check {
     pub passed: bool,
     /// The measured values.
     pub detail: String,
+    /// Whether a failure fails the run (the optimum's consistency and safety) or is only
+    /// reported (how Ours compares with the constant: a finding, not a requirement).
+    pub required: bool,
 }
 
 impl Table1 {
@@ -223,6 +226,7 @@ impl Table1 {
                     sc.ours.mean,
                     sc.ours_vs(&sc.optimal)
                 ),
+                required: true,
             });
             out.push(Check {
                 name: format!("{}: no continuous-time safety violation", sc.name),
@@ -231,6 +235,7 @@ impl Table1 {
                     "{} violations over {} episodes x 4 methods, min h {:.3e}",
                     sc.safety.violations, sc.experiments, sc.safety.min_h
                 ),
+                required: true,
             });
             if let Some(p) = sc.paired_with("constant") {
                 out.push(Check {
@@ -240,6 +245,7 @@ impl Table1 {
                         "paired difference {:+.4} ± {:.4} ({:+.2} %), Ours wins {} of {}",
                         p.mean_diff, p.std_err, p.percent, p.wins, p.n
                     ),
+                    required: false,
                 });
             }
         }

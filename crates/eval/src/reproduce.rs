@@ -202,6 +202,27 @@ fn run(
         &mut rep,
     )?;
 
+    let mut curves = Vec::new();
+    for &s in &cfg.curve().scenarios {
+        let (scfg, trained) = match s {
+            Scenario::QuadrupleIntegrator => (qi_cfg, &qi_net),
+            _ => (di_cfg, &di_net),
+        };
+        let c = cfg.curve();
+        let validation = crate::curve::validation_set(scfg, c.validation)?;
+        let (_, curve) = crate::curve::training_curve(
+            s.name(),
+            scfg,
+            c.iterations,
+            c.every,
+            &validation,
+            &trained.constant.c,
+            opt,
+            &mut rep,
+        )?;
+        curves.push(curve);
+    }
+
     let mut ablation = None;
     let fixed_cfg = if paper {
         let fixed_cfg = fixed_obstacle_config(qi_cfg)?;
@@ -267,6 +288,20 @@ fn run(
                 .into_iter()
                 .take(if ablation.is_some() { 5 } else { 4 }),
         );
+        for c in &curves {
+            let path = out
+                .join("figures")
+                .join(format!("training_curve_{}.svg", c.name));
+            crate::curve::curve_figure(
+                &path,
+                &format!(
+                    "{}: held-out loss while training (Algorithm 1)",
+                    crate::report::title(&c.name)
+                ),
+                c,
+            )?;
+            w.files.push(path);
+        }
     }
 
     rep.start(StageKind::Reports, "reports", 0);
@@ -312,6 +347,9 @@ fn run(
         )?;
         w.json(out.join("ablations.json"), report)?;
         w.bytes(out.join("ablations.md"), report.markdown().as_bytes())?;
+    }
+    if !curves.is_empty() {
+        w.json(out.join("curves.json"), &curves)?;
     }
     let timing = rep.into_timing();
     let table1 = Table1 {
