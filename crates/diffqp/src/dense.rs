@@ -1,5 +1,5 @@
 //! The generic dense QP layer: exact forward by the Goldfarb-Idnani active-set method,
-//! backward by the KKT adjoint on the active set (DESIGN 2.5, 5).
+//! backward by the KKT adjoint on the active set.
 //!
 //! Problem (`P` symmetric positive definite, `n >= 1` variables, `m >= 0` inequality and
 //! `n_eq >= 0` equality rows):
@@ -11,12 +11,33 @@
 //! with Lagrangian `1/2 z^T P z + q^T z + lambda^T (G z - h) + nu^T (A z - b)`, so
 //! `P z + q + G^T lambda + A^T nu = 0` and `lambda >= 0` at the solution.
 //!
+//! # Scale invariance
+//! Every solve first equilibrates the problem by powers of two (exact in binary floating
+//! point): each row of `G` and `A` is divided by the power of two nearest its largest
+//! coefficient, the objective by the power of two nearest the geometric mean of the
+//! extreme diagonal entries of `P`. The solution does not depend on how the rows or the
+//! objective were scaled (up to rounding), and rows with coefficients near `1e200` or
+//! `1e-200` are as good as rows near 1. Every test below is relative to the magnitudes of
+//! the row (or pivot) it is about; no absolute constant enters any of them.
+//!
 //! # Active set
-//! Row `i` is *active* iff `lambda_i + (G z - h)_i > active_tol * s_i` (the combined test of
-//! DESIGN 2.5, row scale `s_i` on [`Settings::active_tol`]). Rows with
-//! `|lambda_i + (G z - h)_i| <= active_tol * s_i` are *weakly active*: the constraint holds
-//! with equality but its multiplier is zero, the solution map has a kink there and the
-//! solution reports [`Status::Degenerate`].
+//! Row `i` is *active* iff `lambda_i M_ii + (G z - h)_i > active_tol * rho_i` with
+//! `M_ii = G_i P^{-1} G_i^T` and `rho_i = |h_i| + sum_j |G_ij z_j| + lambda_i M_ii` (the
+//! combined test, see [`Settings::active_tol`]: `lambda_i M_ii` is how far the row would be
+//! violated if its multiplier were released, so both terms are in the row's units). Rows
+//! with `|lambda_i M_ii + (G z - h)_i| <= active_tol * rho_i` are *weakly active*: the
+//! constraint holds with equality but its multiplier is zero, the solution map has a kink
+//! there and the solution reports [`Status::Degenerate`].
+//!
+//! # Never silently wrong
+//! After the active-set iterations the returned `z` is checked against every row: a
+//! relative violation `(G z - h)_i / (|h_i| + sum_j |G_ij z_j|) > active_tol` (or
+//! `|A z - b|_k / (|b_k| + sum_j |A_kj z_j|) > active_tol`) is the error
+//! [`QpError::Inaccurate`], never a returned solution. `P` is factorised with the pivot test
+//! of its Jacobi scaling: [`QpError::NotPositiveDefinite`] when it is not positive definite
+//! to working precision, [`QpError::IllConditioned`] when it is, but its scaled condition
+//! number exceeds about `1e12`. Overflow of a derived quantity is [`QpError::Range`] or
+//! [`QpError::Numerical`].
 //!
 //! # Backward
 //! Given `z_bar = dl/dz`, with `C = [A; G_S]` the equality rows and the active rows `S`,
@@ -29,8 +50,7 @@
 //! ```
 //!
 //! `dG` is the corrected OptNet formula (OptNet's printed `grad_G` squares `lambda`); `dP` treats
-//! the entries of `P` as independent in `1/2 sum P_ij z_i z_j` and is therefore symmetric
-//! (DESIGN 5).
+//! the entries of `P` as independent in `1/2 sum P_ij z_i z_j` and is therefore symmetric.
 //!
 //! **One-sided convention at weakly active rows**: they are treated as *inactive* (zero
 //! `dG_i`, `dh_i`). The result is the derivative of the branch of the solution map on which
@@ -49,7 +69,9 @@
 //! when the solution comes from another solver through
 //! [`DenseSolution::from_primal_dual`]; the Goldfarb-Idnani working set itself is always
 //! independent): rows are processed equalities first, then active inequalities by
-//! decreasing `lambda` (ties by index); a row dependent on the rows kept before it (see
+//! decreasing force `lambda_i max_j |G_ij|` (ties by the lower index first; the force, unlike
+//! `lambda_i`, does not change when a row is rescaled); a row dependent on the rows kept
+//! before it (see
 //! [`Settings::dependence_tol`]) is dropped and its multiplier is moved exactly onto the
 //! rows it is a combination of. The gradient is then that of the QP without the dropped
 //! rows: always finite, and the one-sided derivative for perturbations that loosen the
@@ -58,7 +80,8 @@
 use crate::adjoint::{Adjoint, kkt_adjoint};
 use crate::error::{QpError, Result, check_finite, check_len, check_slice};
 use crate::gi;
-use crate::linalg::{cholesky, dot};
+use crate::linalg::{cholesky, dot, solve_lower};
+use crate::scaling::Scaled;
 use crate::settings::Settings;
 
 /// Relative symmetry tolerance for `P` (of `max |P_ij|`).
@@ -224,18 +247,6 @@ impl<'a> DenseQp<'a> {
             })
             .sum()
     }
-
-    /// Residual `(G z - h)_i` and the row scale `1 + |h_i| + sum_j |G_ij z_j|`.
-    pub(crate) fn row_residual(&self, i: usize, z: &[f64]) -> (f64, f64) {
-        let n = self.n;
-        let mut gz = 0.0;
-        let mut scale = 1.0 + self.h[i].abs();
-        for (gij, zj) in self.g[i * n..(i + 1) * n].iter().zip(z) {
-            gz += gij * zj;
-            scale += (gij * zj).abs();
-        }
-        (gz - self.h[i], scale)
-    }
 }
 
 /// Primal-dual solution of a [`DenseQp`], reusable across calls (buffers keep their
@@ -275,13 +286,15 @@ impl DenseSolution {
         }
     }
 
-    /// Wrap a primal-dual pair computed elsewhere (e.g. by [`crate::solve_clarabel`]) so that
-    /// [`DenseSolver::backward`] can differentiate it; the active set and status are
-    /// determined by the combined test.
+    /// Wrap a primal-dual pair computed elsewhere (e.g. by clarabel, see `solve_clarabel`
+    /// with the `clarabel` feature) so that [`DenseSolver::backward`] can differentiate
+    /// it; the active set and status are determined by the combined test.
     ///
     /// # Errors
-    /// [`QpError::Dimension`], [`QpError::NonFinite`], and [`QpError::InvalidParameter`] if
-    /// some `lambda_i < 0`.
+    /// [`QpError::Dimension`], [`QpError::NonFinite`], [`QpError::InvalidParameter`] if
+    /// some `lambda_i < 0`, and the factorisation errors of `P`
+    /// ([`QpError::NotPositiveDefinite`], [`QpError::IllConditioned`]) or [`QpError::Range`]
+    /// for data beyond the range of f64.
     ///
     /// # Example
     /// ```
@@ -309,29 +322,30 @@ impl DenseSolution {
                 reason: "multipliers of G z <= h must be non-negative",
             });
         }
+        let n = qp.n;
+        let mut scaled = Scaled::default();
+        scaled.fill(qp)?;
+        let mut l = vec![0.0; n * n];
+        cholesky(n, &scaled.p, &mut l)?;
+        let mut lambda_s = Vec::with_capacity(qp.m);
+        for (i, (&li, &c)) in lambda.iter().zip(&scaled.row_scale).enumerate() {
+            let v = li * scaled.sigma / c;
+            if !v.is_finite() {
+                return Err(QpError::Range {
+                    name: "scaled lambda",
+                    index: i,
+                    value: v,
+                });
+            }
+            lambda_s.push(v);
+        }
         let mut sol = Self::new();
         sol.z.extend_from_slice(z);
         sol.lambda.extend_from_slice(lambda);
         sol.nu.extend_from_slice(nu);
-        sol.classify(qp, settings);
+        let mut v = vec![0.0; n];
+        sol.status = classify_rows(&scaled, &l, z, &lambda_s, settings, &mut v, &mut sol.active);
         Ok(sol)
-    }
-
-    /// Fill `active` and `status` from `z`, `lambda` by the combined test.
-    fn classify(&mut self, qp: &DenseQp<'_>, settings: &Settings) {
-        let lambda_max = self.lambda.iter().fold(0.0_f64, |a, &l| a.max(l));
-        self.active.clear();
-        self.status = Status::Optimal;
-        for i in 0..qp.m {
-            let (resid, scale) = qp.row_residual(i, &self.z);
-            let (active, weak) = settings.classify(self.lambda[i], resid, scale + lambda_max);
-            if active {
-                self.active.push(i);
-            }
-            if weak {
-                self.status = Status::Degenerate;
-            }
-        }
     }
 
     /// The minimiser `z*` (`n`).
@@ -359,6 +373,83 @@ impl DenseSolution {
     pub fn iterations(&self) -> usize {
         self.iterations
     }
+}
+
+/// The combined test (see [`Settings::active_tol`]) of every inequality row of the
+/// equilibrated problem `s` (`l` the Cholesky factor of `s.p`) at `z` with the scaled
+/// multipliers `lambda_s`: fills `active` (increasing) and returns the status. The test is
+/// invariant under the scaling, so this is the test of the original problem.
+fn classify_rows(
+    s: &Scaled,
+    l: &[f64],
+    z: &[f64],
+    lambda_s: &[f64],
+    settings: &Settings,
+    v: &mut [f64],
+    active: &mut Vec<usize>,
+) -> Status {
+    let n = z.len();
+    active.clear();
+    let mut status = Status::Optimal;
+    for (i, &lam) in lambda_s.iter().enumerate() {
+        let row = &s.g[i * n..(i + 1) * n];
+        let (resid, magnitude) = residual(row, s.h[i], z);
+        let pull = if lam > 0.0 {
+            // M_ii = |L^{-1} G_i^T|^2.
+            v[..n].copy_from_slice(row);
+            solve_lower(n, l, &mut v[..n]);
+            lam * dot(&v[..n], &v[..n])
+        } else {
+            0.0
+        };
+        let (is_active, weak) = settings.classify(pull, resid, magnitude);
+        if is_active {
+            active.push(i);
+        }
+        if weak {
+            status = Status::Degenerate;
+        }
+    }
+    status
+}
+
+/// `(row . z - rhs, |rhs| + sum_j |row_j z_j|)`.
+#[inline]
+fn residual(row: &[f64], rhs: f64, z: &[f64]) -> (f64, f64) {
+    let mut rz = 0.0;
+    let mut magnitude = rhs.abs();
+    for (r, zj) in row.iter().zip(z) {
+        rz += r * zj;
+        magnitude += (r * zj).abs();
+    }
+    (rz - rhs, magnitude)
+}
+
+/// The final feasibility check of a solve: every inequality and equality row of the
+/// equilibrated problem `s` at `z`, relative to the row's magnitude.
+fn check_feasible(s: &Scaled, z: &[f64], settings: &Settings) -> Result<()> {
+    let n = z.len();
+    for (i, &h) in s.h.iter().enumerate() {
+        let (resid, magnitude) = residual(&s.g[i * n..(i + 1) * n], h, z);
+        if settings.violated(resid, magnitude) {
+            return Err(QpError::Inaccurate {
+                kind: "inequality",
+                row: i,
+                violation: resid / magnitude,
+            });
+        }
+    }
+    for (k, &b) in s.b.iter().enumerate() {
+        let (resid, magnitude) = residual(&s.a[k * n..(k + 1) * n], b, z);
+        if settings.violated(resid.abs(), magnitude) {
+            return Err(QpError::Inaccurate {
+                kind: "equality",
+                row: k,
+                violation: resid.abs() / magnitude,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Gradients of a scalar loss with respect to the QP data, as computed by
@@ -425,6 +516,8 @@ struct GiBuffers {
     act: Vec<usize>,
     norms: Vec<f64>,
     in_act: Vec<bool>,
+    /// Scaled multipliers of the inequality rows (`m`).
+    lam_s: Vec<f64>,
 }
 
 /// What the last successful forward left behind: the factorisation `J`, `R` of its working
@@ -447,7 +540,11 @@ struct Factorisation {
 /// Growable scratch of the backward.
 #[derive(Debug, Clone, Default)]
 struct AdjBuffers {
+    scaled: Scaled,
     l: Vec<f64>,
+    /// Force `sigma lambda_i max_j |G_ij|` of each inequality row (`m`; only active rows
+    /// are set), the processing order of the rank-safe adjoint.
+    force: Vec<f64>,
     rows: Vec<f64>,
     mult: Vec<f64>,
     order: Vec<usize>,
@@ -476,6 +573,8 @@ fn fit<T: Clone + Default>(v: &mut Vec<T>, len: usize) {
 #[derive(Debug, Clone)]
 pub struct DenseSolver {
     settings: Settings,
+    /// The equilibrated copy of the problem of the last forward (see `crate::scaling`).
+    scaled: Scaled,
     gi: GiBuffers,
     fact: Factorisation,
     adj: AdjBuffers,
@@ -507,6 +606,7 @@ impl DenseSolver {
         settings.validate()?;
         Ok(Self {
             settings,
+            scaled: Scaled::default(),
             gi: GiBuffers::default(),
             fact: Factorisation::default(),
             adj: AdjBuffers::default(),
@@ -522,9 +622,10 @@ impl DenseSolver {
     /// similar QP (e.g. `prev.active()`; indices must be `< m`).
     ///
     /// # Errors
-    /// [`QpError::NotPositiveDefinite`], [`QpError::Infeasible`],
-    /// [`QpError::WarmStartIndex`], and (only for pathological inputs)
-    /// [`QpError::IterationLimit`] or [`QpError::Numerical`]. On error `out` is unspecified.
+    /// [`QpError::NotPositiveDefinite`], [`QpError::IllConditioned`],
+    /// [`QpError::Infeasible`], [`QpError::WarmStartIndex`], and for data beyond what f64
+    /// resolves [`QpError::Range`], [`QpError::Inaccurate`], [`QpError::IterationLimit`] or
+    /// [`QpError::Numerical`]. On error `out` is unspecified.
     pub fn solve(
         &mut self,
         qp: &DenseQp<'_>,
@@ -533,6 +634,8 @@ impl DenseSolver {
     ) -> Result<()> {
         let (n, m, n_eq) = (qp.n, qp.m, qp.n_eq);
         self.fact.valid = false;
+        self.scaled.fill(qp)?;
+        let sc = &self.scaled;
         let b = &mut self.gi;
         for v in [&mut b.l, &mut b.j, &mut b.r] {
             fit(v, n * n);
@@ -554,12 +657,12 @@ impl DenseSolver {
             n,
             m,
             n_eq,
-            p: qp.p,
-            c: qp.q,
-            g: qp.g,
-            h: qp.h,
-            a: qp.a,
-            b: qp.b,
+            p: &sc.p,
+            c: &sc.q,
+            g: &sc.g,
+            h: &sc.h,
+            a: &sc.a,
+            b: &sc.b,
         };
         let mut work = gi::Work {
             l: &mut b.l,
@@ -577,22 +680,44 @@ impl DenseSolver {
         };
         let outcome = gi::solve(&pb, &mut work, warm_start.unwrap_or(&[]), &self.settings)?;
         let q = outcome.q;
+        check_feasible(sc, &b.z[..n], &self.settings)?;
         out.z.clear();
         out.z.extend_from_slice(&b.z[..n]);
+        b.lam_s.clear();
+        b.lam_s.resize(m, 0.0);
         out.lambda.clear();
         out.lambda.resize(m, 0.0);
         out.nu.clear();
         out.nu.resize(n_eq, 0.0);
         for (&id, &u) in b.act[..q].iter().zip(&b.u[..q]) {
-            if id < m {
+            // lambda = c lambda' / sigma, nu = e nu' / sigma (and nu' = -u).
+            let (value, slot) = if id < m {
                 // Rounding can leave a multiplier a few ulps below zero.
-                out.lambda[id] = u.max(0.0);
+                let u = u.max(0.0);
+                b.lam_s[id] = u;
+                (u * sc.row_scale[id] / sc.sigma, &mut out.lambda[id])
             } else {
-                out.nu[id - m] = -u;
+                (-u * sc.row_scale[id] / sc.sigma, &mut out.nu[id - m])
+            };
+            if !value.is_finite() {
+                return Err(QpError::Range {
+                    name: if id < m { "lambda" } else { "nu" },
+                    index: if id < m { id } else { id - m },
+                    value,
+                });
             }
+            *slot = value;
         }
         out.iterations = outcome.iterations;
-        out.classify(qp, &self.settings);
+        out.status = classify_rows(
+            sc,
+            &b.l,
+            &b.z[..n],
+            &b.lam_s,
+            &self.settings,
+            &mut b.d,
+            &mut out.active,
+        );
 
         let f = &mut self.fact;
         f.p.clear();
@@ -615,7 +740,8 @@ impl DenseSolver {
     /// # Errors
     /// [`QpError::Dimension`] if `z_bar` or `sol` do not match `qp`,
     /// [`QpError::NonFinite`] for a non-finite `z_bar`, [`QpError::NotPositiveDefinite`],
-    /// [`QpError::Numerical`] on overflow.
+    /// [`QpError::IllConditioned`], [`QpError::Range`] or [`QpError::Numerical`] on
+    /// overflow.
     pub fn backward(
         &mut self,
         qp: &DenseQp<'_>,
@@ -705,9 +831,14 @@ impl DenseSolver {
             }
             b.d_lam[i] = s / r[i * n + i];
         }
+        // Back from the equilibrated problem: d_z = sigma d_z', d_lam_i = c_i d_lam'_i.
+        let sc = &self.scaled;
+        for dz in &mut b.d_z {
+            *dz *= sc.sigma;
+        }
         grads.set_primal(&sol.z, &b.d_z);
         for (t, &id) in act[..q].iter().enumerate() {
-            let d_w = -b.d_lam[t];
+            let d_w = -b.d_lam[t] * sc.row_scale[id];
             if id < m {
                 grads.set_row(id, -d_w, sol.lambda[id], &sol.z, &b.d_z, m);
             } else {
@@ -716,7 +847,8 @@ impl DenseSolver {
         }
     }
 
-    /// The rank-safe adjoint of [`crate::dense`] from scratch (any valid solution).
+    /// The rank-safe adjoint of [`crate::dense`] from scratch (any valid solution), on the
+    /// equilibrated problem.
     fn backward_general(
         &mut self,
         qp: &DenseQp<'_>,
@@ -726,23 +858,42 @@ impl DenseSolver {
     ) -> Result<()> {
         let (n, m, n_eq) = (qp.n, qp.m, qp.n_eq);
         let b = &mut self.adj;
+        b.scaled.fill(qp)?;
+        let sc = &b.scaled;
         fit(&mut b.l, n * n);
-        cholesky(n, qp.p, &mut b.l)?;
+        cholesky(n, &sc.p, &mut b.l)?;
         let k = n_eq + sol.active.len();
-        b.order.clear();
-        b.order.extend(m..m + n_eq);
-        b.order.extend_from_slice(&sol.active);
-        let lambda = &sol.lambda;
-        b.order[n_eq..].sort_unstable_by(|&x, &y| lambda[y].total_cmp(&lambda[x]).then(x.cmp(&y)));
-        fit(&mut b.rows, k * n);
-        fit(&mut b.mult, k);
-        for (t, &id) in b.order.iter().enumerate() {
-            b.rows[t * n..(t + 1) * n].copy_from_slice(qp.row(id));
-            b.mult[t] = if id < m {
+        // Scaled multiplier of row id: sigma lambda / c (sigma nu / e).
+        let scaled_mult = |id: usize| {
+            let mult = if id < m {
                 sol.lambda[id]
             } else {
                 sol.nu[id - m]
             };
+            mult * sc.sigma / sc.row_scale[id]
+        };
+        fit(&mut b.force, m);
+        for &i in &sol.active {
+            let big = sc.g[i * n..(i + 1) * n]
+                .iter()
+                .fold(0.0_f64, |s, v| s.max(v.abs()));
+            b.force[i] = scaled_mult(i) * big;
+        }
+        b.order.clear();
+        b.order.extend(m..m + n_eq);
+        b.order.extend_from_slice(&sol.active);
+        let force = &b.force;
+        b.order[n_eq..].sort_unstable_by(|&x, &y| force[y].total_cmp(&force[x]).then(x.cmp(&y)));
+        fit(&mut b.rows, k * n);
+        fit(&mut b.mult, k);
+        for (t, &id) in b.order.iter().enumerate() {
+            let row = if id < m {
+                &sc.g[id * n..(id + 1) * n]
+            } else {
+                &sc.a[(id - m) * n..(id - m + 1) * n]
+            };
+            b.rows[t * n..(t + 1) * n].copy_from_slice(row);
+            b.mult[t] = scaled_mult(id);
         }
         for v in [&mut b.d_z, &mut b.v] {
             fit(v, n);
@@ -770,9 +921,22 @@ impl DenseSolver {
             v: &mut b.v,
         };
         kkt_adjoint(n, k, self.settings.dependence_tol, &mut adj);
+        // Back from the equilibrated problem: d_z = sigma d_z', d_lam = c d_lam',
+        // mult = c mult' / sigma.
+        for dz in &mut b.d_z {
+            *dz *= sc.sigma;
+        }
         grads.set_primal(&sol.z, &b.d_z);
         for (t, &id) in b.order.iter().enumerate() {
-            grads.set_row(id, b.d_lam[t], b.mult_eff[t], &sol.z, &b.d_z, m);
+            let c = sc.row_scale[id];
+            grads.set_row(
+                id,
+                b.d_lam[t] * c,
+                b.mult_eff[t] * c / sc.sigma,
+                &sol.z,
+                &b.d_z,
+                m,
+            );
         }
         Ok(())
     }

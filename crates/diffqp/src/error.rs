@@ -3,6 +3,8 @@
 
 use std::fmt;
 
+use crate::ecbf::ActiveSet;
+
 /// Why a QP has no feasible point, as detected by the solver that reported it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[non_exhaustive]
@@ -16,6 +18,17 @@ pub enum Infeasibility {
     Equality(usize),
     /// clarabel returned a certificate of primal infeasibility.
     Certificate,
+    /// Hard-mode ECBF-QP: the ECBF (obstacle) rows `rows` cannot hold together, within the
+    /// input limits if `limits` is set (the limits alone are always satisfiable, so at
+    /// least one ECBF row is named). `rows` and `limits` are the rows of a Farkas
+    /// certificate: a non-negative combination of exactly these rows (and, if `limits`,
+    /// some input limits) is a contradiction `0 >= c > 0`.
+    EcbfRows {
+        /// The ECBF rows involved.
+        rows: ActiveSet,
+        /// Whether input limits are involved.
+        limits: bool,
+    },
 }
 
 impl fmt::Display for Infeasibility {
@@ -29,6 +42,25 @@ impl fmt::Display for Infeasibility {
                 write!(f, "equality row {k} contradicts the earlier equality rows")
             }
             Self::Certificate => write!(f, "clarabel found a primal infeasibility certificate"),
+            Self::EcbfRows { rows, limits } => {
+                let mut list = String::new();
+                for (k, j) in rows.iter().enumerate() {
+                    if k > 0 {
+                        list.push_str(", ");
+                    }
+                    list.push_str(&j.to_string());
+                }
+                let what = if rows.len() == 1 {
+                    format!("ECBF row {list} cannot be satisfied")
+                } else {
+                    format!("ECBF rows [{list}] cannot be satisfied together")
+                };
+                if *limits {
+                    write!(f, "{what} within the input limits")
+                } else {
+                    write!(f, "{what}")
+                }
+            }
         }
     }
 }
@@ -69,14 +101,30 @@ pub enum QpError {
         /// `P[col][row]`.
         lower: f64,
     },
-    /// `P` is not (numerically) positive definite: a Cholesky pivot is at most
-    /// `1e-12 * max_i P_ii`.
+    /// `P` is not positive definite to working precision: a diagonal entry `P_ii <= 0`, or
+    /// a Cholesky pivot `s_i` (the Schur complement, before the square root) with
+    /// `s_i <= 8 n eps P_ii`, i.e. zero or negative within the rounding error of its
+    /// computation (the pivot test of the Jacobi-scaled matrix `D P D`,
+    /// `D = diag(P)^{-1/2}`, whose diagonal is 1).
     #[error("P is not positive definite: Cholesky pivot {pivot} at row {row}")]
     NotPositiveDefinite {
         /// Row at which the factorisation broke down.
         row: usize,
         /// The pivot found there (before the square root).
         pivot: f64,
+    },
+    /// `P` is positive definite but too ill-conditioned for the exact active-set tests in
+    /// f64: a Jacobi-scaled Cholesky pivot `s_i / P_ii` is positive but at most `1e-12`
+    /// (the scaled condition number exceeds about `1e12`).
+    #[error(
+        "P is too ill-conditioned: relative Cholesky pivot {ratio:e} at row {row} \
+         (the Jacobi-scaled condition number exceeds 1e12)"
+    )]
+    IllConditioned {
+        /// Row of the pivot.
+        row: usize,
+        /// The relative pivot `s_i / P_ii`.
+        ratio: f64,
     },
     /// The constraints have no common point.
     #[error("the QP is infeasible: {0}")]
@@ -106,7 +154,48 @@ pub enum QpError {
     /// Finite inputs produced a non-finite result (overflow on huge data).
     #[error("numerical failure: {0}")]
     Numerical(&'static str),
-    /// clarabel stopped without a solution or an infeasibility certificate.
+    /// A quantity derived from finite data left the range of f64 (overflow to infinity,
+    /// e.g. a right-hand side that is `1e300` times its row's largest coefficient, or a
+    /// multiplier beyond `1e308`).
+    #[error("{name}[{index}] is out of the range of f64 after scaling: {value}")]
+    Range {
+        /// Which quantity (`"h / max |G_i|"`, `"lambda"`, `"z"`, ...).
+        name: &'static str,
+        /// Its index.
+        index: usize,
+        /// The value it reached.
+        value: f64,
+    },
+    /// The computed solution violates a row by more than `active_tol` relative to the
+    /// row's own magnitudes (`|h_i| + sum_j |G_ij z_j|`): the data are too badly
+    /// conditioned for f64. Returned instead of a wrong answer.
+    #[error(
+        "the computed solution violates {kind} row {row} by {violation:e} relative to the \
+         row's magnitude: the problem is too badly conditioned for f64"
+    )]
+    Inaccurate {
+        /// `"inequality"` or `"equality"`.
+        kind: &'static str,
+        /// The row.
+        row: usize,
+        /// `(G z - h)_i / (|h_i| + sum_j |G_ij z_j|)` (absolute value for equalities).
+        violation: f64,
+    },
+    /// Input limits `u_min <= u <= u_max` that are not a valid box.
+    #[error(
+        "input limits at index {index} are invalid: u_min = {u_min}, u_max = {u_max} \
+         (need u_min <= u_max, u_min < inf, u_max > -inf, no NaN)"
+    )]
+    InvalidLimits {
+        /// The coordinate.
+        index: usize,
+        /// `u_min[index]`.
+        u_min: f64,
+        /// `u_max[index]`.
+        u_max: f64,
+    },
+    /// clarabel stopped without a solution or an infeasibility certificate (only with the
+    /// `clarabel` feature).
     #[error("clarabel stopped with status {0}")]
     Clarabel(String),
 }

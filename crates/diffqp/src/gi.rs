@@ -3,7 +3,8 @@
 //!
 //! Goldfarb & Idnani (Math. Programming 27, 1983), in the form of quadprog: start from the
 //! unconstrained minimiser `z = -P^{-1} c`, repeatedly pick the most violated row (largest
-//! `(G_i z - h_i) / |G_i|`) and move primal and dual variables so that it becomes active,
+//! `(G_i z - h_i) / |G_i|`, among rows violated by more than
+//! `feasibility_tol (|h_i| + sum_j |G_ij z_j|)`) and move primal and dual variables so that it becomes active,
 //! dropping active rows whose multiplier would turn negative. The working set is always
 //! linearly independent. It is represented by `J = L^{-T} Q` and the upper triangular `R`
 //! of `L^{-1} N = Q [R; 0]` (`P = L L^T`, `N` the normals of the working rows), updated by
@@ -15,6 +16,17 @@
 //! `u` then satisfy `P z + c = N u`, so inequality multipliers equal the `lambda` of the
 //! Lagrangian `1/2 z^T P z + c^T z + lambda^T (G z - h)` and equality multipliers are `-nu`.
 //!
+//! Infeasibility: when the row `p` to be added is a combination `n_p = sum_j r_j n_j` of
+//! working rows with all `r_j <= 0`, the dual step is unbounded, and `p` with the rows of
+//! negative `r_j` is a Farkas certificate (any feasible `z` would satisfy
+//! `n_p^T z <= sum_j r_j b_j < b_p`). [`solve`] then returns
+//! [`QpError::Infeasible`] naming `p` and leaves `in_act[i]` set exactly for the
+//! inequality rows of the certificate.
+//!
+//! The data should be equilibrated (rows and objective of magnitude about 1, see
+//! `crate::scaling`): the independence and ratio tests compare squared norms and
+//! multipliers of different rows.
+//!
 //! Warm start: the given rows are first made active (skipping dependent ones), the
 //! equality-constrained solution is computed and rows with a negative multiplier are
 //! dropped one by one (most negative first). The resulting pair is dual feasible, which is
@@ -24,7 +36,8 @@ use crate::error::{Infeasibility, QpError, Result};
 use crate::linalg::{cholesky, dot, lower_inverse, norm};
 use crate::settings::Settings;
 
-/// Relative tolerance of the consistency check of linearly dependent equality rows.
+/// Relative tolerance (of `|b_k| + sum_j |A_kj z_j|`) of the consistency check of linearly
+/// dependent equality rows.
 const EQ_CONSISTENCY_TOL: f64 = 1e-9;
 
 /// Problem data, all row-major, `P` `n x n`, `G` `m x n`, `A` `n_eq x n`.
@@ -41,7 +54,7 @@ pub(crate) struct Problem<'a> {
 }
 
 /// Scratch buffers (lengths: `n*n` for `l`, `j`, `r`; `n` for the vectors and `act`; `m`
-/// for `norms` (squared row norms), `in_act`). On return `z` is the solution, `act[..q]` the working rows
+/// for `norms` (row norms), `in_act`). On return `z` is the solution, `act[..q]` the working rows
 /// (ids `< m` are inequality rows, `m + k` equality row `k`) and `u[..q]` their multipliers.
 pub(crate) struct Work<'w> {
     pub l: &'w mut [f64],
@@ -253,8 +266,7 @@ pub(crate) fn solve(
     // Row k of L^{-1} is column k of J = L^{-T}.
     lower_inverse(n, w.l, w.j);
     for i in 0..m {
-        let row = &pb.g[i * n..(i + 1) * n];
-        w.norms[i] = dot(row, row);
+        w.norms[i] = norm(&pb.g[i * n..(i + 1) * n]);
         w.in_act[i] = false;
     }
     let mut q = 0;
@@ -270,8 +282,7 @@ pub(crate) fn solve(
         for k in 0..pb.n_eq {
             let row = &pb.a[k * n..(k + 1) * n];
             let res = dot(row, &w.z[..n]) - pb.b[k];
-            let scale = 1.0
-                + pb.b[k].abs()
+            let scale = pb.b[k].abs()
                 + row
                     .iter()
                     .zip(&w.z[..n])
@@ -335,9 +346,9 @@ pub(crate) fn solve(
                     .map(|(g, z)| (g * z).abs())
                     .sum::<f64>();
             if resid > settings.feasibility_tol * scale {
-                // Squared distance to the hyperplane (norms holds |G_i|^2).
+                // Distance to the hyperplane.
                 let score = if w.norms[i] > 0.0 {
-                    resid * resid / w.norms[i]
+                    resid / w.norms[i]
                 } else {
                     f64::INFINITY
                 };
@@ -377,6 +388,13 @@ pub(crate) fn solve(
                 (resid / dot(&w.step[..n], &w.np[..n])).max(0.0)
             };
             if t1 == f64::INFINITY && t2 == f64::INFINITY {
+                w.in_act[..m].fill(false);
+                w.in_act[p] = true;
+                for jj in 0..q {
+                    if w.act[jj] < m && w.rv[jj] < -dep_tol * rv_max {
+                        w.in_act[w.act[jj]] = true;
+                    }
+                }
                 return Err(QpError::Infeasible(Infeasibility::Inequality(p)));
             }
             let t = t1.min(t2);

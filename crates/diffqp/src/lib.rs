@@ -71,11 +71,16 @@ pub mod ecbf;
 mod error;
 mod gi;
 mod linalg;
+#[cfg(feature = "clarabel")]
 mod oracle;
+mod scaling;
 mod settings;
 
 pub use dense::{DenseGrads, DenseQp, DenseSolution, DenseSolver, Status};
-pub use ecbf::{ActiveSet, D_MAX, EcbfQp, EcbfSolution, M_MAX, Mode};
+pub use ecbf::{
+    ActiveBounds, ActiveSet, D_MAX, EcbfGrads, EcbfQp, EcbfSolution, InputLimits, M_MAX, Mode,
+};
 pub use error::{Infeasibility, QpError, Result};
+#[cfg(feature = "clarabel")]
 pub use oracle::{CLARABEL_TOL, solve_clarabel};
 pub use settings::Settings;

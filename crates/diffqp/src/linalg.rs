@@ -6,9 +6,13 @@
 
 use crate::error::{QpError, Result};
 
-/// Relative pivot threshold of [`cholesky`]: a pivot at most `PD_TOL * max_i P_ii` means
-/// "not positive definite".
+/// Ill-conditioning threshold of [`cholesky`] on the relative pivot `s_i / P_ii`.
 pub(crate) const PD_TOL: f64 = 1e-12;
+
+/// Rounding-error bound factor of a Cholesky pivot: the computed `s_i` differs from the
+/// exact one by at most about `i eps P_ii` (the subtracted squares sum to at most `P_ii`),
+/// so `s_i <= SINGULAR_ULPS n eps P_ii` cannot be told apart from zero.
+const SINGULAR_ULPS: f64 = 8.0;
 
 /// Dot product of two equally long slices.
 #[inline]
@@ -24,12 +28,18 @@ pub(crate) fn norm(x: &[f64]) -> f64 {
 
 /// Lower Cholesky factor `L` (row-major `n x n`, upper part zeroed) of the symmetric matrix
 /// `p` (only its lower triangle is read).
+///
+/// The pivot test is that of the Jacobi-scaled matrix `D P D` (`D = diag(P)^{-1/2}`, unit
+/// diagonal), whose pivots are `s_i / P_ii`: it is invariant under any positive diagonal
+/// scaling of `P`, so `diag(1, 1e13)` is fine. A relative pivot within rounding of zero
+/// (or below) means "not positive definite to working precision"
+/// ([`QpError::NotPositiveDefinite`]); a positive one at most [`PD_TOL`] means positive
+/// definite but too ill-conditioned ([`QpError::IllConditioned`]).
 pub(crate) fn cholesky(n: usize, p: &[f64], l: &mut [f64]) -> Result<()> {
     if n == 0 {
         return Ok(());
     }
-    let max_diag = (0..n).map(|i| p[i * n + i]).fold(0.0_f64, f64::max);
-    let threshold = PD_TOL * max_diag;
+    let singular = SINGULAR_ULPS * n as f64 * f64::EPSILON;
     // The reciprocal of pivot j is parked in the (otherwise zero) last entry of row j of
     // the upper triangle while later rows need it, so each column costs one division;
     // those entries are zeroed at the end.
@@ -38,8 +48,15 @@ pub(crate) fn cholesky(n: usize, p: &[f64], l: &mut [f64]) -> Result<()> {
         for j in 0..=i {
             let s = p[i * n + j] - dot(&l[i * n..i * n + j], &l[j * n..j * n + j]);
             if i == j {
-                if !s.is_finite() || s <= threshold {
+                let diag = p[i * n + i];
+                if !(s.is_finite() && diag > 0.0 && s > singular * diag) {
                     return Err(QpError::NotPositiveDefinite { row: i, pivot: s });
+                }
+                if s <= PD_TOL * diag {
+                    return Err(QpError::IllConditioned {
+                        row: i,
+                        ratio: s / diag,
+                    });
                 }
                 let d = s.sqrt();
                 l[i * n + i] = d;
@@ -136,5 +153,28 @@ mod tests {
             cholesky(1, &[f64::NAN], &mut l),
             Err(QpError::NotPositiveDefinite { row: 0, .. })
         ));
+        // Singular to working precision: the exact pivot is 0.
+        assert!(matches!(
+            cholesky(2, &[1.0, 1.0, 1.0, 1.0], &mut l),
+            Err(QpError::NotPositiveDefinite { row: 1, .. })
+        ));
+    }
+
+    #[test]
+    fn cholesky_tells_ill_conditioning_from_indefiniteness() {
+        let mut l = [0.0; 4];
+        // Badly scaled but perfectly conditioned after Jacobi scaling.
+        cholesky(2, &[1.0, 0.0, 0.0, 1e13], &mut l).unwrap();
+        assert_eq!(l[3], 1e13f64.sqrt());
+        cholesky(2, &[1e-300, 0.0, 0.0, 1e300], &mut l).unwrap();
+        // Positive definite with relative pivot 1e-13 / (1 + 1e-13): ill-conditioned.
+        match cholesky(2, &[1.0, 1.0, 1.0, 1.0 + 1e-13], &mut l) {
+            Err(QpError::IllConditioned { row: 1, ratio }) => {
+                assert!((ratio - 1e-13).abs() < 1e-15, "{ratio}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // Relative pivot 1e-11: accepted.
+        cholesky(2, &[1.0, 1.0, 1.0, 1.0 + 1e-11], &mut l).unwrap();
     }
 }

@@ -11,14 +11,28 @@ use crate::error::{QpError, Result};
 /// validates them once ([`Settings::validate`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
-    /// Combined active-set test (DESIGN 2.5): row `i` is active iff
-    /// `lambda_i + (G z - h)_i > active_tol * s_i`, with the row scale
-    /// `s_i = 1 + |h_i| + sum_j |G_ij z_j| + max_k lambda_k`. Rows with
-    /// `|lambda_i + (G z - h)_i| <= active_tol * s_i` are *weakly active* (degenerate) and
-    /// follow the one-sided convention of [`crate::dense`]. Default `1e-9`.
+    /// Combined active-set test (scale-invariant): row `i` of `G z <= h` is active iff
+    ///
+    /// ```text
+    /// lambda_i M_ii + (G z - h)_i  >  active_tol * rho_i,
+    /// M_ii = G_i P^{-1} G_i^T,    rho_i = |h_i| + sum_j |G_ij z_j| + lambda_i M_ii.
+    /// ```
+    ///
+    /// `lambda_i M_ii` is the (first-order) amount by which releasing the row's multiplier
+    /// would violate it, so both terms are in the row's own units and `rho_i` is the row's
+    /// magnitude: the test does not change when a row is multiplied by any `c > 0`
+    /// (`lambda_i` becomes `lambda_i / c`), when the objective is multiplied by any
+    /// `sigma > 0` (`lambda` becomes `sigma lambda`), or when the variables are rescaled
+    /// by a positive diagonal; no absolute constant enters it. Rows with
+    /// `|lambda_i M_ii + (G z - h)_i| <= active_tol * rho_i` are *weakly active*
+    /// (degenerate) and follow the one-sided convention of [`crate::dense`]. The same
+    /// `active_tol` bounds the relative violation `(G z - h)_i / (|h_i| + sum_j |G_ij z_j|)`
+    /// that the final feasibility check of every solve accepts (beyond it the solve fails
+    /// with [`crate::QpError::Inaccurate`]). Default `1e-9`.
     pub active_tol: f64,
-    /// A row is violated when `(G z - h)_i > feasibility_tol * (|h_i| + sum_j |G_ij z_j|)`.
-    /// Default `1e-12`.
+    /// Inside the active-set iterations, a row is violated (and must be added) when
+    /// `(G z - h)_i > feasibility_tol * (|h_i| + sum_j |G_ij z_j|)`; the same relative test
+    /// decides whether the ECBF closed forms need a multiplier. Default `1e-12`.
     pub feasibility_tol: f64,
     /// A row counts as linearly dependent on a set of rows when, in the metric of `P^{-1}`,
     /// its component orthogonal to their span is at most `dependence_tol` times its norm.
@@ -81,12 +95,19 @@ impl Settings {
 
     /// The combined active-set test for one row: returns `(active, weakly_active)`.
     ///
-    /// `resid = (G z - h)_i`, `lambda = lambda_i`, `scale = s_i` as documented on
-    /// [`Settings::active_tol`].
+    /// `pull = lambda_i M_ii`, `resid = (G z - h)_i`, `magnitude = |h_i| + sum_j |G_ij z_j|`
+    /// as documented on [`Settings::active_tol`] (`rho_i = magnitude + pull`).
     #[inline]
-    pub(crate) fn classify(&self, lambda: f64, resid: f64, scale: f64) -> (bool, bool) {
-        let score = lambda + resid;
-        let tau = self.active_tol * scale;
+    pub(crate) fn classify(&self, pull: f64, resid: f64, magnitude: f64) -> (bool, bool) {
+        let score = pull + resid;
+        let tau = self.active_tol * (magnitude + pull);
         (score > tau, score.abs() <= tau)
+    }
+
+    /// Whether the relative violation of a row exceeds what the final feasibility check
+    /// accepts (`resid > active_tol * magnitude`, see [`Settings::active_tol`]).
+    #[inline]
+    pub(crate) fn violated(&self, resid: f64, magnitude: f64) -> bool {
+        !(resid <= self.active_tol * magnitude)
     }
 }

@@ -148,8 +148,8 @@ fn settings_and_warm_start_indices() {
         Err(QpError::WarmStartIndex { index: 1, m: 1 })
     );
     assert_eq!(
-        ActiveSet::from_indices(&[8]),
-        Err(QpError::WarmStartIndex { index: 8, m: 8 })
+        ActiveSet::from_indices(&[32]),
+        Err(QpError::WarmStartIndex { index: 32, m: 32 })
     );
 }
 
@@ -210,7 +210,7 @@ fn ecbf_construction_and_lengths() {
         Err(QpError::InvalidParameter { name: "d", .. })
     ));
     assert!(matches!(
-        EcbfQp::new(2, 9),
+        EcbfQp::new(2, 33),
         Err(QpError::InvalidParameter { name: "m_max", .. })
     ));
     let qp = EcbfQp::new(2, 2).unwrap();

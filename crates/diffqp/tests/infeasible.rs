@@ -5,7 +5,9 @@
 mod common;
 
 use common::{Qp, solve};
-use diffqp::{EcbfQp, Infeasibility, Mode, QpError, Settings, Status, solve_clarabel};
+use diffqp::{
+    ActiveSet, EcbfQp, Infeasibility, InputLimits, Mode, QpError, Settings, Status, solve_clarabel,
+};
 
 fn clarabel(qp: &Qp) -> Result<diffqp::DenseSolution, QpError> {
     solve_clarabel(&qp.view(), &Settings::default())
@@ -88,9 +90,11 @@ fn ecbf_hard_single_row_with_zero_gradient() {
     // a = 0, b = -1: 0 . u - 1 >= 0 is impossible; the slack fallback needs delta = 1.
     let qp = EcbfQp::new(2, 1).unwrap();
     let (u_perf, a, b) = ([0.3, -0.2], [0.0, 0.0], [-1.0]);
+    let err = qp.solve(&u_perf, &a, &b, Mode::Hard, None).unwrap_err();
+    assert_eq!(err, ecbf_rows(&[0], false));
     assert_eq!(
-        qp.solve(&u_perf, &a, &b, Mode::Hard, None),
-        Err(QpError::Infeasible(Infeasibility::Inequality(0)))
+        err.to_string(),
+        "the QP is infeasible: ECBF row 0 cannot be satisfied"
     );
     let sol = qp.solve(&u_perf, &a, &b, Mode::Slack(1e3), None).unwrap();
     assert_eq!(sol.status(), Status::Optimal);
@@ -106,11 +110,11 @@ fn ecbf_hard_two_obstacles_pulling_apart() {
     let qp = EcbfQp::new(2, 2).unwrap();
     let (u_perf, a, b) = ([0.0, 0.5], [1.0, 0.0, -1.0, 0.0], [-1.0, -1.0]);
     let err = qp.solve(&u_perf, &a, &b, Mode::Hard, None).unwrap_err();
-    assert!(matches!(
-        err,
-        QpError::Infeasible(Infeasibility::Inequality(_))
-    ));
-    assert!(err.to_string().contains("infeasible"));
+    assert_eq!(err, ecbf_rows(&[0, 1], false));
+    assert_eq!(
+        err.to_string(),
+        "the QP is infeasible: ECBF rows [0, 1] cannot be satisfied together"
+    );
     let sol = qp.solve(&u_perf, &a, &b, Mode::Slack(1.0), None).unwrap();
     assert!(sol.u()[0].abs() < 1e-14 && (sol.u()[1] - 0.5).abs() < 1e-14);
     assert!((sol.delta()[0] - 1.0).abs() < 1e-14 && (sol.delta()[1] - 1.0).abs() < 1e-14);
@@ -121,4 +125,129 @@ fn ecbf_hard_two_obstacles_pulling_apart() {
         .solve(&u_perf, &a, &b, Mode::Slack(1.0), Some(warm))
         .unwrap();
     assert_eq!(warm_sol, sol);
+}
+
+fn ecbf_rows(rows: &[usize], limits: bool) -> QpError {
+    QpError::Infeasible(Infeasibility::EcbfRows {
+        rows: ActiveSet::from_indices(rows).unwrap(),
+        limits,
+    })
+}
+
+#[test]
+fn ecbf_hard_certificate_names_only_the_conflicting_rows() {
+    // Row 0: u_0 >= 1, row 1: u_1 >= -5 (violated most by u_perf, so it enters the working
+    // set first, but it takes no part in the conflict), row 2: u_0 <= -1.
+    let qp = EcbfQp::new(2, 3).unwrap();
+    let (u_perf, a, b) = (
+        [0.0, -10.0],
+        [1.0, 0.0, 0.0, 1.0, -1.0, 0.0],
+        [-1.0, 5.0, -1.0],
+    );
+    let err = qp.solve(&u_perf, &a, &b, Mode::Hard, None).unwrap_err();
+    assert_eq!(err, ecbf_rows(&[0, 2], false));
+    assert_eq!(
+        err.to_string(),
+        "the QP is infeasible: ECBF rows [0, 2] cannot be satisfied together"
+    );
+    // The same conflict among 32 rows (the other 30 harmless copies of row 1).
+    let qp = EcbfQp::new(2, 32).unwrap();
+    let mut a = vec![0.0; 64];
+    let mut b = vec![5.0; 32];
+    for j in 0..32 {
+        a[2 * j + 1] = 1.0;
+    }
+    (a[2 * 7], a[2 * 7 + 1], b[7]) = (1.0, 0.0, -1.0);
+    (a[2 * 31], a[2 * 31 + 1], b[31]) = (-1.0, 0.0, -1.0);
+    let err = qp.solve(&u_perf, &a, &b, Mode::Hard, None).unwrap_err();
+    assert_eq!(err, ecbf_rows(&[7, 31], false));
+}
+
+/// Limits `|u_i| <= 1` on two inputs.
+fn unit_box() -> InputLimits {
+    InputLimits::new(&[-1.0, -1.0], &[1.0, 1.0]).unwrap()
+}
+
+#[test]
+fn ecbf_one_row_beyond_the_limits() {
+    // u_0 + u_1 >= 2.5 while u_0 + u_1 <= 2 in the box: the one-row fast path.
+    let qp = EcbfQp::new(2, 1).unwrap().with_limits(unit_box()).unwrap();
+    let (a, b) = ([1.0, 1.0], [-2.5]);
+    let err = qp.solve(&[0.0, 0.0], &a, &b, Mode::Hard, None).unwrap_err();
+    assert_eq!(err, ecbf_rows(&[0], true));
+    assert_eq!(
+        err.to_string(),
+        "the QP is infeasible: ECBF row 0 cannot be satisfied within the input limits"
+    );
+    // Exactly reachable at the corner: feasible, u = (1, 1).
+    let sol = qp
+        .solve(&[0.0, 0.0], &a, &[-2.0], Mode::Hard, None)
+        .unwrap();
+    assert_eq!(sol.u(), &[1.0, 1.0]);
+    // A zero row does not involve the limits.
+    let err = qp
+        .solve(&[0.0, 0.0], &[0.0, 0.0], &[-1.0], Mode::Hard, None)
+        .unwrap_err();
+    assert_eq!(err, ecbf_rows(&[0], false));
+    // Slack mode is always feasible. With zeta = 64 the unlimited solution would be
+    // u_i = lambda / 2 = 1.24: u stops at the corner (1, 1) and the slack takes the rest,
+    // delta = 0.5, lambda = 2 zeta delta = 64, mu_upper_i = lambda - 2 u_i = 62.
+    let sol = qp
+        .solve(&[0.0, 0.0], &a, &b, Mode::Slack(64.0), None)
+        .unwrap();
+    assert_eq!(sol.u(), &[1.0, 1.0]);
+    assert_eq!(sol.delta(), &[0.5]);
+    assert_eq!(sol.lambda(), &[64.0]);
+    assert_eq!(sol.mu_upper(), &[62.0, 62.0]);
+    assert_eq!(sol.mu_lower(), &[0.0, 0.0]);
+    assert!(sol.active().contains(0));
+    let bounds = sol.active_bounds();
+    assert!(bounds.upper(0) && bounds.upper(1) && !bounds.lower(0) && bounds.len() == 2);
+}
+
+#[test]
+fn ecbf_rows_with_limits_name_the_limits_only_when_involved() {
+    let qp = EcbfQp::new(2, 2).unwrap().with_limits(unit_box()).unwrap();
+    // Row 0: u_0 + u_1 >= 2.5 (impossible in the box), row 1: u_1 >= -0.5 (harmless).
+    let err = qp
+        .solve(
+            &[0.0, 0.0],
+            &[1.0, 1.0, 0.0, 1.0],
+            &[-2.5, 0.5],
+            Mode::Hard,
+            None,
+        )
+        .unwrap_err();
+    assert_eq!(err, ecbf_rows(&[0], true));
+    // Row 0: u_0 >= 0.5, row 1: u_0 <= 0: a conflict without the limits, although u_perf
+    // violates the limit u_1 <= 1 (which enters the working set first).
+    let err = qp
+        .solve(
+            &[0.2, 5.0],
+            &[1.0, 0.0, -1.0, 0.0],
+            &[-0.5, 0.0],
+            Mode::Hard,
+            None,
+        )
+        .unwrap_err();
+    assert_eq!(err, ecbf_rows(&[0, 1], false));
+    assert_eq!(
+        err.to_string(),
+        "the QP is infeasible: ECBF rows [0, 1] cannot be satisfied together"
+    );
+    // Row 0: u_0 >= 0.5, row 1: u_0 + u_1 <= -1.2: together they need u_1 <= -1.7.
+    let err = qp
+        .solve(
+            &[0.0, 0.0],
+            &[1.0, 0.0, -1.0, -1.0],
+            &[-0.5, -1.2],
+            Mode::Hard,
+            None,
+        )
+        .unwrap_err();
+    assert_eq!(err, ecbf_rows(&[0, 1], true));
+    assert_eq!(
+        err.to_string(),
+        "the QP is infeasible: ECBF rows [0, 1] cannot be satisfied together within the input limits"
+    );
 }

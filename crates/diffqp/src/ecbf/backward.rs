@@ -1,0 +1,292 @@
+//! The backward of [`EcbfQp`]: the KKT adjoint on the active rows and active input
+//! limits, specialised to the diagonal Hessian (formulas in the parent module).
+
+use super::forward::all_finite;
+use super::stack::with_rows;
+use super::types::{ActiveBounds, EcbfGrads, EcbfSolution};
+use super::{D_MAX, EcbfQp, M_MAX, Mode};
+use crate::adjoint::{Adjoint, kkt_adjoint};
+use crate::error::{QpError, Result, check_len, check_slice};
+use crate::linalg::{cholesky, dot, solve_lower, solve_lower_t};
+
+impl EcbfQp {
+    /// The body of `backward` and `backward_full`.
+    pub(super) fn backward_core(
+        &self,
+        sol: &EcbfSolution,
+        a: &[f64],
+        u_bar: &[f64],
+        delta_bar: &[f64],
+        grads: EcbfGrads<'_>,
+    ) -> Result<()> {
+        let (d, m) = (sol.d, sol.m);
+        check_len("solution d", d, self.d)?;
+        check_slice("a", a, m * d)?;
+        check_slice("u_bar", u_bar, d)?;
+        match sol.mode {
+            Mode::Slack(_) => check_slice("delta_bar", delta_bar, m)?,
+            Mode::Hard if delta_bar.is_empty() => {}
+            Mode::Hard => check_slice("delta_bar", delta_bar, m)?,
+        }
+        check_len("u_perf_bar", grads.u_perf.len(), d)?;
+        check_len("a_bar", grads.a.len(), m * d)?;
+        check_len("b_bar", grads.b.len(), m)?;
+        check_len("u_min_bar", grads.u_min.len(), d)?;
+        check_len("u_max_bar", grads.u_max.len(), d)?;
+
+        let bounds = sol.active_bounds();
+        // Coordinates fixed at an active limit drop out of the adjoint: their rows of the
+        // KKT system give d_u_i = 0, and the ECBF rows act on the free coordinates only.
+        let mut free = [0.0; D_MAX];
+        let mut u_bar_f = [0.0; D_MAX];
+        for i in 0..d {
+            if !bounds.fixed(i) {
+                free[i] = 1.0;
+                u_bar_f[i] = u_bar[i];
+            }
+        }
+        let mut rows_of = [0usize; M_MAX];
+        let mut k = 0;
+        for j in sol.active.iter() {
+            rows_of[k] = j;
+            k += 1;
+        }
+        let mut d_u = [0.0; D_MAX];
+        let mut d_lam = [0.0; M_MAX];
+        let mut mult = [0.0; M_MAX];
+        // Adjoint multipliers of the active limits (`d_lam` of the rows `u_i <= u_max_i`
+        // and `-u_i <= -u_min_i`), by coordinate.
+        let mut d_bound = [0.0; D_MAX];
+        match sol.mode {
+            Mode::Slack(zeta) => {
+                let inv_2zeta = 0.5 / zeta;
+                match k {
+                    0 => {}
+                    1 => {
+                        let j = rows_of[0];
+                        let aj = &a[j * d..(j + 1) * d];
+                        let (mut num, mut den) = (0.0, 0.0);
+                        for i in 0..d {
+                            let v = free[i] * aj[i];
+                            num += v * u_bar_f[i];
+                            den += v * v;
+                        }
+                        d_lam[0] = (0.5 * num + delta_bar[j] * inv_2zeta) / (0.5 * den + inv_2zeta);
+                    }
+                    _ => with_rows!(k, K => slack_adjoint::<K>(
+                        d, k, &rows_of, a, &free, &u_bar_f, delta_bar, inv_2zeta, &mut d_lam
+                    ))?,
+                }
+                for i in 0..d {
+                    d_u[i] = -0.5 * u_bar_f[i];
+                }
+                for s in 0..k {
+                    let aj = &a[rows_of[s] * d..(rows_of[s] + 1) * d];
+                    mult[s] = sol.lambda()[rows_of[s]];
+                    for i in 0..d {
+                        d_u[i] += 0.5 * d_lam[s] * free[i] * aj[i];
+                    }
+                }
+                // Row i of the u-block of the adjoint system with d_u_i = 0:
+                // d_lam of the active limit = +-(sum_s a_si d_lam_s - u_bar_i).
+                for i in 0..d {
+                    if bounds.fixed(i) {
+                        let mut s_i = -u_bar[i];
+                        for s in 0..k {
+                            s_i += a[rows_of[s] * d + i] * d_lam[s];
+                        }
+                        d_bound[i] = if bounds.upper(i) { s_i } else { -s_i };
+                    }
+                }
+            }
+            Mode::Hard => {
+                let lambda = sol.lambda();
+                // Processing order of the rank-safe adjoint: by decreasing force
+                // lambda_j max_i |a_ji| (ties by index), as the dense path orders rows.
+                let force = |j: usize| {
+                    let aj = &a[j * d..(j + 1) * d];
+                    lambda[j] * aj.iter().fold(0.0_f64, |s, v| s.max(v.abs()))
+                };
+                rows_of[..k]
+                    .sort_unstable_by(|&x, &y| force(y).total_cmp(&force(x)).then(x.cmp(&y)));
+                with_rows!(k, K => hard_adjoint::<{ K + D_MAX }>(
+                    d,
+                    k,
+                    &rows_of,
+                    a,
+                    lambda,
+                    bounds,
+                    sol.bounds.map(|b| (b.mu_lower, b.mu_upper)),
+                    u_bar,
+                    self.settings.dependence_tol,
+                    &mut d_u,
+                    &mut d_lam,
+                    &mut mult,
+                    &mut d_bound,
+                ));
+            }
+        }
+        for i in 0..d {
+            grads.u_perf[i] = -2.0 * d_u[i];
+            // Upper row (h = u_max): dl/du_max = -d_lam; lower row (h = -u_min):
+            // dl/du_min = d_lam.
+            grads.u_max[i] = if bounds.upper(i) { -d_bound[i] } else { 0.0 };
+            grads.u_min[i] = if bounds.lower(i) { d_bound[i] } else { 0.0 };
+        }
+        // Row by row rather than zero-filling first: the rows are few and short.
+        let mut slot = [usize::MAX; M_MAX];
+        for (s, &j) in rows_of[..k].iter().enumerate() {
+            slot[j] = s;
+        }
+        for j in 0..m {
+            let (dl, mu) = match slot[j] {
+                usize::MAX => (0.0, 0.0),
+                s => (d_lam[s], mult[s]),
+            };
+            for i in 0..d {
+                grads.a[j * d + i] = -(dl * sol.u[i] + mu * d_u[i]);
+            }
+            grads.b[j] = -dl;
+        }
+        if all_finite(grads.u_perf)
+            && all_finite(grads.a)
+            && all_finite(grads.b)
+            && all_finite(grads.u_min)
+            && all_finite(grads.u_max)
+        {
+            Ok(())
+        } else {
+            Err(QpError::Numerical(
+                "the ECBF-QP backward overflowed (input magnitudes too large)",
+            ))
+        }
+    }
+}
+
+/// Slack mode, `k >= 2` active rows `rows_of[..k]` acting on the free coordinates
+/// (`free[i] = 1`): solve `(1/2 A_SF A_SF^T + I / (2 zeta)) d_lam = 1/2 A_SF u_bar_F +
+/// delta_bar_S / (2 zeta)`.
+#[allow(clippy::too_many_arguments)]
+fn slack_adjoint<const K: usize>(
+    d: usize,
+    k: usize,
+    rows_of: &[usize; M_MAX],
+    a: &[f64],
+    free: &[f64; D_MAX],
+    u_bar_f: &[f64; D_MAX],
+    delta_bar: &[f64],
+    inv_2zeta: f64,
+    d_lam: &mut [f64; M_MAX],
+) -> Result<()> {
+    let mut af = [[0.0; D_MAX]; K];
+    for s in 0..k {
+        let aj = &a[rows_of[s] * d..(rows_of[s] + 1) * d];
+        for i in 0..d {
+            af[s][i] = free[i] * aj[i];
+        }
+    }
+    let mut mm = [[0.0; K]; K];
+    let mm = mm.as_flattened_mut();
+    let mut ll = [[0.0; K]; K];
+    let ll = ll.as_flattened_mut();
+    for s in 0..k {
+        d_lam[s] = 0.5 * dot(&af[s][..d], &u_bar_f[..d]) + delta_bar[rows_of[s]] * inv_2zeta;
+        for t in 0..=s {
+            let v = 0.5 * dot(&af[s][..d], &af[t][..d]);
+            mm[s * k + t] = v;
+            mm[t * k + s] = v;
+        }
+        mm[s * k + s] += inv_2zeta;
+    }
+    cholesky(k, &mm[..k * k], &mut ll[..k * k])
+        .map_err(|_| QpError::Numerical("the active-row Gram matrix is singular"))?;
+    solve_lower(k, ll, &mut d_lam[..k]);
+    solve_lower_t(k, ll, &mut d_lam[..k]);
+    Ok(())
+}
+
+/// Hard mode: the generic rank-safe adjoint on the active limit rows (`u_i <= u_max_i` as
+/// `e_i`, `-u_i <= -u_min_i` as `-e_i`, first) and then the rows `-a_j`,
+/// `j in rows_of[..k]` (already ordered). A row dependent on the rows before it is
+/// dropped and its multiplier transferred (see `crate::adjoint`). It is run with `P = I`:
+/// if `(d_z', d_lam')` solves `[I C^T; C 0] = [-u_bar; 0]`, then `(d_z' / 2, d_lam')`
+/// solves the system of `P = 2 I`. `K` is the capacity for limit rows plus ECBF rows.
+#[allow(clippy::too_many_arguments)]
+fn hard_adjoint<const K: usize>(
+    d: usize,
+    k: usize,
+    rows_of: &[usize; M_MAX],
+    a: &[f64],
+    lambda: &[f64],
+    bounds: ActiveBounds,
+    mu: Option<([f64; D_MAX], [f64; D_MAX])>,
+    u_bar: &[f64],
+    dependence_tol: f64,
+    d_u: &mut [f64; D_MAX],
+    d_lam: &mut [f64; M_MAX],
+    mult: &mut [f64; M_MAX],
+    d_bound: &mut [f64; D_MAX],
+) {
+    let mut l = [0.0; D_MAX * D_MAX];
+    for i in 0..d {
+        l[i * d + i] = 1.0;
+    }
+    // Rows with the problem's stride d in a buffer of capacity K * D_MAX.
+    let mut rows = [[0.0; D_MAX]; K];
+    let rows = rows.as_flattened_mut();
+    let mut mult_in = [0.0; K];
+    let mut coord = [0usize; D_MAX];
+    let mut nb = 0;
+    let (mu_lower, mu_upper) = mu.unwrap_or(([0.0; D_MAX], [0.0; D_MAX]));
+    for i in 0..d {
+        if bounds.fixed(i) {
+            let upper = bounds.upper(i);
+            rows[nb * d + i] = if upper { 1.0 } else { -1.0 };
+            mult_in[nb] = if upper { mu_upper[i] } else { mu_lower[i] };
+            coord[nb] = i;
+            nb += 1;
+        }
+    }
+    for s in 0..k {
+        for (o, aj) in rows[(nb + s) * d..(nb + s + 1) * d]
+            .iter_mut()
+            .zip(&a[rows_of[s] * d..])
+        {
+            *o = -aj;
+        }
+        mult_in[nb + s] = lambda[rows_of[s]];
+    }
+    let total = nb + k;
+    let mut d_all = [0.0; K];
+    let mut mult_all = [0.0; K];
+    let mut kept = [false; K];
+    let mut qmat = [[0.0; D_MAX]; K];
+    let mut rmat = [[0.0; K]; K];
+    let mut coef = [0.0; K];
+    let mut pos = [0usize; K];
+    let mut v = [0.0; D_MAX];
+    let mut adj = Adjoint {
+        l: &l[..d * d],
+        rows: &rows[..total * d],
+        mult: &mult_in[..total],
+        z_bar: u_bar,
+        d_z: &mut d_u[..d],
+        d_lam: &mut d_all[..total],
+        mult_eff: &mut mult_all[..total],
+        kept: &mut kept[..total],
+        qmat: &mut qmat.as_flattened_mut()[..total * d],
+        rmat: &mut rmat.as_flattened_mut()[..total * total],
+        coef: &mut coef[..total],
+        pos: &mut pos[..total],
+        v: &mut v[..d],
+    };
+    kkt_adjoint(d, total, dependence_tol, &mut adj);
+    for du in &mut d_u[..d] {
+        *du *= 0.5;
+    }
+    for t in 0..nb {
+        d_bound[coord[t]] = d_all[t];
+    }
+    d_lam[..k].copy_from_slice(&d_all[nb..total]);
+    mult[..k].copy_from_slice(&mult_all[nb..total]);
+}

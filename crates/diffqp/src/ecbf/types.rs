@@ -1,0 +1,494 @@
+//! The value types of the ECBF-QP: row sets, input limits, the solution and the gradient
+//! buffers of the backward.
+
+use std::fmt;
+
+use super::{D_MAX, M_MAX, Mode};
+use crate::dense::Status;
+use crate::error::{QpError, Result};
+use crate::linalg::dot;
+
+/// Rows a solution stores inline without the large buffer (every `m <= FEW` solve writes
+/// only these, so a one-row solve never touches `M_MAX`-entry arrays).
+pub(crate) const FEW: usize = 8;
+
+/// A set of constraint rows `j < M_MAX` (bit `j` set iff row `j` is in the set). `Copy`
+/// and four bytes, so a rollout can store one per step as the next step's warm start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub struct ActiveSet(u32);
+
+impl ActiveSet {
+    /// The empty set.
+    pub const EMPTY: Self = Self(0);
+
+    /// The set of the given row indices.
+    ///
+    /// # Errors
+    /// [`QpError::WarmStartIndex`] if an index is `>= M_MAX`.
+    ///
+    /// # Example
+    /// ```
+    /// let s = diffqp::ActiveSet::from_indices(&[0, 2, 31])?;
+    /// assert!(s.contains(2) && !s.contains(1));
+    /// assert_eq!(s.iter().collect::<Vec<_>>(), vec![0, 2, 31]);
+    /// # Ok::<(), diffqp::QpError>(())
+    /// ```
+    pub fn from_indices(indices: &[usize]) -> Result<Self> {
+        let mut bits = 0u32;
+        for &j in indices {
+            if j >= M_MAX {
+                return Err(QpError::WarmStartIndex { index: j, m: M_MAX });
+            }
+            bits |= 1 << j;
+        }
+        Ok(Self(bits))
+    }
+
+    /// Whether row `j` is in the set.
+    pub fn contains(self, j: usize) -> bool {
+        j < M_MAX && self.0 & (1 << j) != 0
+    }
+
+    /// Number of rows in the set.
+    pub fn len(self) -> usize {
+        self.0.count_ones() as usize
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// The rows in increasing order.
+    pub fn iter(self) -> impl Iterator<Item = usize> {
+        let mut bits = self.0;
+        std::iter::from_fn(move || {
+            if bits == 0 {
+                None
+            } else {
+                let j = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                Some(j)
+            }
+        })
+    }
+
+    /// The bit mask.
+    pub fn bits(self) -> u32 {
+        self.0
+    }
+
+    pub(crate) const fn with(self, j: usize, on: bool) -> Self {
+        if on {
+            Self(self.0 | (1 << j))
+        } else {
+            Self(self.0 & !(1 << j))
+        }
+    }
+
+    /// The rows `< m`.
+    pub(crate) fn restrict(self, m: usize) -> Self {
+        if m >= M_MAX {
+            self
+        } else {
+            Self(self.0 & ((1u32 << m) - 1))
+        }
+    }
+}
+
+/// Which input limits are active at a solution: `u_i = u_min_i` ([`ActiveBounds::lower`])
+/// or `u_i = u_max_i` ([`ActiveBounds::upper`]), by the combined test of
+/// [`crate::Settings::active_tol`] applied to the limit rows. At most one of the two holds
+/// for a coordinate (also when `u_min_i = u_max_i`: the side whose multiplier is positive).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub struct ActiveBounds {
+    lower: u8,
+    upper: u8,
+}
+
+impl ActiveBounds {
+    /// No active limit.
+    pub const EMPTY: Self = Self { lower: 0, upper: 0 };
+
+    /// Whether `u_i >= u_min_i` is active.
+    pub fn lower(self, i: usize) -> bool {
+        i < D_MAX && self.lower & (1 << i) != 0
+    }
+
+    /// Whether `u_i <= u_max_i` is active.
+    pub fn upper(self, i: usize) -> bool {
+        i < D_MAX && self.upper & (1 << i) != 0
+    }
+
+    /// Whether coordinate `i` sits at an active limit (either side).
+    pub fn fixed(self, i: usize) -> bool {
+        self.lower(i) || self.upper(i)
+    }
+
+    /// Number of active limits.
+    pub fn len(self) -> usize {
+        (self.lower.count_ones() + self.upper.count_ones()) as usize
+    }
+
+    /// Whether no limit is active.
+    pub fn is_empty(self) -> bool {
+        self.lower == 0 && self.upper == 0
+    }
+
+    /// Bit masks `(lower, upper)`: bit `i` for coordinate `i`.
+    pub fn bits(self) -> (u8, u8) {
+        (self.lower, self.upper)
+    }
+
+    pub(crate) fn with(self, i: usize, upper: bool, on: bool) -> Self {
+        let set = |bits: u8| {
+            if on {
+                bits | (1 << i)
+            } else {
+                bits & !(1 << i)
+            }
+        };
+        if upper {
+            Self {
+                upper: set(self.upper),
+                ..self
+            }
+        } else {
+            Self {
+                lower: set(self.lower),
+                ..self
+            }
+        }
+    }
+}
+
+/// Actuator limits `u_min <= u <= u_max` of the ECBF-QP (always hard: the slack of slack
+/// mode never softens them). Entries may be infinite (a one-sided or absent limit on that
+/// coordinate); `u_min_i = u_max_i` fixes `u_i`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InputLimits {
+    lo: [f64; D_MAX],
+    hi: [f64; D_MAX],
+    d: usize,
+}
+
+impl InputLimits {
+    /// Limits for `u in R^d`, `d = u_min.len()`.
+    ///
+    /// # Errors
+    /// [`QpError::InvalidParameter`] unless `1 <= d <= D_MAX`, [`QpError::Dimension`] if
+    /// `u_max` has another length, [`QpError::InvalidLimits`] for a NaN, `u_min_i > u_max_i`,
+    /// `u_min_i = +inf` or `u_max_i = -inf`.
+    ///
+    /// # Example
+    /// ```
+    /// use diffqp::InputLimits;
+    /// // |u_0| <= 1, u_1 >= 0 with no upper limit.
+    /// let lim = InputLimits::new(&[-1.0, 0.0], &[1.0, f64::INFINITY])?;
+    /// assert_eq!(lim.u_max(), &[1.0, f64::INFINITY]);
+    /// assert!(InputLimits::new(&[1.0], &[0.0]).is_err());
+    /// # Ok::<(), diffqp::QpError>(())
+    /// ```
+    pub fn new(u_min: &[f64], u_max: &[f64]) -> Result<Self> {
+        let d = u_min.len();
+        if !(1..=D_MAX).contains(&d) {
+            return Err(QpError::InvalidParameter {
+                name: "d",
+                value: d as f64,
+                reason: "the input dimension must be in 1..=D_MAX (4)",
+            });
+        }
+        if u_max.len() != d {
+            return Err(QpError::Dimension {
+                name: "u_max",
+                expected: d,
+                got: u_max.len(),
+            });
+        }
+        let mut lim = Self {
+            lo: [f64::NEG_INFINITY; D_MAX],
+            hi: [f64::INFINITY; D_MAX],
+            d,
+        };
+        for (i, (&lo, &hi)) in u_min.iter().zip(u_max).enumerate() {
+            // `lo <= hi` is false for NaN.
+            if !(lo <= hi && lo < f64::INFINITY && hi > f64::NEG_INFINITY) {
+                return Err(QpError::InvalidLimits {
+                    index: i,
+                    u_min: lo,
+                    u_max: hi,
+                });
+            }
+            lim.lo[i] = lo;
+            lim.hi[i] = hi;
+        }
+        Ok(lim)
+    }
+
+    /// `u_min` (`d`).
+    pub fn u_min(&self) -> &[f64] {
+        &self.lo[..self.d]
+    }
+
+    /// `u_max` (`d`).
+    pub fn u_max(&self) -> &[f64] {
+        &self.hi[..self.d]
+    }
+
+    /// Input dimension `d`.
+    pub fn d(&self) -> usize {
+        self.d
+    }
+
+    /// `u_min_i`.
+    #[inline]
+    pub(crate) fn lo(&self, i: usize) -> f64 {
+        self.lo[i]
+    }
+
+    /// `u_max_i`.
+    #[inline]
+    pub(crate) fn hi(&self, i: usize) -> f64 {
+        self.hi[i]
+    }
+
+    /// `x` clipped to `[u_min_i, u_max_i]`.
+    #[inline]
+    pub(crate) fn clip(&self, i: usize, x: f64) -> f64 {
+        x.max(self.lo[i]).min(self.hi[i])
+    }
+}
+
+/// Per-row results: inline for `m <= FEW`, the full `M_MAX` otherwise (see [`FEW`]).
+#[derive(Clone, Copy)]
+pub(crate) enum Rows {
+    Few {
+        lambda: [f64; FEW],
+        delta: [f64; FEW],
+    },
+    Many {
+        lambda: [f64; M_MAX],
+        delta: [f64; M_MAX],
+    },
+}
+
+impl Rows {
+    /// Zeroed storage for `m` rows.
+    #[inline]
+    pub(crate) fn zeros(m: usize) -> Self {
+        if m <= FEW {
+            Self::Few {
+                lambda: [0.0; FEW],
+                delta: [0.0; FEW],
+            }
+        } else {
+            Self::Many {
+                lambda: [0.0; M_MAX],
+                delta: [0.0; M_MAX],
+            }
+        }
+    }
+
+    #[inline]
+    fn lambda(&self) -> &[f64] {
+        match self {
+            Self::Few { lambda, .. } => lambda,
+            Self::Many { lambda, .. } => lambda,
+        }
+    }
+
+    #[inline]
+    fn delta(&self) -> &[f64] {
+        match self {
+            Self::Few { delta, .. } => delta,
+            Self::Many { delta, .. } => delta,
+        }
+    }
+}
+
+/// Multipliers and active flags of the input limits.
+#[derive(Clone, Copy, PartialEq)]
+pub(crate) struct Bounds {
+    /// Multipliers of `u >= u_min` (zero where inactive or infinite).
+    pub mu_lower: [f64; D_MAX],
+    /// Multipliers of `u <= u_max`.
+    pub mu_upper: [f64; D_MAX],
+    pub active: ActiveBounds,
+}
+
+impl Bounds {
+    pub(crate) const ZERO: Self = Self {
+        mu_lower: [0.0; D_MAX],
+        mu_upper: [0.0; D_MAX],
+        active: ActiveBounds::EMPTY,
+    };
+}
+
+/// Multipliers reported for a solver without limits.
+static NO_MULTIPLIERS: [f64; D_MAX] = [0.0; D_MAX];
+
+/// Solution of one ECBF-QP: small and `Copy`, it is everything [`super::EcbfQp::backward`]
+/// needs besides the rows `a`, so a rollout can store one per step as its tape.
+///
+/// Equality (`==`) compares what the accessors return.
+#[derive(Clone, Copy)]
+pub struct EcbfSolution {
+    pub(crate) d: usize,
+    pub(crate) m: usize,
+    pub(crate) mode: Mode,
+    pub(crate) u: [f64; D_MAX],
+    pub(crate) rows: Rows,
+    pub(crate) active: ActiveSet,
+    pub(crate) status: Status,
+    /// `None` iff solved without input limits.
+    pub(crate) bounds: Option<Bounds>,
+}
+
+impl EcbfSolution {
+    /// A solution for `d` inputs and `m` rows to be filled by a solve (zero rows, no limits).
+    #[inline]
+    pub(crate) fn shell(d: usize, m: usize, mode: Mode) -> Self {
+        Self {
+            d,
+            m,
+            mode,
+            u: [0.0; D_MAX],
+            rows: Rows::zeros(m),
+            active: ActiveSet::EMPTY,
+            status: Status::Optimal,
+            bounds: None,
+        }
+    }
+
+    /// `(lambda, delta)` with room for at least `m` rows; entries `>= m` are unspecified.
+    #[inline]
+    pub(crate) fn rows_mut(&mut self, m: usize) -> (&mut [f64], &mut [f64]) {
+        if m > FEW && matches!(self.rows, Rows::Few { .. }) {
+            self.rows = Rows::zeros(m);
+        }
+        match &mut self.rows {
+            Rows::Few { lambda, delta } => (lambda, delta),
+            Rows::Many { lambda, delta } => (lambda, delta),
+        }
+    }
+
+    /// The filtered input `u*` (`d`).
+    pub fn u(&self) -> &[f64] {
+        &self.u[..self.d]
+    }
+    /// The slacks `delta* >= 0` (`m`; zeros in hard mode).
+    pub fn delta(&self) -> &[f64] {
+        &self.rows.delta()[..self.m]
+    }
+    /// Multipliers `lambda >= 0` of the rows (`m`).
+    pub fn lambda(&self) -> &[f64] {
+        &self.rows.lambda()[..self.m]
+    }
+    /// Active rows (combined test, see [`crate::dense`]); the warm start of the next step.
+    pub fn active(&self) -> ActiveSet {
+        self.active
+    }
+    /// [`Status::Optimal`] or [`Status::Degenerate`] (some row or limit weakly active).
+    pub fn status(&self) -> Status {
+        self.status
+    }
+    /// The mode it was solved in.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+    /// Input dimension `d`.
+    pub fn d(&self) -> usize {
+        self.d
+    }
+    /// Number of rows `m`.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+    /// Whether the problem had input limits.
+    pub fn has_limits(&self) -> bool {
+        self.bounds.is_some()
+    }
+    /// The active input limits (empty without limits).
+    pub fn active_bounds(&self) -> ActiveBounds {
+        self.bounds.map_or(ActiveBounds::EMPTY, |b| b.active)
+    }
+    /// Multipliers `mu_lower >= 0` of `u >= u_min` (`d`; zeros where the limit is inactive
+    /// or infinite, and without limits).
+    pub fn mu_lower(&self) -> &[f64] {
+        match &self.bounds {
+            Some(b) => &b.mu_lower[..self.d],
+            None => &NO_MULTIPLIERS[..self.d],
+        }
+    }
+    /// Multipliers `mu_upper >= 0` of `u <= u_max` (`d`).
+    pub fn mu_upper(&self) -> &[f64] {
+        match &self.bounds {
+            Some(b) => &b.mu_upper[..self.d],
+            None => &NO_MULTIPLIERS[..self.d],
+        }
+    }
+    /// Objective `|u - u_perf|^2 + zeta |delta|^2` (without the slack term in hard mode).
+    pub fn objective(&self, u_perf: &[f64]) -> f64 {
+        let du: f64 = self
+            .u()
+            .iter()
+            .zip(u_perf)
+            .map(|(u, p)| (u - p) * (u - p))
+            .sum();
+        match self.mode {
+            Mode::Slack(zeta) => du + zeta * dot(self.delta(), self.delta()),
+            Mode::Hard => du,
+        }
+    }
+}
+
+impl PartialEq for EcbfSolution {
+    fn eq(&self, other: &Self) -> bool {
+        self.d == other.d
+            && self.m == other.m
+            && self.mode == other.mode
+            && self.u() == other.u()
+            && self.lambda() == other.lambda()
+            && self.delta() == other.delta()
+            && self.active == other.active
+            && self.status == other.status
+            && self.has_limits() == other.has_limits()
+            && self.active_bounds() == other.active_bounds()
+            && self.mu_lower() == other.mu_lower()
+            && self.mu_upper() == other.mu_upper()
+    }
+}
+
+impl fmt::Debug for EcbfSolution {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut s = f.debug_struct("EcbfSolution");
+        s.field("mode", &self.mode)
+            .field("u", &self.u())
+            .field("lambda", &self.lambda())
+            .field("delta", &self.delta())
+            .field("active", &self.active.iter().collect::<Vec<_>>())
+            .field("status", &self.status);
+        if self.has_limits() {
+            s.field("active_bounds", &self.active_bounds())
+                .field("mu_lower", &self.mu_lower())
+                .field("mu_upper", &self.mu_upper());
+        }
+        s.finish()
+    }
+}
+
+/// Output buffers of [`super::EcbfQp::backward_full`]: the gradients of the loss with
+/// respect to every input of the ECBF-QP, overwritten by the call.
+#[derive(Debug)]
+pub struct EcbfGrads<'g> {
+    /// `dl/du_perf` (`d`).
+    pub u_perf: &'g mut [f64],
+    /// `dl/da` (`m x d`, row-major).
+    pub a: &'g mut [f64],
+    /// `dl/db` (`m`).
+    pub b: &'g mut [f64],
+    /// `dl/du_min` (`d`; zero for inactive or infinite limits and without limits).
+    pub u_min: &'g mut [f64],
+    /// `dl/du_max` (`d`).
+    pub u_max: &'g mut [f64],
+}
