@@ -22,7 +22,8 @@
 //!
 //! # Active set
 //! Row `i` is *active* iff `lambda_i M_ii + (G z - h)_i > active_tol * rho_i` with
-//! `M_ii = G_i P^{-1} G_i^T` and `rho_i = |h_i| + sum_j |G_ij z_j| + lambda_i M_ii` (the
+//! `M_ii = G_i P^{-1} G_i^T` and `rho_i = |h_i| + sum_j |G_ij| (|z_j| + |zhat_j|) +
+//! lambda_i M_ii`, `zhat = -P^{-1} q` the unconstrained minimiser (the
 //! combined test, see [`Settings::active_tol`]: `lambda_i M_ii` is how far the row would be
 //! violated if its multiplier were released, so both terms are in the row's units). Rows
 //! with `|lambda_i M_ii + (G z - h)_i| <= active_tol * rho_i` are *weakly active*: the
@@ -31,8 +32,8 @@
 //!
 //! # Never silently wrong
 //! After the active-set iterations the returned `z` is checked against every row: a
-//! relative violation `(G z - h)_i / (|h_i| + sum_j |G_ij z_j|) > active_tol` (or
-//! `|A z - b|_k / (|b_k| + sum_j |A_kj z_j|) > active_tol`) is the error
+//! relative violation `(G z - h)_i / (|h_i| + sum_j |G_ij| (|z_j| + |zhat_j|)) > active_tol`
+//! (likewise `|A z - b|_k` for the equalities) is the error
 //! [`QpError::Inaccurate`], never a returned solution. `P` is factorised with the pivot test
 //! of its Jacobi scaling: [`QpError::NotPositiveDefinite`] when it is not positive definite
 //! to working precision, [`QpError::IllConditioned`] when it is, but its scaled condition
@@ -80,7 +81,7 @@
 use crate::adjoint::{Adjoint, kkt_adjoint};
 use crate::error::{QpError, Result, check_finite, check_len, check_slice};
 use crate::gi;
-use crate::linalg::{cholesky, dot, solve_lower};
+use crate::linalg::{cholesky, dot, residual, solve_lower, solve_lower_t};
 use crate::scaling::Scaled;
 use crate::settings::Settings;
 
@@ -343,8 +344,20 @@ impl DenseSolution {
         sol.z.extend_from_slice(z);
         sol.lambda.extend_from_slice(lambda);
         sol.nu.extend_from_slice(nu);
+        let mut zhat: Vec<f64> = scaled.q.iter().map(|q| -q).collect();
+        solve_lower(n, &l, &mut zhat);
+        solve_lower_t(n, &l, &mut zhat);
         let mut v = vec![0.0; n];
-        sol.status = classify_rows(&scaled, &l, z, &lambda_s, settings, &mut v, &mut sol.active);
+        sol.status = classify_rows(
+            &scaled,
+            &l,
+            z,
+            &zhat,
+            &lambda_s,
+            settings,
+            &mut v,
+            &mut sol.active,
+        );
         Ok(sol)
     }
 
@@ -379,10 +392,12 @@ impl DenseSolution {
 /// equilibrated problem `s` (`l` the Cholesky factor of `s.p`) at `z` with the scaled
 /// multipliers `lambda_s`: fills `active` (increasing) and returns the status. The test is
 /// invariant under the scaling, so this is the test of the original problem.
+#[allow(clippy::too_many_arguments)]
 fn classify_rows(
     s: &Scaled,
     l: &[f64],
     z: &[f64],
+    zhat: &[f64],
     lambda_s: &[f64],
     settings: &Settings,
     v: &mut [f64],
@@ -393,7 +408,7 @@ fn classify_rows(
     let mut status = Status::Optimal;
     for (i, &lam) in lambda_s.iter().enumerate() {
         let row = &s.g[i * n..(i + 1) * n];
-        let (resid, magnitude) = residual(row, s.h[i], z);
+        let (resid, magnitude) = residual(row, s.h[i], z, zhat);
         let pull = if lam > 0.0 {
             // M_ii = |L^{-1} G_i^T|^2.
             v[..n].copy_from_slice(row);
@@ -413,24 +428,13 @@ fn classify_rows(
     status
 }
 
-/// `(row . z - rhs, |rhs| + sum_j |row_j z_j|)`.
-#[inline]
-fn residual(row: &[f64], rhs: f64, z: &[f64]) -> (f64, f64) {
-    let mut rz = 0.0;
-    let mut magnitude = rhs.abs();
-    for (r, zj) in row.iter().zip(z) {
-        rz += r * zj;
-        magnitude += (r * zj).abs();
-    }
-    (rz - rhs, magnitude)
-}
-
 /// The final feasibility check of a solve: every inequality and equality row of the
-/// equilibrated problem `s` at `z`, relative to the row's magnitude.
-fn check_feasible(s: &Scaled, z: &[f64], settings: &Settings) -> Result<()> {
+/// equilibrated problem `s` at `z`, relative to the row's magnitude (`zhat` the
+/// unconstrained minimiser).
+fn check_feasible(s: &Scaled, z: &[f64], zhat: &[f64], settings: &Settings) -> Result<()> {
     let n = z.len();
     for (i, &h) in s.h.iter().enumerate() {
-        let (resid, magnitude) = residual(&s.g[i * n..(i + 1) * n], h, z);
+        let (resid, magnitude) = residual(&s.g[i * n..(i + 1) * n], h, z, zhat);
         if settings.violated(resid, magnitude) {
             return Err(QpError::Inaccurate {
                 kind: "inequality",
@@ -440,7 +444,7 @@ fn check_feasible(s: &Scaled, z: &[f64], settings: &Settings) -> Result<()> {
         }
     }
     for (k, &b) in s.b.iter().enumerate() {
-        let (resid, magnitude) = residual(&s.a[k * n..(k + 1) * n], b, z);
+        let (resid, magnitude) = residual(&s.a[k * n..(k + 1) * n], b, z, zhat);
         if settings.violated(resid.abs(), magnitude) {
             return Err(QpError::Inaccurate {
                 kind: "equality",
@@ -518,6 +522,7 @@ struct GiBuffers {
     in_act: Vec<bool>,
     /// Scaled multipliers of the inequality rows (`m`).
     lam_s: Vec<f64>,
+    zhat: Vec<f64>,
 }
 
 /// What the last successful forward left behind: the factorisation `J`, `R` of its working
@@ -647,6 +652,7 @@ impl DenseSolver {
             &mut b.rv,
             &mut b.u,
             &mut b.np,
+            &mut b.zhat,
         ] {
             fit(v, n);
         }
@@ -677,10 +683,11 @@ impl DenseSolver {
             act: &mut b.act,
             norms: &mut b.norms,
             in_act: &mut b.in_act,
+            zhat: &mut b.zhat,
         };
         let outcome = gi::solve(&pb, &mut work, warm_start.unwrap_or(&[]), &self.settings)?;
         let q = outcome.q;
-        check_feasible(sc, &b.z[..n], &self.settings)?;
+        check_feasible(sc, &b.z[..n], &b.zhat[..n], &self.settings)?;
         out.z.clear();
         out.z.extend_from_slice(&b.z[..n]);
         b.lam_s.clear();
@@ -713,6 +720,7 @@ impl DenseSolver {
             sc,
             &b.l,
             &b.z[..n],
+            &b.zhat[..n],
             &b.lam_s,
             &self.settings,
             &mut b.d,
@@ -976,7 +984,9 @@ impl DenseGrads {
         let n = z.len();
         for i in 0..n {
             for j in 0..n {
-                self.dp[i * n + j] = 0.5 * (d_z[i] * z[j] + z[i] * d_z[j]);
+                // Halved before the sum, which would overflow at 1e308 (same value
+                // otherwise: halving is exact).
+                self.dp[i * n + j] = 0.5 * (d_z[i] * z[j]) + 0.5 * (z[i] * d_z[j]);
             }
         }
         self.dq.copy_from_slice(&d_z[..n]);

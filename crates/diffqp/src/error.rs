@@ -167,7 +167,8 @@ pub enum QpError {
         value: f64,
     },
     /// The computed solution violates a row by more than `active_tol` relative to the
-    /// row's own magnitudes (`|h_i| + sum_j |G_ij z_j|`): the data are too badly
+    /// row's magnitude (`|h_i| + sum_j |G_ij| (|z_j| + |zhat_j|)`, see
+    /// [`crate::Settings::active_tol`]): the data are too badly
     /// conditioned for f64. Returned instead of a wrong answer.
     #[error(
         "the computed solution violates {kind} row {row} by {violation:e} relative to the \
@@ -178,7 +179,7 @@ pub enum QpError {
         kind: &'static str,
         /// The row.
         row: usize,
-        /// `(G z - h)_i / (|h_i| + sum_j |G_ij z_j|)` (absolute value for equalities).
+        /// The residual over the row's magnitude (absolute value for equalities).
         violation: f64,
     },
     /// Input limits `u_min <= u <= u_max` that are not a valid box.

@@ -3,8 +3,8 @@
 //!
 //! Goldfarb & Idnani (Math. Programming 27, 1983), in the form of quadprog: start from the
 //! unconstrained minimiser `z = -P^{-1} c`, repeatedly pick the most violated row (largest
-//! `(G_i z - h_i) / |G_i|`, among rows violated by more than
-//! `feasibility_tol (|h_i| + sum_j |G_ij z_j|)`) and move primal and dual variables so that it becomes active,
+//! `(G_i z - h_i) / |G_i|`, among rows violated by more than `feasibility_tol` times the
+//! row's magnitude `|h_i| + sum_j |G_ij| (|z_j| + |zhat_j|)`, `zhat = -P^{-1} c`) and move primal and dual variables so that it becomes active,
 //! dropping active rows whose multiplier would turn negative. The working set is always
 //! linearly independent. It is represented by `J = L^{-T} Q` and the upper triangular `R`
 //! of `L^{-1} N = Q [R; 0]` (`P = L L^T`, `N` the normals of the working rows), updated by
@@ -33,11 +33,11 @@
 //! all the dual method needs; it then continues as from a cold start.
 
 use crate::error::{Infeasibility, QpError, Result};
-use crate::linalg::{cholesky, dot, lower_inverse, norm};
+use crate::linalg::{cholesky, dot, lower_inverse, norm, residual, solve_lower, solve_lower_t};
 use crate::settings::Settings;
 
-/// Relative tolerance (of `|b_k| + sum_j |A_kj z_j|`) of the consistency check of linearly
-/// dependent equality rows.
+/// Relative tolerance (of the row's magnitude, see `crate::linalg::residual`) of the
+/// consistency check of linearly dependent equality rows.
 const EQ_CONSISTENCY_TOL: f64 = 1e-9;
 
 /// Problem data, all row-major, `P` `n x n`, `G` `m x n`, `A` `n_eq x n`.
@@ -71,6 +71,9 @@ pub(crate) struct Work<'w> {
     pub act: &'w mut [usize],
     pub norms: &'w mut [f64],
     pub in_act: &'w mut [bool],
+    /// Out: the unconstrained minimiser `-P^{-1} c` (`n`), the objective's scale in the
+    /// relative row tests.
+    pub zhat: &'w mut [f64],
 }
 
 /// Result of [`solve`].
@@ -263,6 +266,11 @@ pub(crate) fn solve(
     let dep_tol = settings.dependence_tol;
     let cap = settings.iteration_cap(n, m, pb.n_eq);
     cholesky(n, pb.p, w.l)?;
+    for (zh, c) in w.zhat[..n].iter_mut().zip(pb.c) {
+        *zh = -c;
+    }
+    solve_lower(n, w.l, &mut w.zhat[..n]);
+    solve_lower_t(n, w.l, &mut w.zhat[..n]);
     // Row k of L^{-1} is column k of J = L^{-T}.
     lower_inverse(n, w.l, w.j);
     for i in 0..m {
@@ -281,13 +289,7 @@ pub(crate) fn solve(
         w.primal_dual(pb, q);
         for k in 0..pb.n_eq {
             let row = &pb.a[k * n..(k + 1) * n];
-            let res = dot(row, &w.z[..n]) - pb.b[k];
-            let scale = pb.b[k].abs()
-                + row
-                    .iter()
-                    .zip(&w.z[..n])
-                    .map(|(a, z)| (a * z).abs())
-                    .sum::<f64>();
+            let (res, scale) = residual(row, pb.b[k], &w.z[..n], &w.zhat[..n]);
             if !res.is_finite() || res.abs() > EQ_CONSISTENCY_TOL * scale {
                 return Err(QpError::Infeasible(Infeasibility::Equality(k)));
             }
@@ -335,16 +337,10 @@ pub(crate) fn solve(
                 continue;
             }
             let row = &pb.g[i * n..(i + 1) * n];
-            let resid = dot(row, &w.z[..n]) - pb.h[i];
+            let (resid, scale) = residual(row, pb.h[i], &w.z[..n], &w.zhat[..n]);
             if resid <= 0.0 {
                 continue;
             }
-            let scale = pb.h[i].abs()
-                + row
-                    .iter()
-                    .zip(&w.z[..n])
-                    .map(|(g, z)| (g * z).abs())
-                    .sum::<f64>();
             if resid > settings.feasibility_tol * scale {
                 // Distance to the hyperplane.
                 let score = if w.norms[i] > 0.0 {

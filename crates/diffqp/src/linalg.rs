@@ -20,6 +20,22 @@ pub(crate) fn dot(x: &[f64], y: &[f64]) -> f64 {
     x.iter().zip(y).map(|(a, b)| a * b).sum()
 }
 
+/// `(row . z - rhs, magnitude)` of one constraint row, with the row's magnitude
+/// `|rhs| + sum_j |row_j| (|z_j| + |zhat_j|)`: its own terms at `z` and at the
+/// unconstrained minimiser `zhat = -P^{-1} q` (the objective's scale), so that a row
+/// through the origin at a solution near the origin is measured against the size of the
+/// computation that produced `z`, not against the rounding noise of `z` itself.
+#[inline]
+pub(crate) fn residual(row: &[f64], rhs: f64, z: &[f64], zhat: &[f64]) -> (f64, f64) {
+    let mut rz = 0.0;
+    let mut magnitude = rhs.abs();
+    for ((r, zj), hj) in row.iter().zip(z).zip(zhat) {
+        rz += r * zj;
+        magnitude += r.abs() * (zj.abs() + hj.abs());
+    }
+    (rz - rhs, magnitude)
+}
+
 /// Euclidean norm.
 #[inline]
 pub(crate) fn norm(x: &[f64]) -> f64 {

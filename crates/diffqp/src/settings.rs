@@ -14,25 +14,29 @@ pub struct Settings {
     /// Combined active-set test (scale-invariant): row `i` of `G z <= h` is active iff
     ///
     /// ```text
-    /// lambda_i M_ii + (G z - h)_i  >  active_tol * rho_i,
-    /// M_ii = G_i P^{-1} G_i^T,    rho_i = |h_i| + sum_j |G_ij z_j| + lambda_i M_ii.
+    /// lambda_i M_ii + (G z - h)_i  >  active_tol * rho_i,      M_ii = G_i P^{-1} G_i^T,
+    /// rho_i = |h_i| + sum_j |G_ij| (|z_j| + |zhat_j|) + lambda_i M_ii,   zhat = -P^{-1} q.
     /// ```
     ///
     /// `lambda_i M_ii` is the (first-order) amount by which releasing the row's multiplier
-    /// would violate it, so both terms are in the row's own units and `rho_i` is the row's
-    /// magnitude: the test does not change when a row is multiplied by any `c > 0`
+    /// would violate it, so both terms are in the row's own units, and `rho_i` is the
+    /// row's magnitude at the solution and at the unconstrained minimiser `zhat` (the
+    /// objective's scale: a row through the origin at a solution near the origin is
+    /// measured against the size of the computation, not against the rounding noise of
+    /// `z`). The test does not change when a row is multiplied by any `c > 0`
     /// (`lambda_i` becomes `lambda_i / c`), when the objective is multiplied by any
     /// `sigma > 0` (`lambda` becomes `sigma lambda`), or when the variables are rescaled
     /// by a positive diagonal; no absolute constant enters it. Rows with
     /// `|lambda_i M_ii + (G z - h)_i| <= active_tol * rho_i` are *weakly active*
     /// (degenerate) and follow the one-sided convention of [`crate::dense`]. The same
-    /// `active_tol` bounds the relative violation `(G z - h)_i / (|h_i| + sum_j |G_ij z_j|)`
+    /// `active_tol` bounds the relative violation `(G z - h)_i / (rho_i - lambda_i M_ii)`
     /// that the final feasibility check of every solve accepts (beyond it the solve fails
     /// with [`crate::QpError::Inaccurate`]). Default `1e-9`.
     pub active_tol: f64,
     /// Inside the active-set iterations, a row is violated (and must be added) when
-    /// `(G z - h)_i > feasibility_tol * (|h_i| + sum_j |G_ij z_j|)`; the same relative test
-    /// decides whether the ECBF closed forms need a multiplier. Default `1e-12`.
+    /// `(G z - h)_i > feasibility_tol * (|h_i| + sum_j |G_ij| (|z_j| + |zhat_j|))` (see
+    /// [`Settings::active_tol`] for `zhat`); the same relative test decides whether the
+    /// ECBF closed forms need a multiplier. Default `1e-12`.
     pub feasibility_tol: f64,
     /// A row counts as linearly dependent on a set of rows when, in the metric of `P^{-1}`,
     /// its component orthogonal to their span is at most `dependence_tol` times its norm.
@@ -95,8 +99,9 @@ impl Settings {
 
     /// The combined active-set test for one row: returns `(active, weakly_active)`.
     ///
-    /// `pull = lambda_i M_ii`, `resid = (G z - h)_i`, `magnitude = |h_i| + sum_j |G_ij z_j|`
-    /// as documented on [`Settings::active_tol`] (`rho_i = magnitude + pull`).
+    /// `pull = lambda_i M_ii`, `resid = (G z - h)_i`,
+    /// `magnitude = |h_i| + sum_j |G_ij| (|z_j| + |zhat_j|)` as documented on
+    /// [`Settings::active_tol`] (`rho_i = magnitude + pull`).
     #[inline]
     pub(crate) fn classify(&self, pull: f64, resid: f64, magnitude: f64) -> (bool, bool) {
         let score = pull + resid;

@@ -281,3 +281,59 @@ fn ecbf_hard_parallel_rows() {
     assert!(up_bar.iter().chain(&a_bar).all(|v| v.is_finite()));
     assert_eq!(up_bar, [0.0, 0.0]);
 }
+
+/// The documented processing order of the rank-deficient backward: active inequalities by
+/// decreasing force `lambda_i max_j |G_ij|`, ties by the lower index first.
+#[test]
+fn rank_deficient_tie_keeps_the_lower_index() {
+    // z_0 <= 1 twice, z* = (1, 0), multipliers split (0.5, 0.5): equal forces. Row 0 is
+    // kept, row 1 dropped with its multiplier moved onto row 0 (effective (1, 0)). For
+    // l = z_0 + z_1 / 2: d_z = (0, -1/2), d_lam = (-1, 0), so dh = (1, 0),
+    // dG_0 = d_lam_0 z^T + 1 * d_z^T = (-1, -1/2), dG_1 = 0.
+    let qp = Qp::new(
+        &[1.0, 0.0, 0.0, 1.0],
+        &[-2.0, 0.0],
+        &[1.0, 0.0, 1.0, 0.0],
+        &[1.0, 1.0],
+    );
+    let split = DenseSolution::from_primal_dual(
+        &qp.view(),
+        &[1.0, 0.0],
+        &[0.5, 0.5],
+        &[],
+        &Settings::default(),
+    )
+    .unwrap();
+    assert_eq!(split.active(), &[0, 1]);
+    let grads = backward(&qp, &split, &[1.0, 0.5]).unwrap();
+    assert_eq!(grads.dh(), &[1.0, 0.0]);
+    assert_eq!(grads.dg(), &[-1.0, -0.5, 0.0, 0.0]);
+    assert_eq!(grads.dq(), &[0.0, -0.5]);
+}
+
+#[test]
+fn rank_deficient_order_is_by_force_not_by_multiplier() {
+    // z_0 <= 1 and 2 z_0 <= 2 with lambda = (0.4, 0.3): forces 0.4 and 0.6, so row 1 is
+    // kept (a plain "largest lambda first" would keep row 0). Row 0 = row 1 / 2 moves
+    // 0.4 / 2 onto row 1 (effective 0.5, the same force as before). For l = z_0 + z_1 / 2:
+    // d_lam_1 = -1/2, dh = (0, 1/2), dG_1 = -1/2 z^T + 0.5 d_z^T = (-1/2, -1/4).
+    let qp = Qp::new(
+        &[1.0, 0.0, 0.0, 1.0],
+        &[-2.0, 0.0],
+        &[1.0, 0.0, 2.0, 0.0],
+        &[1.0, 2.0],
+    );
+    let split = DenseSolution::from_primal_dual(
+        &qp.view(),
+        &[1.0, 0.0],
+        &[0.4, 0.3],
+        &[],
+        &Settings::default(),
+    )
+    .unwrap();
+    assert_eq!(split.active(), &[0, 1]);
+    let grads = backward(&qp, &split, &[1.0, 0.5]).unwrap();
+    assert_eq!(grads.dh(), &[0.0, 0.5]);
+    assert_eq!(grads.dg(), &[0.0, 0.0, -0.5, -0.25]);
+    assert_eq!(grads.dq(), &[0.0, -0.5]);
+}

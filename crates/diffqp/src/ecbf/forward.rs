@@ -136,9 +136,9 @@ impl EcbfQp {
                 "the ECBF-QP solution overflowed (input magnitudes too large)",
             ));
         }
-        self.classify_rows(sol, a, b, inv2z)?;
+        self.classify_rows(sol, u_perf, a, b, inv2z)?;
         if let Some(limits) = &self.limits {
-            self.classify_bounds(sol, limits)?;
+            self.classify_bounds(sol, u_perf, limits)?;
         }
         Ok(())
     }
@@ -186,7 +186,8 @@ impl EcbfQp {
             let ai = c * a[i];
             ap[i] = ai;
             r += ai * u_perf[i];
-            magnitude += (ai * u_perf[i]).abs();
+            // At u = u_perf = zhat both terms of the magnitude are |a_i u_perf_i|.
+            magnitude += 2.0 * (ai * u_perf[i]).abs();
             aa += ai * ai;
         }
         let mass = 0.5 * aa + c * c * inv2z;
@@ -212,7 +213,7 @@ impl EcbfQp {
         let mut row_magnitude = bp.abs() + cd.abs();
         for i in 0..d {
             value += ap[i] * sol.u[i];
-            row_magnitude += (ap[i] * sol.u[i]).abs();
+            row_magnitude += ap[i].abs() * (sol.u[i].abs() + u_perf[i].abs());
         }
         if self.settings.violated(-value, row_magnitude) {
             return Err(inaccurate(0, -value, row_magnitude));
@@ -272,9 +273,9 @@ impl EcbfQp {
             let mut s = bp + t * w;
             let mut magnitude = bp.abs() + t * w;
             for i in 0..d {
-                let v = ap[i] * limits.clip(i, u_perf[i] + 0.5 * t * ap[i]);
-                s += v;
-                magnitude += v.abs();
+                let v = limits.clip(i, u_perf[i] + 0.5 * t * ap[i]);
+                s += ap[i] * v;
+                magnitude += ap[i].abs() * (v.abs() + u_perf[i].abs());
             }
             (s, magnitude)
         };
@@ -317,7 +318,7 @@ impl EcbfQp {
                 if ap[i] != 0.0 && enter[i] <= t_neg && exit[i] >= t_pos {
                     free[i] = true;
                     num += ap[i] * up;
-                    magnitude += (ap[i] * up).abs();
+                    magnitude += 2.0 * (ap[i] * up).abs();
                     den += 0.5 * ap[i] * ap[i];
                 } else {
                     let at_far_end = exit[i] <= t_neg;
@@ -329,7 +330,7 @@ impl EcbfQp {
                         limits.lo(i)
                     };
                     num += ap[i] * fixed[i];
-                    magnitude += (ap[i] * fixed[i]).abs();
+                    magnitude += ap[i].abs() * (fixed[i].abs() + up.abs());
                 }
             }
             if den > 0.0 {
@@ -400,7 +401,7 @@ impl EcbfQp {
                 let v = c[j] * aj[i];
                 ap[j][i] = v;
                 r[j] += v * u_perf[i];
-                rmag[j] += (v * u_perf[i]).abs();
+                rmag[j] += 2.0 * (v * u_perf[i]).abs();
             }
         }
         let mut mm = [[0.0; M]; M];
@@ -587,10 +588,12 @@ impl EcbfQp {
 
     /// The combined test (and the final feasibility check) of every ECBF row, in the
     /// row's normalised units (see [`Settings::active_tol`]): the dense row is
-    /// `-(a_j . u + delta_j) <= b_j` with `M_jj = |a_j|^2 / 2 + 1 / (2 zeta)`.
+    /// `-(a_j . u + delta_j) <= b_j` with `M_jj = |a_j|^2 / 2 + 1 / (2 zeta)` and the
+    /// unconstrained minimiser `zhat = [u_perf; 0]`.
     fn classify_rows(
         &self,
         sol: &mut EcbfSolution,
+        u_perf: &[f64],
         a: &[f64],
         b: &[f64],
         inv2z: f64,
@@ -607,7 +610,7 @@ impl EcbfQp {
             for i in 0..d {
                 let v = c * aj[i];
                 value += v * sol.u[i];
-                magnitude += (v * sol.u[i]).abs();
+                magnitude += v.abs() * (sol.u[i].abs() + u_perf[i].abs());
                 aa += v * v;
             }
             if self.settings.violated(-value, magnitude) {
@@ -629,9 +632,10 @@ impl EcbfQp {
 
     /// The combined test (and the feasibility check) of the finite limits: the dense rows
     /// `u_i <= u_max_i` and `-u_i <= -u_min_i` have `M = 1/2`.
-    pub(super) fn classify_bounds(
+    fn classify_bounds(
         &self,
         sol: &mut EcbfSolution,
+        u_perf: &[f64],
         limits: &InputLimits,
     ) -> Result<()> {
         let settings: &Settings = &self.settings;
@@ -648,7 +652,7 @@ impl EcbfQp {
                 } else {
                     (value - u, bounds.mu_lower[i])
                 };
-                let magnitude = value.abs() + u.abs();
+                let magnitude = value.abs() + u.abs() + u_perf[i].abs();
                 if settings.violated(resid, magnitude) {
                     return Err(QpError::Inaccurate {
                         kind: "input limit",

@@ -61,6 +61,7 @@ pub(crate) struct GiStack<const N: usize, const R: usize> {
     norms: [f64; R],
     /// After an infeasible solve: the rows of the Farkas certificate (see [`gi`]).
     pub in_act: [bool; R],
+    zhat: [f64; N],
 }
 
 impl<const N: usize, const R: usize> GiStack<N, R> {
@@ -83,6 +84,7 @@ impl<const N: usize, const R: usize> GiStack<N, R> {
             act: [0; N],
             norms: [0.0; R],
             in_act: [false; R],
+            zhat: [0.0; N],
         }
     }
 
@@ -130,6 +132,7 @@ impl<const N: usize, const R: usize> GiStack<N, R> {
             act: &mut self.act,
             norms: &mut self.norms,
             in_act: &mut self.in_act,
+            zhat: &mut self.zhat,
         };
         Ok(gi::solve(&pb, &mut work, warm, settings)?.q)
     }

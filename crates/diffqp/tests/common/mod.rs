@@ -126,25 +126,62 @@ pub fn kkt_violation(qp: &Qp, z: &[f64], lambda: &[f64], nu: &[f64]) -> f64 {
     worst
 }
 
-/// Smallest distance of a row from the degenerate tie `lambda_i + (G z - h)_i = 0`,
-/// relative to the row scale of the combined test (small: near-degenerate, unsafe for
-/// finite differences).
+/// `P^{-1} x` by a plain Cholesky factorisation (test-side, independent of the crate).
+pub fn p_solve(qp: &Qp, x: &[f64]) -> Vec<f64> {
+    let n = qp.n;
+    let mut l = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let s = qp.p[i * n + j] - (0..j).map(|k| l[i * n + k] * l[j * n + k]).sum::<f64>();
+            l[i * n + j] = if i == j { s.sqrt() } else { s / l[j * n + j] };
+        }
+    }
+    let mut y = x.to_vec();
+    for i in 0..n {
+        y[i] = (y[i] - (0..i).map(|k| l[i * n + k] * y[k]).sum::<f64>()) / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        y[i] = (y[i] - (i + 1..n).map(|k| l[k * n + i] * y[k]).sum::<f64>()) / l[i * n + i];
+    }
+    y
+}
+
+/// The unconstrained minimiser `zhat = -P^{-1} q`.
+pub fn zhat(qp: &Qp) -> Vec<f64> {
+    let minus_q: Vec<f64> = qp.q.iter().map(|v| -v).collect();
+    p_solve(qp, &minus_q)
+}
+
+/// Row `r`'s magnitude `|h_r| + sum_j |G_rj| (|z_j| + |zhat_j|)` (see `Settings::active_tol`).
+pub fn row_magnitude(qp: &Qp, r: usize, z: &[f64], zhat: &[f64]) -> f64 {
+    let n = qp.n;
+    qp.h[r].abs()
+        + (0..n)
+            .map(|j| qp.g[r * n + j].abs() * (z[j].abs() + zhat[j].abs()))
+            .sum::<f64>()
+}
+
+/// Smallest distance of a row from the degenerate tie of the combined test,
+/// `|lambda_r M_rr + (G z - h)_r| / rho_r` with `M_rr = G_r P^{-1} G_r^T` (small:
+/// near-degenerate, unsafe for finite differences or for comparing active sets).
 pub fn complementarity_margin(qp: &Qp, sol: &DenseSolution) -> f64 {
     let n = qp.n;
-    let lambda_max = max_abs(sol.lambda());
+    let zh = zhat(qp);
     (0..qp.m())
         .map(|r| {
             let row = &qp.g[r * n..(r + 1) * n];
             let resid = dot(row, sol.z()) - qp.h[r];
-            let scale = 1.0
-                + qp.h[r].abs()
-                + row
-                    .iter()
-                    .zip(sol.z())
-                    .map(|(g, z)| (g * z).abs())
-                    .sum::<f64>()
-                + lambda_max;
-            (sol.lambda()[r] + resid).abs() / scale
+            let pull = if sol.lambda()[r] > 0.0 {
+                sol.lambda()[r] * dot(row, &p_solve(qp, row))
+            } else {
+                0.0
+            };
+            let rho = row_magnitude(qp, r, sol.z(), &zh) + pull;
+            if rho > 0.0 {
+                (pull + resid).abs() / rho
+            } else {
+                0.0
+            }
         })
         .fold(f64::INFINITY, f64::min)
 }
