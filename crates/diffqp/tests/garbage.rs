@@ -5,8 +5,8 @@ mod common;
 
 use common::proptest_config;
 use diffqp::{
-    ActiveSet, DenseGrads, DenseQp, DenseSolution, DenseSolver, EcbfQp, Mode, Settings,
-    solve_clarabel,
+    ActiveSet, DenseGrads, DenseQp, DenseSolution, DenseSolver, EcbfGrads, EcbfQp, InputLimits,
+    Mode, Settings, solve_clarabel,
 };
 use proptest::collection::vec;
 use proptest::prelude::*;
@@ -120,9 +120,9 @@ proptest! {
 
     #[test]
     fn ecbf_garbage_never_panics(
-        (d, m_max, u_perf, a, b, zeta, hard, warm, u_bar, delta_bar) in (
+        (d, m_max, u_perf, a, b, zeta, hard, warm, u_bar, delta_bar, lims) in (
             prop_oneof![9 => 1..=4usize, 1 => Just(0usize), 1 => Just(5usize)],
-            0..=8usize,
+            prop_oneof![3 => 0..=8usize, 1 => 9..=32usize],
             prop_oneof![9 => Just(0usize), 1 => 1..=2usize],
         ).prop_flat_map(|(d, m, extra)| (
             Just(d),
@@ -132,20 +132,38 @@ proptest! {
             values(m),
             prop_oneof![4 => garbage(), 1 => non_finite()],
             any::<bool>(),
-            any::<u16>(),
+            any::<u32>(),
             length(d).prop_flat_map(values),
             length(m).prop_flat_map(values),
+            prop::option::of((length(d).prop_flat_map(values), length(d).prop_flat_map(values))),
         ))
     ) {
-        let Ok(qp) = EcbfQp::new(d, m_max) else { return Ok(()) };
+        let Ok(mut qp) = EcbfQp::new(d, m_max) else { return Ok(()) };
+        if let Some((lo, hi)) = &lims {
+            // Garbage limits must be refused with an error, valid ones accepted.
+            let (lo, hi): (Vec<f64>, Vec<f64>) = lo.iter().zip(hi).map(|(x, y)| (x.min(*y), x.max(*y))).unzip();
+            match InputLimits::new(&lo, &hi).and_then(|l| qp.clone().with_limits(l)) {
+                Ok(limited) => qp = limited,
+                Err(e) => prop_assert!(!e.to_string().is_empty()),
+            }
+        }
         let mode = if hard { Mode::Hard } else { Mode::Slack(zeta.abs()) };
-        let warm = ActiveSet::from_indices(&(0..8).filter(|j| warm & (1 << j) != 0).collect::<Vec<_>>()).unwrap();
+        let warm = ActiveSet::from_indices(&(0..32).filter(|j| warm & (1 << j) != 0).collect::<Vec<_>>()).unwrap();
         let Ok(sol) = qp.solve(&u_perf, &a, &b, mode, Some(warm)) else { return Ok(()) };
         prop_assert!(all_finite(sol.u()) && all_finite(sol.delta()) && all_finite(sol.lambda()));
+        prop_assert!(all_finite(sol.mu_lower()) && all_finite(sol.mu_upper()));
+        if let Some(l) = qp.limits() {
+            for i in 0..d {
+                prop_assert!(l.u_min()[i] <= sol.u()[i] && sol.u()[i] <= l.u_max()[i], "{sol:?} outside {l:?}");
+            }
+        }
         let m = b.len();
         let (mut up_bar, mut a_bar, mut b_bar) = (vec![0.0; d], vec![0.0; m * d], vec![0.0; m]);
-        if qp.backward(&sol, &a, &u_bar, &delta_bar, &mut up_bar, &mut a_bar, &mut b_bar).is_ok() {
+        let (mut lo_bar, mut hi_bar) = (vec![0.0; d], vec![0.0; d]);
+        let grads = EcbfGrads { u_perf: &mut up_bar, a: &mut a_bar, b: &mut b_bar, u_min: &mut lo_bar, u_max: &mut hi_bar };
+        if qp.backward_full(&sol, &a, &u_bar, &delta_bar, grads).is_ok() {
             prop_assert!(all_finite(&up_bar) && all_finite(&a_bar) && all_finite(&b_bar));
+            prop_assert!(all_finite(&lo_bar) && all_finite(&hi_bar));
         }
     }
 }

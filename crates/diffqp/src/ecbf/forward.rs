@@ -91,9 +91,10 @@ impl EcbfQp {
             *ui = if i < d { u_perf[i] } else { 0.0 };
         }
         let warm = warm_start.unwrap_or_default().restrict(m);
-        match &self.limits {
+        // Limits that are all infinite are no rows: the paths without limits solve it.
+        match self.limits.as_ref().filter(|l| l.any_finite()) {
             None => {
-                sol.bounds = None;
+                sol.bounds = self.limits.map(|_| Bounds::ZERO);
                 match m {
                     0 => return Ok(()),
                     1 => return self.one_row(sol, u_perf, a, b[0], inv2z),
@@ -137,7 +138,7 @@ impl EcbfQp {
             ));
         }
         self.classify_rows(sol, u_perf, a, b, inv2z)?;
-        if let Some(limits) = &self.limits {
+        if let Some(limits) = self.limits.as_ref().filter(|l| l.any_finite()) {
             self.classify_bounds(sol, u_perf, limits)?;
         }
         Ok(())
@@ -565,7 +566,11 @@ impl EcbfQp {
             }
             Err(e) => return Err(e),
         };
-        sol.u[..d].copy_from_slice(&st.z[..d]);
+        // The limits are hard: rounding (relative to the problem's magnitudes) must not
+        // leave u outside them, and clipping changes u by no more than that rounding.
+        for i in 0..d {
+            sol.u[i] = limits.clip(i, st.z[i]);
+        }
         let mut bounds = Bounds::ZERO;
         let (lambda, delta) = sol.rows_mut(m);
         for (&k, &u) in st.act[..q].iter().zip(&st.u[..q]) {
@@ -776,8 +781,114 @@ fn murty<const M: usize>(
 }
 
 #[cfg(test)]
+impl EcbfQp {
+    /// [`EcbfQp::solve`] with Goldfarb-Idnani on the limit rows for every row count: the
+    /// general path, to check the one-row fast path against.
+    fn solve_general(
+        &self,
+        u_perf: &[f64],
+        a: &[f64],
+        b: &[f64],
+        mode: Mode,
+    ) -> Result<EcbfSolution> {
+        let (d, m) = (self.d, b.len());
+        let inv2z = match mode {
+            Mode::Slack(zeta) => 0.5 / zeta,
+            Mode::Hard => 0.0,
+        };
+        let none = InputLimits::new(
+            &[f64::NEG_INFINITY; D_MAX][..d],
+            &[f64::INFINITY; D_MAX][..d],
+        )?;
+        let limits = self.limits.unwrap_or(none);
+        let mut sol = EcbfSolution::shell(d, m, mode);
+        sol.u[..d].copy_from_slice(u_perf);
+        sol.bounds = Some(Bounds::ZERO);
+        if inv2z > 0.0 {
+            with_rows!(m, M => self.solve_box::<{ D_MAX + M }, { M + 2 * D_MAX }>(
+                &mut sol, u_perf, a, b, inv2z, ActiveSet::EMPTY, &limits
+            ))?;
+        } else {
+            with_rows!(m, M => self.solve_box::<D_MAX, { M + 2 * D_MAX }>(
+                &mut sol, u_perf, a, b, inv2z, ActiveSet::EMPTY, &limits
+            ))?;
+        }
+        self.classify_rows(&mut sol, u_perf, a, b, inv2z)?;
+        self.classify_bounds(&mut sol, u_perf, &limits)?;
+        Ok(sol)
+    }
+}
+
+#[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::collection::vec;
+    use proptest::prelude::*;
+
+    fn coordinate_limits() -> impl Strategy<Value = (f64, f64)> {
+        prop_oneof![
+            1 => Just((f64::NEG_INFINITY, f64::INFINITY)),
+            1 => (-1.5..0.5f64).prop_map(|lo| (lo, f64::INFINITY)),
+            1 => (-0.5..1.5f64).prop_map(|hi| (f64::NEG_INFINITY, hi)),
+            4 => (-1.5..0.5f64, 0.2..2.5f64).prop_map(|(lo, w)| (lo, lo + w)),
+            1 => (-1.0..1.0f64).prop_map(|v| (v, v)),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            failure_persistence: Some(Box::new(
+                proptest::test_runner::FileFailurePersistence::Direct(
+                    "proptest-regressions/one_row_box.txt",
+                ),
+            )),
+            ..ProptestConfig::with_cases(2000)
+        })]
+
+        /// The one-row piecewise-linear root with limits equals Goldfarb-Idnani on the same
+        /// row and limit rows: values, multipliers, verdicts (and the named rows), and the
+        /// classification wherever neither is degenerate.
+        #[test]
+        fn one_row_with_limits_equals_goldfarb_idnani(
+            d in 1..=4usize,
+            u_perf in vec(-2.0..2.0f64, 4),
+            a in vec(-3.0..3.0f64, 4),
+            zero in vec(prop::bool::weighted(0.15), 4),
+            offset in -2.0..2.0f64,
+            lims in vec(coordinate_limits(), 4),
+            zeta in prop::option::of((-1.0..4.0f64).prop_map(|e| 10f64.powf(e))),
+        ) {
+            let a: Vec<f64> = (0..d).map(|i| if zero[i] { 0.0 } else { a[i] }).collect();
+            let (lo, hi): (Vec<f64>, Vec<f64>) = lims[..d].iter().copied().unzip();
+            let qp = EcbfQp::new(d, 1).unwrap().with_limits(InputLimits::new(&lo, &hi).unwrap()).unwrap();
+            let b = [offset - dot(&a, &u_perf[..d])];
+            let mode = zeta.map_or(Mode::Hard, Mode::Slack);
+            let fast = qp.solve(&u_perf[..d], &a, &b, mode, None);
+            let general = qp.solve_general(&u_perf[..d], &a, &b, mode);
+            let (fast, general) = match (fast, general) {
+                (Ok(f), Ok(g)) => (f, g),
+                (Err(e), Err(f)) => {
+                    prop_assert_eq!(e, f);
+                    return Ok(());
+                }
+                (f, g) => {
+                    prop_assert!(false, "verdicts differ: fast {f:?}, general {g:?}");
+                    unreachable!()
+                }
+            };
+            let scale = 1.0 + general.lambda()[0].abs() + general.u().iter().fold(0.0_f64, |s, v| s.max(v.abs()));
+            let close = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(p, q)| (p - q).abs() <= 1e-10 * scale);
+            prop_assert!(close(fast.u(), general.u()), "{fast:?} vs {general:?}");
+            prop_assert!(close(fast.lambda(), general.lambda()), "{fast:?} vs {general:?}");
+            prop_assert!(close(fast.delta(), general.delta()), "{fast:?} vs {general:?}");
+            prop_assert!(close(fast.mu_lower(), general.mu_lower()), "{fast:?} vs {general:?}");
+            prop_assert!(close(fast.mu_upper(), general.mu_upper()), "{fast:?} vs {general:?}");
+            if fast.status() == Status::Optimal && general.status() == Status::Optimal {
+                prop_assert_eq!(fast.active(), general.active());
+                prop_assert_eq!(fast.active_bounds(), general.active_bounds());
+            }
+        }
+    }
 
     /// The Goldfarb-Idnani fallback of the slack path agrees with Murty's pivoting.
     #[test]

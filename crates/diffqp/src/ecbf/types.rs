@@ -252,6 +252,15 @@ impl InputLimits {
         self.hi[i]
     }
 
+    /// Whether some limit is finite (otherwise the limits constrain nothing).
+    #[inline]
+    pub(crate) fn any_finite(&self) -> bool {
+        self.lo[..self.d]
+            .iter()
+            .chain(&self.hi[..self.d])
+            .any(|v| v.is_finite())
+    }
+
     /// `x` clipped to `[u_min_i, u_max_i]`.
     #[inline]
     pub(crate) fn clip(&self, i: usize, x: f64) -> f64 {

@@ -189,6 +189,19 @@ pub fn complementarity_margin(qp: &Qp, sol: &DenseSolution) -> f64 {
 /// The ECBF-QP written in the generic form: `z = [u; delta]`, `P = diag(2, 2 zeta)`,
 /// `q = [-2 u_perf; 0]`, `G = -[A I]`, `h = b` (hard mode: `z = u`, `G = -A`).
 pub fn ecbf_as_dense(u_perf: &[f64], a: &[f64], b: &[f64], mode: Mode) -> Qp {
+    ecbf_as_dense_limited(u_perf, a, b, mode, None).0
+}
+
+/// [`ecbf_as_dense`] with the finite input limits as rows after the ECBF rows
+/// (`u_i <= u_max_i`, then `-u_i <= -u_min_i`, coordinate by coordinate); also returns
+/// `(coordinate, is upper)` of each limit row.
+pub fn ecbf_as_dense_limited(
+    u_perf: &[f64],
+    a: &[f64],
+    b: &[f64],
+    mode: Mode,
+    limits: Option<(&[f64], &[f64])>,
+) -> (Qp, Vec<(usize, bool)>) {
     let d = u_perf.len();
     let m = b.len();
     let (nz, zeta) = match mode {
@@ -202,6 +215,7 @@ pub fn ecbf_as_dense(u_perf: &[f64], a: &[f64], b: &[f64], mode: Mode) -> Qp {
         q[i] = -2.0 * u_perf[i];
     }
     let mut g = vec![0.0; m * nz];
+    let mut h = b.to_vec();
     for j in 0..m {
         for i in 0..d {
             g[j * nz + i] = -a[j * d + i];
@@ -211,7 +225,22 @@ pub fn ecbf_as_dense(u_perf: &[f64], a: &[f64], b: &[f64], mode: Mode) -> Qp {
             g[j * nz + d + j] = -1.0;
         }
     }
-    Qp::new(&p, &q, &g, b)
+    let mut rows = Vec::new();
+    if let Some((lo, hi)) = limits {
+        for i in 0..d {
+            for (upper, value) in [(true, hi[i]), (false, lo[i])] {
+                if value.is_finite() {
+                    let sign = if upper { 1.0 } else { -1.0 };
+                    let mut row = vec![0.0; nz];
+                    row[i] = sign;
+                    g.extend_from_slice(&row);
+                    h.push(sign * value);
+                    rows.push((i, upper));
+                }
+            }
+        }
+    }
+    (Qp::new(&p, &q, &g, &h), rows)
 }
 
 /// One-sided second-order differences `(f(0), f'(0+), f'(0-))` of `f` with step `t`:
