@@ -1,14 +1,18 @@
-//! Criterion benchmarks of the QP layer (ids fixed by issue 3):
-//! `ecbf_qp/fwd_bwd/{m1,m2,m8}` (slack ECBF-QP, `d = 2`, warm-started from the previous
-//! step's active set as along a rollout), `dense_qp/fwd_bwd/{n3_m3,n9_m11}` (generic path,
+//! Criterion benchmarks of the QP layer:
+//! `ecbf_qp/fwd_bwd/{m1,m2,m8,m32}` (slack ECBF-QP, `d = 2`, warm-started from the
+//! previous step's active set as along a rollout), `ecbf_qp/fwd_bwd/{m1,m2,m8}_box` (the
+//! same with input limits on both inputs, backward including the limit gradients; `m1_box`
+//! has the row and one limit active), `dense_qp/fwd_bwd/{n3_m3,n9_m11}` (generic path,
 //! cold start) and `clarabel/fwd/{n3_m3,n9_m11}` (clarabel forward only, including its
-//! setup, on the same problems).
+//! setup, on the same problems). The self dev-dependency of the crate turns on its
+//! `clarabel` feature for the benches.
 
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use diffqp::{
-    DenseGrads, DenseQp, DenseSolution, DenseSolver, EcbfQp, Mode, Settings, solve_clarabel,
+    DenseGrads, DenseQp, DenseSolution, DenseSolver, EcbfGrads, EcbfQp, InputLimits, Mode,
+    Settings, solve_clarabel,
 };
 
 /// Deterministic pseudo-random numbers in `[-1, 1)` (splitmix64), so the data need no RNG
@@ -45,7 +49,7 @@ fn ecbf_rows(m: usize) -> (Vec<f64>, Vec<f64>) {
 fn bench_ecbf(c: &mut Criterion) {
     let mut group = c.benchmark_group("ecbf_qp");
     let u_perf = [0.8, -0.3];
-    for m in [1usize, 2, 8] {
+    for m in [1usize, 2, 8, 32] {
         let (a, b) = ecbf_rows(m);
         let qp = EcbfQp::new(2, m).expect("valid dimensions");
         let warm = qp
@@ -81,6 +85,58 @@ fn bench_ecbf(c: &mut Criterion) {
                     )
                     .expect("valid lengths");
                     black_box(&b_bar);
+                });
+            },
+        );
+    }
+    // Limits u_0 in [-1, 1], u_1 in [-2, 2]. With one row a = (1, 0.5), b = -1.6 the
+    // unlimited solution has u_0 = 1.56: u_0 stops at its upper limit, the row stays active.
+    let limits = InputLimits::new(&[-1.0, -2.0], &[1.0, 2.0]).expect("valid limits");
+    for m in [1usize, 2, 8] {
+        let (a, b) = if m == 1 {
+            (vec![1.0, 0.5], vec![-1.6])
+        } else {
+            ecbf_rows(m)
+        };
+        let qp = EcbfQp::new(2, m)
+            .and_then(|qp| qp.with_limits(limits))
+            .expect("valid dimensions");
+        let sol = qp
+            .solve(&u_perf, &a, &b, Mode::Slack(1e3), None)
+            .expect("slack QPs are always feasible");
+        if m == 1 {
+            assert!(sol.active().contains(0) && sol.active_bounds().upper(0));
+            assert_eq!(sol.active_bounds().len(), 1);
+        }
+        let warm = sol.active();
+        let (mut up_bar, mut lo_bar, mut hi_bar) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        let mut a_bar = vec![0.0; 2 * m];
+        let mut b_bar = vec![0.0; m];
+        let delta_bar = vec![0.1; m];
+        group.bench_with_input(
+            BenchmarkId::new("fwd_bwd", format!("m{m}_box")),
+            &m,
+            |bch, _| {
+                bch.iter(|| {
+                    let sol = qp
+                        .solve(
+                            black_box(&u_perf),
+                            black_box(&a),
+                            black_box(&b),
+                            Mode::Slack(1e3),
+                            Some(warm),
+                        )
+                        .expect("feasible");
+                    let grads = EcbfGrads {
+                        u_perf: &mut up_bar,
+                        a: &mut a_bar,
+                        b: &mut b_bar,
+                        u_min: &mut lo_bar,
+                        u_max: &mut hi_bar,
+                    };
+                    qp.backward_full(&sol, &a, black_box(&[1.0, -0.5]), &delta_bar, grads)
+                        .expect("valid lengths");
+                    black_box(&hi_bar);
                 });
             },
         );

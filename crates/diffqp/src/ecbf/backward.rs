@@ -4,20 +4,43 @@
 use super::forward::all_finite;
 use super::stack::with_rows;
 use super::types::{ActiveBounds, EcbfGrads, EcbfSolution};
-use super::{D_MAX, EcbfQp, M_MAX, Mode};
+use super::{D_MAX, EcbfQp, Mode};
 use crate::adjoint::{Adjoint, kkt_adjoint};
 use crate::error::{QpError, Result, check_len, check_slice};
 use crate::linalg::{cholesky, dot, solve_lower, solve_lower_t};
 
+/// Where the gradients go: `u_perf` (`d`), `a` (`m x d`), `b` (`m`), and, if wanted, the
+/// limits (`u_min`, `u_max`, `d` each).
+pub(super) struct Outputs<'g> {
+    pub u_perf: &'g mut [f64],
+    pub a: &'g mut [f64],
+    pub b: &'g mut [f64],
+    pub limits: Option<(&'g mut [f64], &'g mut [f64])>,
+}
+
+impl<'g> From<EcbfGrads<'g>> for Outputs<'g> {
+    fn from(g: EcbfGrads<'g>) -> Self {
+        Self {
+            u_perf: g.u_perf,
+            a: g.a,
+            b: g.b,
+            limits: Some((g.u_min, g.u_max)),
+        }
+    }
+}
+
 impl EcbfQp {
-    /// The body of `backward` and `backward_full`.
+    /// The body of `backward` and `backward_full`: validation, then the one-row
+    /// straight-line adjoint (no active limit, at most one active row: every step of a
+    /// one-obstacle rollout) or the general one.
+    #[inline]
     pub(super) fn backward_core(
         &self,
         sol: &EcbfSolution,
         a: &[f64],
         u_bar: &[f64],
         delta_bar: &[f64],
-        grads: EcbfGrads<'_>,
+        out: Outputs<'_>,
     ) -> Result<()> {
         let (d, m) = (sol.d, sol.m);
         check_len("solution d", d, self.d)?;
@@ -28,12 +51,31 @@ impl EcbfQp {
             Mode::Hard if delta_bar.is_empty() => {}
             Mode::Hard => check_slice("delta_bar", delta_bar, m)?,
         }
-        check_len("u_perf_bar", grads.u_perf.len(), d)?;
-        check_len("a_bar", grads.a.len(), m * d)?;
-        check_len("b_bar", grads.b.len(), m)?;
-        check_len("u_min_bar", grads.u_min.len(), d)?;
-        check_len("u_max_bar", grads.u_max.len(), d)?;
+        check_len("u_perf_bar", out.u_perf.len(), d)?;
+        check_len("a_bar", out.a.len(), m * d)?;
+        check_len("b_bar", out.b.len(), m)?;
+        if let Some((lo, hi)) = &out.limits {
+            check_len("u_min_bar", lo.len(), d)?;
+            check_len("u_max_bar", hi.len(), d)?;
+        }
+        if sol.active_bounds().is_empty() && sol.active.len() <= 1 {
+            one_row_adjoint(sol, a, u_bar, delta_bar, out)
+        } else {
+            with_rows!(m, M => self.backward_rows::<M>(sol, a, u_bar, delta_bar, out))
+        }
+    }
 
+    /// The general backward with scratch for at most `M` rows (zeroing `M_MAX`-entry
+    /// arrays would cost more than a one-row backward).
+    fn backward_rows<const M: usize>(
+        &self,
+        sol: &EcbfSolution,
+        a: &[f64],
+        u_bar: &[f64],
+        delta_bar: &[f64],
+        out: Outputs<'_>,
+    ) -> Result<()> {
+        let (d, m) = (sol.d, sol.m);
         let bounds = sol.active_bounds();
         // Coordinates fixed at an active limit drop out of the adjoint: their rows of the
         // KKT system give d_u_i = 0, and the ECBF rows act on the free coordinates only.
@@ -45,37 +87,25 @@ impl EcbfQp {
                 u_bar_f[i] = u_bar[i];
             }
         }
-        let mut rows_of = [0usize; M_MAX];
+        let mut rows_of = [0usize; M];
         let mut k = 0;
         for j in sol.active.iter() {
             rows_of[k] = j;
             k += 1;
         }
         let mut d_u = [0.0; D_MAX];
-        let mut d_lam = [0.0; M_MAX];
-        let mut mult = [0.0; M_MAX];
+        let mut d_lam = [0.0; M];
+        let mut mult = [0.0; M];
         // Adjoint multipliers of the active limits (`d_lam` of the rows `u_i <= u_max_i`
         // and `-u_i <= -u_min_i`), by coordinate.
         let mut d_bound = [0.0; D_MAX];
         match sol.mode {
             Mode::Slack(zeta) => {
                 let inv_2zeta = 0.5 / zeta;
-                match k {
-                    0 => {}
-                    1 => {
-                        let j = rows_of[0];
-                        let aj = &a[j * d..(j + 1) * d];
-                        let (mut num, mut den) = (0.0, 0.0);
-                        for i in 0..d {
-                            let v = free[i] * aj[i];
-                            num += v * u_bar_f[i];
-                            den += v * v;
-                        }
-                        d_lam[0] = (0.5 * num + delta_bar[j] * inv_2zeta) / (0.5 * den + inv_2zeta);
-                    }
-                    _ => with_rows!(k, K => slack_adjoint::<K>(
+                if k > 0 {
+                    with_rows!(k, K => slack_adjoint::<K>(
                         d, k, &rows_of, a, &free, &u_bar_f, delta_bar, inv_2zeta, &mut d_lam
-                    ))?,
+                    ))?;
                 }
                 for i in 0..d {
                     d_u[i] = -0.5 * u_bar_f[i];
@@ -127,14 +157,9 @@ impl EcbfQp {
             }
         }
         for i in 0..d {
-            grads.u_perf[i] = -2.0 * d_u[i];
-            // Upper row (h = u_max): dl/du_max = -d_lam; lower row (h = -u_min):
-            // dl/du_min = d_lam.
-            grads.u_max[i] = if bounds.upper(i) { -d_bound[i] } else { 0.0 };
-            grads.u_min[i] = if bounds.lower(i) { d_bound[i] } else { 0.0 };
+            out.u_perf[i] = -2.0 * d_u[i];
         }
-        // Row by row rather than zero-filling first: the rows are few and short.
-        let mut slot = [usize::MAX; M_MAX];
+        let mut slot = [usize::MAX; M];
         for (s, &j) in rows_of[..k].iter().enumerate() {
             slot[j] = s;
         }
@@ -144,22 +169,89 @@ impl EcbfQp {
                 s => (d_lam[s], mult[s]),
             };
             for i in 0..d {
-                grads.a[j * d + i] = -(dl * sol.u[i] + mu * d_u[i]);
+                out.a[j * d + i] = -(dl * sol.u[i] + mu * d_u[i]);
             }
-            grads.b[j] = -dl;
+            out.b[j] = -dl;
         }
-        if all_finite(grads.u_perf)
-            && all_finite(grads.a)
-            && all_finite(grads.b)
-            && all_finite(grads.u_min)
-            && all_finite(grads.u_max)
-        {
-            Ok(())
+        if let Some((lo, hi)) = out.limits {
+            // Upper row (h = u_max): dl/du_max = -d_lam; lower row (h = -u_min):
+            // dl/du_min = d_lam.
+            for i in 0..d {
+                hi[i] = if bounds.upper(i) { -d_bound[i] } else { 0.0 };
+                lo[i] = if bounds.lower(i) { d_bound[i] } else { 0.0 };
+            }
+            check_output(&[out.u_perf, out.a, out.b, lo, hi])
         } else {
-            Err(QpError::Numerical(
-                "the ECBF-QP backward overflowed (input magnitudes too large)",
-            ))
+            check_output(&[out.u_perf, out.a, out.b])
         }
+    }
+}
+
+/// No active limit and at most one active row `j` (both modes; hard mode is the limit
+/// `1 / (2 zeta) -> 0`): `d_lam = (a_j . u_bar / 2 + delta_bar_j / (2 zeta)) /
+/// (|a_j|^2 / 2 + 1 / (2 zeta))`, `d_u = (a_j d_lam - u_bar) / 2`. A zero row in hard mode
+/// (only possible as a dependent row) gets `d_lam = 0`, as the rank-safe adjoint drops it.
+#[inline]
+fn one_row_adjoint(
+    sol: &EcbfSolution,
+    a: &[f64],
+    u_bar: &[f64],
+    delta_bar: &[f64],
+    out: Outputs<'_>,
+) -> Result<()> {
+    let (d, m) = (sol.d, sol.m);
+    let row = sol.active.iter().next();
+    let (mut d_lam, mut lambda) = (0.0, 0.0);
+    if let Some(j) = row {
+        let aj = &a[j * d..(j + 1) * d];
+        let (num, den) = match sol.mode {
+            Mode::Slack(zeta) => {
+                let inv_2zeta = 0.5 / zeta;
+                (
+                    0.5 * dot(aj, u_bar) + delta_bar[j] * inv_2zeta,
+                    0.5 * dot(aj, aj) + inv_2zeta,
+                )
+            }
+            Mode::Hard => (0.5 * dot(aj, u_bar), 0.5 * dot(aj, aj)),
+        };
+        if den > 0.0 {
+            d_lam = num / den;
+            lambda = sol.lambda()[j];
+        }
+    }
+    for i in 0..d {
+        // u_perf_bar = -2 d_u = u_bar - a_j d_lam.
+        let aji = row.map_or(0.0, |j| a[j * d + i]);
+        out.u_perf[i] = u_bar[i] - aji * d_lam;
+    }
+    for j in 0..m {
+        let (dl, mu) = if Some(j) == row {
+            (d_lam, lambda)
+        } else {
+            (0.0, 0.0)
+        };
+        for i in 0..d {
+            // d_u_i = -u_perf_bar_i / 2.
+            out.a[j * d + i] = -(dl * sol.u[i] - 0.5 * mu * out.u_perf[i]);
+        }
+        out.b[j] = -dl;
+    }
+    if let Some((lo, hi)) = out.limits {
+        lo.fill(0.0);
+        hi.fill(0.0);
+    }
+    check_output(&[out.u_perf, out.a, out.b])
+}
+
+/// Every gradient finite, or the overflow error.
+#[inline]
+fn check_output(parts: &[&mut [f64]]) -> Result<()> {
+    if parts.iter().all(|p| all_finite(p)) {
+        Ok(())
+    } else {
+        Err(QpError::Numerical(
+            "the ECBF-QP backward overflowed (input magnitudes too large)",
+        ))
     }
 }
 
@@ -170,13 +262,13 @@ impl EcbfQp {
 fn slack_adjoint<const K: usize>(
     d: usize,
     k: usize,
-    rows_of: &[usize; M_MAX],
+    rows_of: &[usize],
     a: &[f64],
     free: &[f64; D_MAX],
     u_bar_f: &[f64; D_MAX],
     delta_bar: &[f64],
     inv_2zeta: f64,
-    d_lam: &mut [f64; M_MAX],
+    d_lam: &mut [f64],
 ) -> Result<()> {
     let mut af = [[0.0; D_MAX]; K];
     for s in 0..k {
@@ -215,7 +307,7 @@ fn slack_adjoint<const K: usize>(
 fn hard_adjoint<const K: usize>(
     d: usize,
     k: usize,
-    rows_of: &[usize; M_MAX],
+    rows_of: &[usize],
     a: &[f64],
     lambda: &[f64],
     bounds: ActiveBounds,
@@ -223,8 +315,8 @@ fn hard_adjoint<const K: usize>(
     u_bar: &[f64],
     dependence_tol: f64,
     d_u: &mut [f64; D_MAX],
-    d_lam: &mut [f64; M_MAX],
-    mult: &mut [f64; M_MAX],
+    d_lam: &mut [f64],
+    mult: &mut [f64],
     d_bound: &mut [f64; D_MAX],
 ) {
     let mut l = [0.0; D_MAX * D_MAX];

@@ -801,7 +801,8 @@ impl EcbfQp {
             &[f64::INFINITY; D_MAX][..d],
         )?;
         let limits = self.limits.unwrap_or(none);
-        let mut sol = EcbfSolution::shell(d, m, mode);
+        let mut sol = EcbfSolution::shell(d, mode);
+        sol.m = m;
         sol.u[..d].copy_from_slice(u_perf);
         sol.bounds = Some(Bounds::ZERO);
         if inv2z > 0.0 {

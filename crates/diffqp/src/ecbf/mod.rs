@@ -250,7 +250,9 @@ impl EcbfQp {
     /// (`m > m_max`, `zeta` not finite and positive), [`QpError::Infeasible`] (hard mode
     /// only), and for pathological magnitudes [`QpError::Numerical`], [`QpError::Range`],
     /// [`QpError::Inaccurate`] or [`QpError::IterationLimit`].
-    #[inline]
+    // Always inlined: the solution is then built in the caller's frame; a call would
+    // return it by a copy of the whole (mostly unused) row storage.
+    #[inline(always)]
     pub fn solve(
         &self,
         u_perf: &[f64],
@@ -259,11 +261,16 @@ impl EcbfQp {
         mode: Mode,
         warm_start: Option<ActiveSet>,
     ) -> Result<EcbfSolution> {
-        // Built here and filled by reference so that inlining this wrapper lets the
-        // solution be constructed in the caller's frame (no copy of the solution).
-        let mut sol = EcbfSolution::shell(self.d, b.len(), mode);
-        self.solve_core(u_perf, a, b, mode, warm_start, &mut sol)?;
-        Ok(sol)
+        // Built inside the returned value and filled by reference, so that (inlined) the
+        // solution lives in the caller's frame from the start: a copy of the solution,
+        // whose row storage is mostly unused, would cost as much as a one-row solve.
+        let mut out = Ok(EcbfSolution::shell(self.d, mode));
+        if let Ok(sol) = &mut out
+            && let Err(e) = self.solve_core(u_perf, a, b, mode, warm_start, sol)
+        {
+            out = Err(e);
+        }
+        out
     }
 
     /// [`EcbfQp::solve`] into an existing solution, which is overwritten: for callers that
@@ -318,19 +325,16 @@ impl EcbfQp {
         a_bar: &mut [f64],
         b_bar: &mut [f64],
     ) -> Result<()> {
-        let (mut u_min_bar, mut u_max_bar) = ([0.0; D_MAX], [0.0; D_MAX]);
-        let d = sol.d().min(D_MAX);
         self.backward_core(
             sol,
             a,
             u_bar,
             delta_bar,
-            EcbfGrads {
+            backward::Outputs {
                 u_perf: u_perf_bar,
                 a: a_bar,
                 b: b_bar,
-                u_min: &mut u_min_bar[..d],
-                u_max: &mut u_max_bar[..d],
+                limits: None,
             },
         )
     }
@@ -366,6 +370,6 @@ impl EcbfQp {
         delta_bar: &[f64],
         grads: EcbfGrads<'_>,
     ) -> Result<()> {
-        self.backward_core(sol, a, u_bar, delta_bar, grads)
+        self.backward_core(sol, a, u_bar, delta_bar, grads.into())
     }
 }

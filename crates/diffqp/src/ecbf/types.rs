@@ -282,22 +282,6 @@ pub(crate) enum Rows {
 }
 
 impl Rows {
-    /// Zeroed storage for `m` rows.
-    #[inline]
-    pub(crate) fn zeros(m: usize) -> Self {
-        if m <= FEW {
-            Self::Few {
-                lambda: [0.0; FEW],
-                delta: [0.0; FEW],
-            }
-        } else {
-            Self::Many {
-                lambda: [0.0; M_MAX],
-                delta: [0.0; M_MAX],
-            }
-        }
-    }
-
     #[inline]
     fn lambda(&self) -> &[f64] {
         match self {
@@ -354,15 +338,20 @@ pub struct EcbfSolution {
 }
 
 impl EcbfSolution {
-    /// A solution for `d` inputs and `m` rows to be filled by a solve (zero rows, no limits).
-    #[inline]
-    pub(crate) fn shell(d: usize, m: usize, mode: Mode) -> Self {
+    /// A solution for `d` inputs to be filled by a solve (no rows, no limits). The row
+    /// storage is the inline one whatever the row count (a solve with more rows switches
+    /// it), so that its construction is a fixed sequence of stores.
+    #[inline(always)]
+    pub(crate) fn shell(d: usize, mode: Mode) -> Self {
         Self {
             d,
-            m,
+            m: 0,
             mode,
             u: [0.0; D_MAX],
-            rows: Rows::zeros(m),
+            rows: Rows::Few {
+                lambda: [0.0; FEW],
+                delta: [0.0; FEW],
+            },
             active: ActiveSet::EMPTY,
             status: Status::Optimal,
             bounds: None,
@@ -373,7 +362,10 @@ impl EcbfSolution {
     #[inline]
     pub(crate) fn rows_mut(&mut self, m: usize) -> (&mut [f64], &mut [f64]) {
         if m > FEW && matches!(self.rows, Rows::Few { .. }) {
-            self.rows = Rows::zeros(m);
+            self.rows = Rows::Many {
+                lambda: [0.0; M_MAX],
+                delta: [0.0; M_MAX],
+            };
         }
         match &mut self.rows {
             Rows::Few { lambda, delta } => (lambda, delta),
