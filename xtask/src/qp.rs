@@ -7,8 +7,11 @@
 //! `{"z", "lambda", "active", "dP", "dq", "dG", "dh"}`, the gradients of `g^T z*` (plus
 //! `"nu"`, `"dA"`, `"db"` when `A` is given), computed by `diffqp`'s Goldfarb-Idnani forward
 //! and KKT-adjoint backward. Bad input (malformed JSON, null or string entries, numbers out
-//! of range, mismatched sizes, `P` not symmetric positive definite, an infeasible QP)
-//! prints a message on stderr, nothing on stdout, and exits with status 2.
+//! of range, mismatched sizes, `P` not symmetric positive definite or too ill-conditioned,
+//! an infeasible QP, data whose magnitudes are beyond what f64 resolves) prints a message
+//! on stderr, nothing on stdout, and exits with status 2: every `QpError` is a property of
+//! the data. The solver never returns a `z` that violates a row (its final feasibility
+//! check turns that into an error), so exit status 0 means the printed solution is right.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -74,15 +77,7 @@ impl Failure {
 
 impl From<QpError> for Failure {
     fn from(e: QpError) -> Self {
-        // Failures of the solver itself (not of the data) are not input errors.
-        let code = match e {
-            QpError::IterationLimit(_) | QpError::Numerical(_) | QpError::Clarabel(_) => 1,
-            _ => 2,
-        };
-        Self {
-            code,
-            message: e.to_string(),
-        }
+        Self::input(e.to_string())
     }
 }
 

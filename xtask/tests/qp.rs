@@ -1,4 +1,7 @@
-//! End-to-end tests of `cargo xtask qp`: the built binary on temporary JSON files.
+//! End-to-end tests of `cargo xtask qp`: the built binary on temporary JSON files. Known
+//! outcomes are asserted exactly: the exit status (0, or exactly 2 for bad input), an
+//! empty stdout on failure, and the printed values (bit for bit where the answer is
+//! computed exactly, else to a few ulps of the exact value stated in the comment).
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -46,11 +49,26 @@ fn matrix(v: &serde_json::Value, key: &str) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// `got` equals `want` to 4 ulps of the largest entry of `want` (exactly if `want` is all
+/// zero).
 fn assert_close(got: &[f64], want: &[f64]) {
     assert_eq!(got.len(), want.len(), "{got:?} vs {want:?}");
+    let scale = want.iter().fold(0.0_f64, |s, v| s.max(v.abs()));
     for (g, w) in got.iter().zip(want) {
-        assert!((g - w).abs() < 1e-12, "{got:?} vs {want:?}");
+        assert!(
+            (g - w).abs() <= 4.0 * f64::EPSILON * scale,
+            "{got:?} vs {want:?}"
+        );
     }
+}
+
+/// Run on `json`, expect exit status 0 and an empty stderr, return the parsed stdout.
+fn solved(name: &str, json: &str) -> serde_json::Value {
+    let out = run_on(name, json);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{name}: stderr {stderr}");
+    assert!(out.stderr.is_empty(), "{name}: stderr {stderr}");
+    serde_json::from_slice(&out.stdout).expect("stdout is JSON")
 }
 
 #[test]
@@ -59,17 +77,10 @@ fn solves_and_differentiates_a_small_qp() {
     // z = (0.5, 0.5), lambda = (0.5, 0), z_0 = (h_0 + q_1 - q_0) / 2 on this piece, so
     // dq = (-0.5, 0.5), dh = (0.5, 0), dG = d_lam z^T + lambda d_z^T = [[-0.5, 0], [0, 0]],
     // dP = 1/2 (d_z z^T + z d_z^T) = [[-0.25, 0], [0, 0.25]].
-    let out = run_on(
+    let v = solved(
         "good",
         r#"{"P": [[1, 0], [0, 1]], "q": [-1, -1], "G": [[1, 1], [1, 0]], "h": [1, 5], "g": [1, 0]}"#,
     );
-    assert!(
-        out.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.stderr.is_empty());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
     let keys: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
     assert_eq!(keys.len(), 7, "{keys:?}");
     assert_close(&floats(&v, "z"), &[0.5, 0.5]);
@@ -78,26 +89,18 @@ fn solves_and_differentiates_a_small_qp() {
     assert_close(&floats(&v, "dq"), &[-0.5, 0.5]);
     assert_close(&floats(&v, "dh"), &[0.5, 0.0]);
     let dg = matrix(&v, "dG");
-    assert_close(&dg[0], &[-0.5, 0.0]);
-    assert_close(&dg[1], &[0.0, 0.0]);
+    assert_close(&dg.concat(), &[-0.5, 0.0, 0.0, 0.0]);
     let dp = matrix(&v, "dP");
-    assert_close(&dp[0], &[-0.25, 0.0]);
-    assert_close(&dp[1], &[0.0, 0.25]);
+    assert_close(&dp.concat(), &[-0.25, 0.0, 0.0, 0.25]);
 }
 
 #[test]
 fn equality_rows_add_nu_and_their_gradients() {
     // min 1/2 |z|^2 s.t. z_0 + z_1 = 2: z = (1, 1), nu = -1; l = z_0 = b / 2 -> db = 0.5.
-    let out = run_on(
+    let v = solved(
         "equality",
         r#"{"P": [[1, 0], [0, 1]], "q": [0, 0], "G": [], "h": [], "g": [1, 0], "A": [[1, 1]], "b": [2]}"#,
     );
-    assert!(
-        out.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_close(&floats(&v, "z"), &[1.0, 1.0]);
     assert_close(&floats(&v, "nu"), &[-1.0]);
     assert_close(&floats(&v, "db"), &[0.5]);
@@ -197,4 +200,101 @@ fn missing_file_is_status_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(out.stdout.is_empty());
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read"));
+}
+
+/// The dense path's audit findings, end to end (see `crates/diffqp/tests/audit.rs`).
+#[test]
+fn regression_multiplier_below_the_absolute_row_scale_counts_as_active() {
+    // 1e5 z <= -1e5: z = -1, lambda = 1e-5 active; for l = z: dq = 0, dh = dG = 1e-5.
+    // The old row scale reported active [], dq = -1, dh = 0.
+    let v = solved(
+        "tiny-multiplier",
+        r#"{"P":[[1]],"q":[0],"G":[[1e5]],"h":[-1e5],"g":[1]}"#,
+    );
+    assert_eq!(floats(&v, "z"), [-1.0]);
+    assert_eq!(floats(&v, "lambda"), [1e-5]);
+    assert_eq!(v["active"], serde_json::json!([0]));
+    assert_eq!(floats(&v, "dq"), [0.0]);
+    assert_eq!(floats(&v, "dh"), [1e-5]);
+    assert_eq!(matrix(&v, "dG"), [[1e-5]]);
+    assert_eq!(matrix(&v, "dP"), [[0.0]]);
+}
+
+#[test]
+fn regression_rows_near_1e200_never_exit_0_with_a_violating_z() {
+    // 1e200 z_0 <= 0 with the unconstrained minimiser (1, 0): z = 0, lambda = 1e-200.
+    let v = solved(
+        "huge-row",
+        r#"{"P":[[1,0],[0,1]],"q":[-1,0],"G":[[1e200,0]],"h":[0],"g":[1,0]}"#,
+    );
+    assert_eq!(floats(&v, "z"), [0.0, 0.0]);
+    assert_eq!(floats(&v, "lambda"), [1e-200]);
+    assert_eq!(v["active"], serde_json::json!([0]));
+    assert_eq!(floats(&v, "dh"), [1e-200]);
+}
+
+#[test]
+fn regression_rows_near_1e_minus_200_are_feasible() {
+    // z_0 + z_1 <= 1 written with 1e-200: z = (0.5, 0.5), lambda = 0.5e200, dh = 0.5e200.
+    let v = solved(
+        "tiny-row",
+        r#"{"P":[[1,0],[0,1]],"q":[-1,-1],"G":[[1e-200,1e-200]],"h":[1e-200],"g":[1,0]}"#,
+    );
+    assert_close(&floats(&v, "z"), &[0.5, 0.5]);
+    assert_close(&floats(&v, "lambda"), &[0.5e200]);
+    assert_close(&floats(&v, "dh"), &[0.5e200]);
+    assert_eq!(v["active"], serde_json::json!([0]));
+}
+
+#[test]
+fn regression_entries_of_1e308_give_the_answer_or_exit_2() {
+    // 1e308 z <= 1e308, min 1/2 z^2 - 2 z: z = 1, lambda = 1e-308 (was z = 2, exit 0).
+    let v = solved(
+        "1e308-row",
+        r#"{"P":[[1]],"q":[-2],"G":[[1e308]],"h":[1e308],"g":[1]}"#,
+    );
+    assert_eq!(
+        (floats(&v, "z"), floats(&v, "lambda")),
+        (vec![1.0], vec![1e-308])
+    );
+    // q = 1e308: z = -1e308 and dP = 1e308 (was an overflow, exit 1).
+    let v = solved(
+        "1e308-q",
+        r#"{"P":[[1]],"q":[1e308],"G":[[1]],"h":[0],"g":[1]}"#,
+    );
+    assert_eq!(floats(&v, "z"), [-1e308]);
+    assert_eq!(
+        (floats(&v, "dq"), matrix(&v, "dP")),
+        (vec![-1.0], vec![vec![1e308]])
+    );
+    // z = -q / P = -1e616 does not exist in f64.
+    assert_rejected(
+        "1e308-range",
+        r#"{"P":[[1e-308]],"q":[1e308],"G":[],"h":[],"g":[1]}"#,
+        "sigma q[0] is out of the range of f64 after scaling: inf",
+    );
+}
+
+#[test]
+fn regression_ill_conditioned_p_is_not_called_indefinite() {
+    // P = diag(1, 1e13), z_0 + z_1 <= 0.5: z = s (1, 1e-13) with s = 0.5 / (1 + 1e-13).
+    let v = solved(
+        "diag-1e13",
+        r#"{"P":[[1,0],[0,1e13]],"q":[-1,-1],"G":[[1,1]],"h":[0.5],"g":[1,0]}"#,
+    );
+    let s = 0.5 / (1.0 + 1e-13);
+    let z = floats(&v, "z");
+    assert_close(&z[..1], &[s]);
+    assert_close(&z[1..], &[s * 1e-13]);
+    assert_close(&floats(&v, "lambda"), &[1.0 - s]);
+    assert_rejected(
+        "singular",
+        r#"{"P":[[1,1],[1,1]],"q":[0,0],"G":[],"h":[],"g":[1,0]}"#,
+        "P is not positive definite: Cholesky pivot 0 at row 1",
+    );
+    assert_rejected(
+        "ill-conditioned",
+        r#"{"P":[[1,1],[1,1.0000000000001]],"q":[0,0],"G":[],"h":[],"g":[1,0]}"#,
+        "P is too ill-conditioned",
+    );
 }
