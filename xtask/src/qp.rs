@@ -1,5 +1,5 @@
-//! `cargo xtask qp --input FILE.json`: solve one dense QP exactly and differentiate it
-//! (DESIGN 5), e.g. to inspect a QP taken from a log.
+//! `cargo xtask qp --input FILE.json`: solve one dense QP exactly, differentiate it and
+//! print the solution and the gradients, e.g. to inspect a QP taken from a log.
 //!
 //! Input `{"P": [[..]], "q": [..], "G": [[..]], "h": [..], "g": [..]}` for
 //! `min 1/2 z^T P z + q^T z s.t. G z <= h`; optional `"A"`, `"b"` add equality rows

@@ -1,5 +1,5 @@
 //! The KKT adjoint on the active set (OptNet, Amos & Kolter 2017, reduced to the active
-//! rows; DESIGN 2.5).
+//! rows).
 //!
 //! With `C` the active rows (equalities first, then active inequalities) and `P = L L^T`,
 //! solve

@@ -1,8 +1,8 @@
 //! Small dense kernels on preallocated row-major buffers: Cholesky `P = L L^T`, triangular
 //! solves and the inverse of a triangular factor.
 //!
-//! These replace faer's high-level calls in the per-step path (DESIGN 4: about 0.25 us of
-//! fixed overhead per faer call, more than a whole ECBF-QP here).
+//! These replace faer's high-level calls in the per-step path (about 0.25 us of fixed
+//! overhead per faer call, more than a whole ECBF-QP here).
 
 use crate::error::{QpError, Result};
 

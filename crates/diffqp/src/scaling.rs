@@ -66,7 +66,7 @@ pub(crate) fn objective_normaliser(n: usize, p: &[f64]) -> f64 {
     let mut hi = 0.0_f64;
     for i in 0..n {
         let v = p[i * n + i];
-        if !(v > 0.0) {
+        if v.is_nan() || v <= 0.0 {
             return 1.0;
         }
         lo = lo.min(v);

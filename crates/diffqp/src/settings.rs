@@ -113,6 +113,6 @@ impl Settings {
     /// accepts (`resid > active_tol * magnitude`, see [`Settings::active_tol`]).
     #[inline]
     pub(crate) fn violated(&self, resid: f64, magnitude: f64) -> bool {
-        !(resid <= self.active_tol * magnitude)
+        resid.is_nan() || resid > self.active_tol * magnitude
     }
 }

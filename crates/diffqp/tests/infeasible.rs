@@ -1,6 +1,7 @@
 //! Infeasible problems: every solver reports a typed [`QpError::Infeasible`], never a
-//! panic or a NaN, and the ECBF slack mode (the fallback of DESIGN 2.5) solves the same
-//! rows with the expected slacks.
+//! panic or a NaN; the ECBF hard mode names exactly the rows (and whether the input limits)
+//! of its infeasibility certificate, and the slack mode (the fallback when the hard QP is
+//! infeasible) solves the same rows with the expected slacks.
 
 mod common;
 

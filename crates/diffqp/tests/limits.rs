@@ -22,14 +22,11 @@ fn limited(d: usize, m: usize, lo: &[f64], hi: &[f64]) -> EcbfQp {
         .unwrap()
 }
 
-/// `(u_perf_bar, a_bar, b_bar, u_min_bar, u_max_bar)` of `l = u_bar . u + delta_bar . delta`.
-fn grads(
-    qp: &EcbfQp,
-    sol: &EcbfSolution,
-    a: &[f64],
-    u_bar: &[f64],
-    delta_bar: &[f64],
-) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+/// `(u_perf_bar, a_bar, b_bar, u_min_bar, u_max_bar)`.
+type Grads = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+
+/// The gradients of `l = u_bar . u + delta_bar . delta`.
+fn grads(qp: &EcbfQp, sol: &EcbfSolution, a: &[f64], u_bar: &[f64], delta_bar: &[f64]) -> Grads {
     let (d, m) = (sol.d(), sol.m());
     let (mut up, mut ab, mut bb, mut lo, mut hi) = (
         vec![0.0; d],

@@ -7,6 +7,9 @@
 //! the predicted transformation of the solution and of the gradients. The same for the
 //! ECBF-QP in hard mode (rows scaled, with and without input limits).
 
+// Index loops mirror the formulas they check.
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::{Qp, backward, dot, max_abs, proptest_config, row_magnitude, solve, zhat};

@@ -1,6 +1,10 @@
 //! The backward of [`EcbfQp`]: the KKT adjoint on the active rows and active input
 //! limits, specialised to the diagonal Hessian (formulas in the parent module).
 
+// Loops over coordinates `i < d` and rows `j < m` index several arrays at once, as the
+// formulas do; iterator chains would hide them.
+#![allow(clippy::needless_range_loop)]
+
 use super::forward::all_finite;
 use super::stack::with_rows;
 use super::types::{ActiveBounds, EcbfGrads, EcbfSolution};
@@ -32,8 +36,10 @@ impl<'g> From<EcbfGrads<'g>> for Outputs<'g> {
 impl EcbfQp {
     /// The body of `backward` and `backward_full`: validation, then the one-row
     /// straight-line adjoint (no active limit, at most one active row: every step of a
-    /// one-obstacle rollout) or the general one.
-    #[inline]
+    /// one-obstacle rollout) or the general one. Always inlined into the two public
+    /// wrappers: an extra call would pass the seven slices through the stack once more,
+    /// and reloading them stalls on store-to-load forwarding.
+    #[inline(always)]
     pub(super) fn backward_core(
         &self,
         sol: &EcbfSolution,
@@ -191,7 +197,7 @@ impl EcbfQp {
 /// `1 / (2 zeta) -> 0`): `d_lam = (a_j . u_bar / 2 + delta_bar_j / (2 zeta)) /
 /// (|a_j|^2 / 2 + 1 / (2 zeta))`, `d_u = (a_j d_lam - u_bar) / 2`. A zero row in hard mode
 /// (only possible as a dependent row) gets `d_lam = 0`, as the rank-safe adjoint drops it.
-#[inline]
+#[inline(always)]
 fn one_row_adjoint(
     sol: &EcbfSolution,
     a: &[f64],

@@ -3,6 +3,10 @@
 //! mode, and every problem with limits and `m >= 2` rows), and the combined active-set
 //! test of the rows and limits. The mathematics is stated in the parent module.
 
+// Loops over coordinates `i < d` and rows `j < m` index several arrays at once, as the
+// formulas do; iterator chains would hide them.
+#![allow(clippy::needless_range_loop)]
+
 use super::stack::{GiStack, with_rows};
 use super::types::{ActiveSet, Bounds, EcbfSolution, InputLimits};
 use super::{D_MAX, EcbfQp, Mode};
@@ -40,8 +44,10 @@ pub(super) fn all_finite(x: &[f64]) -> bool {
 
 impl EcbfQp {
     /// Validate the inputs and solve into `sol` (the body of `solve` and
-    /// `solve_in_place`).
-    #[inline]
+    /// `solve_in_place`). Always inlined into them: called, the slices would be passed
+    /// through the stack and reloaded with wider loads than they were stored with, which
+    /// stalls on store-to-load forwarding (measured: a third of a one-row solve).
+    #[inline(always)]
     pub(super) fn solve_core(
         &self,
         u_perf: &[f64],
@@ -145,8 +151,9 @@ impl EcbfQp {
     }
 
     /// One row, no limits: the closed form in straight-line code (every step of a
-    /// one-obstacle rollout).
-    #[inline]
+    /// one-obstacle rollout), inlined into `solve_core` for the same reason as
+    /// `backward_core`.
+    #[inline(always)]
     fn one_row(
         &self,
         sol: &mut EcbfSolution,
@@ -194,7 +201,7 @@ impl EcbfQp {
         let mass = 0.5 * aa + c * c * inv2z;
         let (mut lambda, mut delta, mut pull) = (0.0, 0.0, 0.0);
         if -r > self.settings.feasibility_tol * magnitude {
-            if !(mass > 0.0) {
+            if mass.is_nan() || mass <= 0.0 {
                 return Err(QpError::Infeasible(Infeasibility::EcbfRows {
                     rows: ROW_0,
                     limits: false,

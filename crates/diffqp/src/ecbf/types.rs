@@ -45,21 +45,25 @@ impl ActiveSet {
     }
 
     /// Whether row `j` is in the set.
+    #[inline]
     pub fn contains(self, j: usize) -> bool {
         j < M_MAX && self.0 & (1 << j) != 0
     }
 
     /// Number of rows in the set.
+    #[inline]
     pub fn len(self) -> usize {
         self.0.count_ones() as usize
     }
 
     /// Whether the set is empty.
+    #[inline]
     pub fn is_empty(self) -> bool {
         self.0 == 0
     }
 
     /// The rows in increasing order.
+    #[inline]
     pub fn iter(self) -> impl Iterator<Item = usize> {
         let mut bits = self.0;
         std::iter::from_fn(move || {
@@ -74,10 +78,12 @@ impl ActiveSet {
     }
 
     /// The bit mask.
+    #[inline]
     pub fn bits(self) -> u32 {
         self.0
     }
 
+    #[inline]
     pub(crate) const fn with(self, j: usize, on: bool) -> Self {
         if on {
             Self(self.0 | (1 << j))
@@ -87,6 +93,7 @@ impl ActiveSet {
     }
 
     /// The rows `< m`.
+    #[inline]
     pub(crate) fn restrict(self, m: usize) -> Self {
         if m >= M_MAX {
             self
@@ -111,35 +118,42 @@ impl ActiveBounds {
     pub const EMPTY: Self = Self { lower: 0, upper: 0 };
 
     /// Whether `u_i >= u_min_i` is active.
+    #[inline]
     pub fn lower(self, i: usize) -> bool {
         i < D_MAX && self.lower & (1 << i) != 0
     }
 
     /// Whether `u_i <= u_max_i` is active.
+    #[inline]
     pub fn upper(self, i: usize) -> bool {
         i < D_MAX && self.upper & (1 << i) != 0
     }
 
     /// Whether coordinate `i` sits at an active limit (either side).
+    #[inline]
     pub fn fixed(self, i: usize) -> bool {
         self.lower(i) || self.upper(i)
     }
 
     /// Number of active limits.
+    #[inline]
     pub fn len(self) -> usize {
         (self.lower.count_ones() + self.upper.count_ones()) as usize
     }
 
     /// Whether no limit is active.
+    #[inline]
     pub fn is_empty(self) -> bool {
         self.lower == 0 && self.upper == 0
     }
 
     /// Bit masks `(lower, upper)`: bit `i` for coordinate `i`.
+    #[inline]
     pub fn bits(self) -> (u8, u8) {
         (self.lower, self.upper)
     }
 
+    #[inline]
     pub(crate) fn with(self, i: usize, upper: bool, on: bool) -> Self {
         let set = |bits: u8| {
             if on {
@@ -226,16 +240,19 @@ impl InputLimits {
     }
 
     /// `u_min` (`d`).
+    #[inline]
     pub fn u_min(&self) -> &[f64] {
         &self.lo[..self.d]
     }
 
     /// `u_max` (`d`).
+    #[inline]
     pub fn u_max(&self) -> &[f64] {
         &self.hi[..self.d]
     }
 
     /// Input dimension `d`.
+    #[inline]
     pub fn d(&self) -> usize {
         self.d
     }
@@ -269,6 +286,8 @@ impl InputLimits {
 }
 
 /// Per-row results: inline for `m <= FEW`, the full `M_MAX` otherwise (see [`FEW`]).
+// The size difference is the point: a solve with few rows writes only the small variant.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy)]
 pub(crate) enum Rows {
     Few {
@@ -374,47 +393,58 @@ impl EcbfSolution {
     }
 
     /// The filtered input `u*` (`d`).
+    #[inline]
     pub fn u(&self) -> &[f64] {
         &self.u[..self.d]
     }
     /// The slacks `delta* >= 0` (`m`; zeros in hard mode).
+    #[inline]
     pub fn delta(&self) -> &[f64] {
         &self.rows.delta()[..self.m]
     }
     /// Multipliers `lambda >= 0` of the rows (`m`).
+    #[inline]
     pub fn lambda(&self) -> &[f64] {
         &self.rows.lambda()[..self.m]
     }
     /// Active rows (combined test, see [`crate::dense`]); the warm start of the next step.
+    #[inline]
     pub fn active(&self) -> ActiveSet {
         self.active
     }
     /// [`Status::Optimal`] or [`Status::Degenerate`] (some row or limit weakly active).
+    #[inline]
     pub fn status(&self) -> Status {
         self.status
     }
     /// The mode it was solved in.
+    #[inline]
     pub fn mode(&self) -> Mode {
         self.mode
     }
     /// Input dimension `d`.
+    #[inline]
     pub fn d(&self) -> usize {
         self.d
     }
     /// Number of rows `m`.
+    #[inline]
     pub fn m(&self) -> usize {
         self.m
     }
     /// Whether the problem had input limits.
+    #[inline]
     pub fn has_limits(&self) -> bool {
         self.bounds.is_some()
     }
     /// The active input limits (empty without limits).
+    #[inline]
     pub fn active_bounds(&self) -> ActiveBounds {
         self.bounds.map_or(ActiveBounds::EMPTY, |b| b.active)
     }
     /// Multipliers `mu_lower >= 0` of `u >= u_min` (`d`; zeros where the limit is inactive
     /// or infinite, and without limits).
+    #[inline]
     pub fn mu_lower(&self) -> &[f64] {
         match &self.bounds {
             Some(b) => &b.mu_lower[..self.d],
@@ -422,6 +452,7 @@ impl EcbfSolution {
         }
     }
     /// Multipliers `mu_upper >= 0` of `u <= u_max` (`d`).
+    #[inline]
     pub fn mu_upper(&self) -> &[f64] {
         match &self.bounds {
             Some(b) => &b.mu_upper[..self.d],
