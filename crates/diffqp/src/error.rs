@@ -9,9 +9,8 @@ use crate::ecbf::ActiveSet;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Infeasibility {
-    /// Inequality row `G_i z <= h_i` (or, on the ECBF path, constraint `j`) cannot be
-    /// satisfied together with the rows already active: the Goldfarb-Idnani step towards it
-    /// is unbounded in the dual.
+    /// Inequality row `G_i z <= h_i` cannot be satisfied together with the rows already
+    /// active: the Goldfarb-Idnani step towards it is unbounded in the dual (dense path).
     Inequality(usize),
     /// Equality row `A_k z = b_k` is a linear combination of earlier equality rows with a
     /// different right-hand side.
@@ -205,6 +204,7 @@ pub enum QpError {
 pub type Result<T> = std::result::Result<T, QpError>;
 
 /// Check that `values` has `expected` entries, all finite.
+#[inline]
 pub(crate) fn check_slice(name: &'static str, values: &[f64], expected: usize) -> Result<()> {
     if values.len() != expected {
         return Err(QpError::Dimension {
@@ -217,6 +217,7 @@ pub(crate) fn check_slice(name: &'static str, values: &[f64], expected: usize) -
 }
 
 /// Check that every entry of `values` is finite.
+#[inline]
 pub(crate) fn check_finite(name: &'static str, values: &[f64]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {
         Some(index) => Err(QpError::NonFinite {
@@ -229,6 +230,7 @@ pub(crate) fn check_finite(name: &'static str, values: &[f64]) -> Result<()> {
 }
 
 /// Check that an output/adjoint slice has the right length (values are not inspected).
+#[inline]
 pub(crate) fn check_len(name: &'static str, len: usize, expected: usize) -> Result<()> {
     if len == expected {
         Ok(())

@@ -1,6 +1,5 @@
-//! A differentiable dense QP layer: exact active-set forward, KKT-adjoint backward, a
-//! structured fast path for the ECBF-QP safety filter, and a clarabel adapter (DESIGN 2.5,
-//! 4, 5).
+//! A differentiable dense QP layer: exact active-set forward, KKT-adjoint backward, and a
+//! structured fast path for the ECBF-QP safety filter (with actuator limits).
 //!
 //! # Problem
 //!
@@ -16,14 +15,35 @@
 //! OptNet gradient `dG = d_lam z^T + lambda d_z^T`; see [`dense`] for the formulas, the
 //! combined active-set test and the one-sided conventions at degenerate points.
 //!
-//! The ECBF-QP of the paper (`min |u - u_perf|^2 + zeta |delta|^2` s.t.
-//! `a_j . u + b_j + delta_j >= 0`, or without slack at test time) has a diagonal Hessian;
-//! [`EcbfQp`] solves and differentiates it in stack buffers (closed form for one row),
-//! with results equal to the generic path's ([`ecbf`]).
+//! # Scale invariance, never silently wrong
+//! Every test is relative to the magnitudes it is about (no absolute constant): a row is
+//! active iff `lambda_i M_ii + (G z - h)_i > active_tol * rho_i` with
+//! `M_ii = G_i P^{-1} G_i^T` and `rho_i` the row's magnitude at the solution and at the
+//! unconstrained minimiser (see [`Settings::active_tol`]), so multiplying any row or the
+//! objective by any positive factor changes nothing but the multipliers. The problem is
+//! equilibrated by powers of two before the solve (exact in binary floating point), so
+//! rows near `1e200` or `1e-200` are as good as rows near 1. `P` is factorised with the
+//! pivot test of its Jacobi scaling (`diag(1, 1e13)` is fine; "not positive definite"
+//! means so to working precision, and a positive definite but hopelessly ill-conditioned
+//! `P` is a separate error). The returned `z` is checked against every row: a violation
+//! beyond `active_tol` is the error [`QpError::Inaccurate`], never a returned solution.
 //!
-//! [`solve_clarabel`] solves the same dense QP by clarabel's interior-point method: the
-//! independent oracle of the tests, and the solver for problems the active-set path should
-//! not take.
+//! # The ECBF-QP
+//! The ECBF-QP of the paper (`min |u - u_perf|^2 + zeta |delta|^2` s.t.
+//! `a_j . u + b_j + delta_j >= 0`, or without slack at test time), optionally with input
+//! limits `u_min <= u <= u_max` ([`InputLimits`], always hard), has a diagonal Hessian;
+//! [`EcbfQp`] solves and differentiates it in stack buffers for up to [`M_MAX`] = 32 rows
+//! (exact closed forms for one row, with or without limits), with results equal to the
+//! generic path's, the same active-set test, and infeasibility certificates that name the
+//! rows involved ([`Infeasibility::EcbfRows`]); see [`ecbf`] for the mathematics.
+//!
+//! # Cargo feature `clarabel`
+//! Off by default, so that users of this crate do not compile clarabel. It adds
+//! `solve_clarabel` and `CLARABEL_TOL`: the same dense QP solved by clarabel's
+//! interior-point method, the independent oracle of the tests. The crate's tests and
+//! benches turn it on themselves (a dev-dependency of the crate on itself with the
+//! feature), so `cargo test -p diffqp` and `cargo bench -p diffqp` need no flag
+//! (`cargo bench -p diffqp --features clarabel` is the same).
 //!
 //! ```
 //! use diffqp::{DenseGrads, DenseQp, DenseSolution, DenseSolver, Settings};
@@ -42,28 +62,12 @@
 //!
 //! # Errors
 //! Every failure is a [`QpError`]: mismatched dimensions, NaN or infinite entries, `P` not
-//! symmetric or not positive definite, an infeasible QP (hard ECBF mode: the caller falls
-//! back to slack mode), invalid parameters. Nothing panics on user data.
+//! symmetric, not positive definite or too ill-conditioned, an infeasible QP (hard ECBF
+//! mode: the caller falls back to slack mode), invalid parameters or limits, data beyond
+//! the range of f64. Nothing panics on user data.
 //!
 //! # Performance
-//! Criterion medians on the 2-core development machine, measured with
-//! `cargo bench -p diffqp -- --warm-up-time 1 --measurement-time 3` while other jobs shared
-//! it (load average about 4, so these are pessimistic; the quietest run gave 58 ns for
-//! `m1`):
-//!
-//! | benchmark | what | median |
-//! |---|---|---|
-//! | `ecbf_qp/fwd_bwd/m1` | slack ECBF-QP, `d = 2`, 1 row, forward + backward | 70 ns |
-//! | `ecbf_qp/fwd_bwd/m2` | same, 2 rows, warm-started | 215 ns |
-//! | `ecbf_qp/fwd_bwd/m8` | same, 8 rows, warm-started | 0.60 us |
-//! | `dense_qp/fwd_bwd/n3_m3` | generic path, cold start, forward + backward | 0.49 us |
-//! | `dense_qp/fwd_bwd/n9_m11` | generic path, cold start, forward + backward | 3.65 us |
-//! | `clarabel/fwd/n3_m3` | clarabel forward only (incl. setup), same problem | 58.6 us |
-//! | `clarabel/fwd/n9_m11` | clarabel forward only (incl. setup), same problem | 130 us |
-//!
-//! Forward + backward is thus about 120x (`n3_m3`) and 36x (`n9_m11`) faster than
-//! clarabel's forward alone on the same problem. For comparison (DESIGN 6): cvxpylayers
-//! 2.5-9 ms, proxsuite's QPLayer about 39 us per forward + backward of this QP.
+//! PERFORMANCE_TABLE
 
 mod adjoint;
 pub mod dense;

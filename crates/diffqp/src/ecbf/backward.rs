@@ -35,8 +35,8 @@ impl<'g> From<EcbfGrads<'g>> for Outputs<'g> {
 
 impl EcbfQp {
     /// The body of `backward` and `backward_full`: validation, then the one-row
-    /// straight-line adjoint (no active limit, at most one active row: every step of a
-    /// one-obstacle rollout) or the general one. Always inlined into the two public
+    /// straight-line adjoint (at most one active row: every step of a one-obstacle rollout)
+    /// or the general one. Always inlined into the two public
     /// wrappers: an extra call would pass the seven slices through the stack once more,
     /// and reloading them stalls on store-to-load forwarding.
     #[inline(always)]
@@ -64,8 +64,8 @@ impl EcbfQp {
             check_len("u_min_bar", lo.len(), d)?;
             check_len("u_max_bar", hi.len(), d)?;
         }
-        if sol.active_bounds().is_empty() && sol.active.len() <= 1 {
-            one_row_adjoint(sol, a, u_bar, delta_bar, out)
+        if sol.active.len() <= 1 {
+            one_row_adjoint(sol, a, u_bar, delta_bar, self.settings.dependence_tol, out)
         } else {
             with_rows!(m, M => self.backward_rows::<M>(sol, a, u_bar, delta_bar, out))
         }
@@ -193,42 +193,68 @@ impl EcbfQp {
     }
 }
 
-/// No active limit and at most one active row `j` (both modes; hard mode is the limit
-/// `1 / (2 zeta) -> 0`): `d_lam = (a_j . u_bar / 2 + delta_bar_j / (2 zeta)) /
-/// (|a_j|^2 / 2 + 1 / (2 zeta))`, `d_u = (a_j d_lam - u_bar) / 2`. A zero row in hard mode
-/// (only possible as a dependent row) gets `d_lam = 0`, as the rank-safe adjoint drops it.
+/// At most one active row `j` (both modes; hard mode is the limit `1 / (2 zeta) -> 0`),
+/// any active limits `B`: with `a_F` the row on the free coordinates,
+/// `d_lam = (a_F . u_bar / 2 + delta_bar_j / (2 zeta)) / (|a_F|^2 / 2 + 1 / (2 zeta))`,
+/// `d_u_F = (a_F d_lam - u_bar_F) / 2`, `d_u_B = 0`, and the limits' adjoint multipliers
+/// `+-(a_ji d_lam - u_bar_i)`. In hard mode the row is dropped (`d_lam = 0`, its multiplier
+/// moved onto the limits) when `|a_F| <= dependence_tol |a|`, as the rank-safe adjoint does
+/// with the limit rows processed first.
 #[inline(always)]
 fn one_row_adjoint(
     sol: &EcbfSolution,
     a: &[f64],
     u_bar: &[f64],
     delta_bar: &[f64],
-    out: Outputs<'_>,
+    dependence_tol: f64,
+    mut out: Outputs<'_>,
 ) -> Result<()> {
     let (d, m) = (sol.d, sol.m);
+    let bounds = sol.active_bounds();
     let row = sol.active.iter().next();
+    let mut a_row = [0.0; D_MAX];
     let (mut d_lam, mut lambda) = (0.0, 0.0);
     if let Some(j) = row {
-        let aj = &a[j * d..(j + 1) * d];
-        let (num, den) = match sol.mode {
+        a_row[..d].copy_from_slice(&a[j * d..(j + 1) * d]);
+        let (mut af_u, mut af_af, mut aa) = (0.0, 0.0, 0.0);
+        for i in 0..d {
+            aa += a_row[i] * a_row[i];
+            if !bounds.fixed(i) {
+                af_u += a_row[i] * u_bar[i];
+                af_af += a_row[i] * a_row[i];
+            }
+        }
+        let (num, den, kept) = match sol.mode {
             Mode::Slack(zeta) => {
                 let inv_2zeta = 0.5 / zeta;
                 (
-                    0.5 * dot(aj, u_bar) + delta_bar[j] * inv_2zeta,
-                    0.5 * dot(aj, aj) + inv_2zeta,
+                    0.5 * af_u + delta_bar[j] * inv_2zeta,
+                    0.5 * af_af + inv_2zeta,
+                    true,
                 )
             }
-            Mode::Hard => (0.5 * dot(aj, u_bar), 0.5 * dot(aj, aj)),
+            Mode::Hard => (
+                0.5 * af_u,
+                0.5 * af_af,
+                af_af > dependence_tol * dependence_tol * aa,
+            ),
         };
-        if den > 0.0 {
+        if kept && den > 0.0 {
             d_lam = num / den;
             lambda = sol.lambda()[j];
         }
     }
     for i in 0..d {
-        // u_perf_bar = -2 d_u = u_bar - a_j d_lam.
-        let aji = row.map_or(0.0, |j| a[j * d + i]);
-        out.u_perf[i] = u_bar[i] - aji * d_lam;
+        // u_perf_bar = -2 d_u; on a limit, d_u_i = 0 and the limit takes
+        // u_bar_i - a_ji d_lam.
+        let g = u_bar[i] - a_row[i] * d_lam;
+        out.u_perf[i] = if bounds.fixed(i) { 0.0 } else { g };
+        if let Some((lo, hi)) = &mut out.limits {
+            // Upper row (h = u_max): dl/du_max = -d_lam_upper = g; lower row (h = -u_min):
+            // dl/du_min = d_lam_lower = g.
+            hi[i] = if bounds.upper(i) { g } else { 0.0 };
+            lo[i] = if bounds.lower(i) { g } else { 0.0 };
+        }
     }
     for j in 0..m {
         let (dl, mu) = if Some(j) == row {
@@ -242,11 +268,10 @@ fn one_row_adjoint(
         }
         out.b[j] = -dl;
     }
-    if let Some((lo, hi)) = out.limits {
-        lo.fill(0.0);
-        hi.fill(0.0);
+    match out.limits {
+        Some((lo, hi)) => check_output(&[out.u_perf, out.a, out.b, lo, hi]),
+        None => check_output(&[out.u_perf, out.a, out.b]),
     }
-    check_output(&[out.u_perf, out.a, out.b])
 }
 
 /// Every gradient finite, or the overflow error.
