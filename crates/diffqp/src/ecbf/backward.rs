@@ -65,15 +65,25 @@ impl EcbfQp {
             check_len("u_max_bar", hi.len(), d)?;
         }
         if sol.active.len() <= 1 {
-            one_row_adjoint(sol, a, u_bar, delta_bar, self.settings.dependence_tol, out)
+            let tol = self.settings.dependence_tol;
+            if sol.active_bounds().is_empty() {
+                one_row_adjoint::<false>(sol, a, u_bar, delta_bar, tol, out)
+            } else {
+                one_row_adjoint::<true>(sol, a, u_bar, delta_bar, tol, out)
+            }
         } else {
-            with_rows!(m, M => self.backward_rows::<M>(sol, a, u_bar, delta_bar, out))
+            if sol.active_bounds().is_empty() {
+                with_rows!(m, M => self.backward_rows::<M, false>(sol, a, u_bar, delta_bar, out))
+            } else {
+                with_rows!(m, M => self.backward_rows::<M, true>(sol, a, u_bar, delta_bar, out))
+            }
         }
     }
 
     /// The general backward with scratch for at most `M` rows (zeroing `M_MAX`-entry
-    /// arrays would cost more than a one-row backward).
-    fn backward_rows<const M: usize>(
+    /// arrays would cost more than a one-row backward); `LIMITS = false` (no active limit)
+    /// compiles the limit bookkeeping away.
+    fn backward_rows<const M: usize, const LIMITS: bool>(
         &self,
         sol: &EcbfSolution,
         a: &[f64],
@@ -82,7 +92,11 @@ impl EcbfQp {
         out: Outputs<'_>,
     ) -> Result<()> {
         let (d, m) = (sol.d, sol.m);
-        let bounds = sol.active_bounds();
+        let bounds = if LIMITS {
+            sol.active_bounds()
+        } else {
+            ActiveBounds::EMPTY
+        };
         // Coordinates fixed at an active limit drop out of the adjoint: their rows of the
         // KKT system give d_u_i = 0, and the ECBF rows act on the free coordinates only.
         let mut free = [0.0; D_MAX];
@@ -109,7 +123,7 @@ impl EcbfQp {
             Mode::Slack(zeta) => {
                 let inv_2zeta = 0.5 / zeta;
                 if k > 0 {
-                    with_rows!(k, K => slack_adjoint::<K>(
+                    with_rows!(k, K => slack_adjoint::<K, LIMITS>(
                         d, k, &rows_of, a, &free, &u_bar_f, delta_bar, inv_2zeta, &mut d_lam
                     ))?;
                 }
@@ -199,9 +213,10 @@ impl EcbfQp {
 /// `d_u_F = (a_F d_lam - u_bar_F) / 2`, `d_u_B = 0`, and the limits' adjoint multipliers
 /// `+-(a_ji d_lam - u_bar_i)`. In hard mode the row is dropped (`d_lam = 0`, its multiplier
 /// moved onto the limits) when `|a_F| <= dependence_tol |a|`, as the rank-safe adjoint does
-/// with the limit rows processed first.
+/// with the limit rows processed first. `LIMITS = false` (no active limit) compiles the
+/// limit bookkeeping away.
 #[inline(always)]
-fn one_row_adjoint(
+fn one_row_adjoint<const LIMITS: bool>(
     sol: &EcbfSolution,
     a: &[f64],
     u_bar: &[f64],
@@ -210,12 +225,20 @@ fn one_row_adjoint(
     mut out: Outputs<'_>,
 ) -> Result<()> {
     let (d, m) = (sol.d, sol.m);
-    let bounds = sol.active_bounds();
+    let bounds = if LIMITS {
+        sol.active_bounds()
+    } else {
+        ActiveBounds::EMPTY
+    };
     let row = sol.active.iter().next();
     let mut a_row = [0.0; D_MAX];
     let (mut d_lam, mut lambda) = (0.0, 0.0);
     if let Some(j) = row {
-        a_row[..d].copy_from_slice(&a[j * d..(j + 1) * d]);
+        // A fixed-length loop: a variable-length copy of a few entries would be a libc
+        // call.
+        for (i, v) in a_row.iter_mut().enumerate() {
+            *v = if i < d { a[j * d + i] } else { 0.0 };
+        }
         let (mut af_u, mut af_af, mut aa) = (0.0, 0.0, 0.0);
         for i in 0..d {
             aa += a_row[i] * a_row[i];
@@ -290,7 +313,8 @@ fn check_output(parts: &[&mut [f64]]) -> Result<()> {
 /// (`free[i] = 1`): solve `(1/2 A_SF A_SF^T + I / (2 zeta)) d_lam = 1/2 A_SF u_bar_F +
 /// delta_bar_S / (2 zeta)`.
 #[allow(clippy::too_many_arguments)]
-fn slack_adjoint<const K: usize>(
+#[inline]
+fn slack_adjoint<const K: usize, const LIMITS: bool>(
     d: usize,
     k: usize,
     rows_of: &[usize],
@@ -305,7 +329,7 @@ fn slack_adjoint<const K: usize>(
     for s in 0..k {
         let aj = &a[rows_of[s] * d..(rows_of[s] + 1) * d];
         for i in 0..d {
-            af[s][i] = free[i] * aj[i];
+            af[s][i] = if LIMITS { free[i] * aj[i] } else { aj[i] };
         }
     }
     let mut mm = [[0.0; K]; K];

@@ -104,15 +104,15 @@ impl EcbfQp {
                 match m {
                     0 => return Ok(()),
                     1 => return self.one_row(sol, u_perf, a, b[0], inv2z),
+                    // Murty's pivoting writes every row; Goldfarb-Idnani only the active ones.
+                    _ if inv2z > 0.0 => {
+                        with_rows!(m, M => self.solve_slack::<M>(sol, u_perf, a, b, inv2z, warm))?;
+                    }
                     _ => {
                         let (lambda, delta) = sol.rows_mut(m);
                         lambda[..m].fill(0.0);
                         delta[..m].fill(0.0);
-                        if inv2z > 0.0 {
-                            with_rows!(m, M => self.solve_slack::<M>(sol, u_perf, a, b, inv2z, warm))?;
-                        } else {
-                            with_rows!(m, M => self.solve_hard::<M>(sol, u_perf, a, b, warm))?;
-                        }
+                        with_rows!(m, M => self.solve_hard::<M>(sol, u_perf, a, b, warm))?;
                     }
                 }
             }
@@ -401,7 +401,13 @@ impl EcbfQp {
         let mut rmag = [0.0; M];
         for j in 0..m {
             let aj = &a[j * d..(j + 1) * d];
-            c[j] = row_factor(aj, b[j], inv2z);
+            // Normalised only where squares could overflow or underflow (exact either way).
+            let aa = dot(aj, aj);
+            c[j] = if aa > SAFE_LO && aa < SAFE_HI {
+                1.0
+            } else {
+                row_factor(aj, b[j], inv2z)
+            };
             let bp = c[j] * b[j];
             r[j] = bp;
             rmag[j] = bp.abs();
@@ -611,33 +617,40 @@ impl EcbfQp {
         inv2z: f64,
     ) -> Result<()> {
         let (d, m) = (self.d, b.len());
+        let u = sol.u;
+        let mut active_rows = ActiveSet::EMPTY;
+        let mut degenerate = false;
+        let (lambdas, deltas) = (sol.lambda(), sol.delta());
         for j in 0..m {
             let aj = &a[j * d..(j + 1) * d];
-            let c = row_factor(aj, b[j], inv2z);
-            let (lambda, delta) = (sol.lambda()[j], sol.delta()[j]);
-            let (bp, cd) = (c * b[j], c * delta);
-            let mut value = bp + cd;
-            let mut magnitude = bp.abs() + cd.abs();
+            let (lambda, delta) = (lambdas[j], deltas[j]);
+            let mut value = b[j] + delta;
+            let mut magnitude = b[j].abs() + delta.abs();
             let mut aa = 0.0;
             for i in 0..d {
-                let v = c * aj[i];
-                value += v * sol.u[i];
-                magnitude += v.abs() * (sol.u[i].abs() + u_perf[i].abs());
-                aa += v * v;
+                value += aj[i] * u[i];
+                magnitude += aj[i].abs() * (u[i].abs() + u_perf[i].abs());
+                aa += aj[i] * aj[i];
+            }
+            let mut pull = if lambda > 0.0 {
+                lambda * (0.5 * aa + inv2z)
+            } else {
+                0.0
+            };
+            if !(aa > SAFE_LO && aa < SAFE_HI && magnitude < SAFE_HI && pull < SAFE_HI) {
+                (value, magnitude, pull) =
+                    normalised_terms(aj, b[j], delta, lambda, &u, u_perf, inv2z);
             }
             if self.settings.violated(-value, magnitude) {
                 return Err(inaccurate(j, -value, magnitude));
             }
-            let pull = if lambda > 0.0 {
-                (lambda / c) * (0.5 * aa + c * c * inv2z)
-            } else {
-                0.0
-            };
             let (active, weak) = self.settings.classify(pull, -value, magnitude);
-            sol.active = sol.active.with(j, active);
-            if weak {
-                sol.status = Status::Degenerate;
-            }
+            active_rows = active_rows.with(j, active);
+            degenerate |= weak;
+        }
+        sol.active = active_rows;
+        if degenerate {
+            sol.status = Status::Degenerate;
         }
         Ok(())
     }
@@ -713,6 +726,38 @@ fn inaccurate(j: usize, resid: f64, magnitude: f64) -> QpError {
     }
 }
 
+/// The combined test's quantities of ECBF row `(a, b)` normalised by its power of two `c`
+/// (the same test for every `c`): `(a' . u + b' + delta', magnitude, lambda' M'_jj)`.
+/// Only needed where the plain ones could overflow or underflow.
+#[cold]
+fn normalised_terms(
+    a: &[f64],
+    b: f64,
+    delta: f64,
+    lambda: f64,
+    u: &[f64],
+    u_perf: &[f64],
+    inv2z: f64,
+) -> (f64, f64, f64) {
+    let c = row_factor(a, b, inv2z);
+    let (bp, cd) = (c * b, c * delta);
+    let mut value = bp + cd;
+    let mut magnitude = bp.abs() + cd.abs();
+    let mut aa = 0.0;
+    for ((ai, ui), pi) in a.iter().zip(u).zip(u_perf) {
+        let v = c * ai;
+        value += v * ui;
+        magnitude += v.abs() * (ui.abs() + pi.abs());
+        aa += v * v;
+    }
+    let pull = if lambda > 0.0 {
+        (lambda / c) * (0.5 * aa + c * c * inv2z)
+    } else {
+        0.0
+    };
+    (value, magnitude, pull)
+}
+
 /// Murty's least-index principal pivoting for the LCP `w = M x + r >= 0`, `x >= 0`,
 /// `x^T w = 0` (`M` positive definite, `m x m` row-major with stride `m`), started from
 /// the free set `start`. A free `x_j` is negative when `x_j M_jj` (its pull on row `j`) is
@@ -756,7 +801,7 @@ fn murty<const M: usize>(
             solve_lower(k, ll, &mut rhs[..k]);
             solve_lower_t(k, ll, &mut rhs[..k]);
         }
-        x[..m].fill(0.0);
+        *x = [0.0; M];
         for s in 0..k {
             x[idx[s]] = rhs[s];
         }

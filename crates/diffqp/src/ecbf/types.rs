@@ -343,7 +343,10 @@ static NO_MULTIPLIERS: [f64; D_MAX] = [0.0; D_MAX];
 /// needs besides the rows `a`, so a rollout can store one per step as its tape.
 ///
 /// Equality (`==`) compares what the accessors return.
+// Cache-line aligned: returned by value, the solution is moved by `memcpy`, and unaligned
+// copies of its ~700 bytes cost more than a one-row solve (measured 10 ns of 70).
 #[derive(Clone, Copy)]
+#[repr(align(64))]
 pub struct EcbfSolution {
     pub(crate) d: usize,
     pub(crate) m: usize,
