@@ -395,38 +395,39 @@ impl EcbfQp {
         warm: ActiveSet,
     ) -> Result<()> {
         let (d, m) = (self.d, b.len());
-        let mut ap = [[0.0; D_MAX]; M];
         let mut c = [0.0; M];
         let mut r = [0.0; M];
         let mut rmag = [0.0; M];
+        let mut aa = [0.0; M];
         for j in 0..m {
             let aj = &a[j * d..(j + 1) * d];
+            aa[j] = dot(aj, aj);
             // Normalised only where squares could overflow or underflow (exact either way).
-            let aa = dot(aj, aj);
-            c[j] = if aa > SAFE_LO && aa < SAFE_HI {
+            c[j] = if aa[j] > SAFE_LO && aa[j] < SAFE_HI {
                 1.0
             } else {
                 row_factor(aj, b[j], inv2z)
             };
-            let bp = c[j] * b[j];
-            r[j] = bp;
-            rmag[j] = bp.abs();
+            let mut rj = b[j];
+            let mut mag = b[j].abs();
             for i in 0..d {
-                let v = c[j] * aj[i];
-                ap[j][i] = v;
-                r[j] += v * u_perf[i];
-                rmag[j] += 2.0 * (v * u_perf[i]).abs();
+                let t = aj[i] * u_perf[i];
+                rj += t;
+                mag += 2.0 * t.abs();
             }
+            r[j] = c[j] * rj;
+            rmag[j] = c[j] * mag;
         }
         let mut mm = [[0.0; M]; M];
         let mm = mm.as_flattened_mut();
         for i in 0..m {
-            for j in 0..=i {
-                let v = 0.5 * dot(&ap[i][..d], &ap[j][..d]);
+            let ai = &a[i * d..(i + 1) * d];
+            for j in 0..i {
+                let v = (0.5 * c[i] * c[j]) * dot(ai, &a[j * d..(j + 1) * d]);
                 mm[i * m + j] = v;
                 mm[j * m + i] = v;
             }
-            mm[i * m + i] += c[i] * c[i] * inv2z;
+            mm[i * m + i] = c[i] * c[i] * (0.5 * aa[i] + inv2z);
         }
         let mut x = [0.0; M];
         let solved = murty::<M>(
@@ -449,17 +450,18 @@ impl EcbfQp {
             st.solve(m, m, &[], &self.settings)?;
             x[..m].copy_from_slice(&st.z[..m]);
         }
+        // lambda_j = c_j x_j, u = u_perf + 1/2 sum_j lambda_j a_j.
         for j in 0..m {
-            let xj = x[j].max(0.0);
-            x[j] = xj;
+            let lj = c[j] * x[j].max(0.0);
+            x[j] = lj;
             for i in 0..d {
-                sol.u[i] += 0.5 * xj * ap[j][i];
+                sol.u[i] += 0.5 * lj * a[j * d + i];
             }
         }
         let (lambda, delta) = sol.rows_mut(m);
         for j in 0..m {
-            lambda[j] = c[j] * x[j];
-            delta[j] = lambda[j] * inv2z;
+            lambda[j] = x[j];
+            delta[j] = x[j] * inv2z;
         }
         Ok(())
     }
@@ -617,7 +619,9 @@ impl EcbfQp {
         inv2z: f64,
     ) -> Result<()> {
         let (d, m) = (self.d, b.len());
-        let u = sol.u;
+        // By reference: a copy of the array just written entry by entry would reload it
+        // with wider loads (a store-forwarding stall).
+        let u = &sol.u;
         let mut active_rows = ActiveSet::EMPTY;
         let mut degenerate = false;
         let (lambdas, deltas) = (sol.lambda(), sol.delta());
@@ -639,7 +643,7 @@ impl EcbfQp {
             };
             if !(aa > SAFE_LO && aa < SAFE_HI && magnitude < SAFE_HI && pull < SAFE_HI) {
                 (value, magnitude, pull) =
-                    normalised_terms(aj, b[j], delta, lambda, &u, u_perf, inv2z);
+                    normalised_terms(aj, b[j], delta, lambda, u, u_perf, inv2z);
             }
             if self.settings.violated(-value, magnitude) {
                 return Err(inaccurate(j, -value, magnitude));
