@@ -347,17 +347,17 @@ impl DenseSolution {
         let mut zhat: Vec<f64> = scaled.q.iter().map(|q| -q).collect();
         solve_lower(n, &l, &mut zhat);
         solve_lower_t(n, &l, &mut zhat);
+        // pull_i = lambda'_i M'_ii with M'_ii = |L^{-1} G'_i^T|^2.
+        let mut pulls = vec![0.0; qp.m];
         let mut v = vec![0.0; n];
-        sol.status = classify_rows(
-            &scaled,
-            &l,
-            z,
-            &zhat,
-            &lambda_s,
-            settings,
-            &mut v,
-            &mut sol.active,
-        );
+        for (i, (pull, &lam)) in pulls.iter_mut().zip(&lambda_s).enumerate() {
+            if lam > 0.0 {
+                v.copy_from_slice(&scaled.g[i * n..(i + 1) * n]);
+                solve_lower(n, &l, &mut v);
+                *pull = lam * dot(&v, &v);
+            }
+        }
+        sol.status = classify_rows(&scaled, z, &zhat, &pulls, settings, false, &mut sol.active)?;
         Ok(sol)
     }
 
@@ -388,35 +388,33 @@ impl DenseSolution {
     }
 }
 
-/// The combined test (see [`Settings::active_tol`]) of every inequality row of the
-/// equilibrated problem `s` (`l` the Cholesky factor of `s.p`) at `z` with the scaled
-/// multipliers `lambda_s`: fills `active` (increasing) and returns the status. The test is
-/// invariant under the scaling, so this is the test of the original problem.
-#[allow(clippy::too_many_arguments)]
+/// The combined test (see [`Settings::active_tol`]) and the final feasibility check of
+/// every inequality row of the equilibrated problem `s` at `z` (`zhat` the unconstrained
+/// minimiser), with the scaled pulls `pulls_i = lambda'_i M'_ii`: fills `active`
+/// (increasing) and returns the status. The test is invariant under the scaling, so this
+/// is the test of the original problem.
+/// `check = false` skips the feasibility check (a solution computed elsewhere).
 fn classify_rows(
     s: &Scaled,
-    l: &[f64],
     z: &[f64],
     zhat: &[f64],
-    lambda_s: &[f64],
+    pulls: &[f64],
     settings: &Settings,
-    v: &mut [f64],
+    check: bool,
     active: &mut Vec<usize>,
-) -> Status {
+) -> Result<Status> {
     let n = z.len();
     active.clear();
     let mut status = Status::Optimal;
-    for (i, &lam) in lambda_s.iter().enumerate() {
-        let row = &s.g[i * n..(i + 1) * n];
-        let (resid, magnitude) = residual(row, s.h[i], z, zhat);
-        let pull = if lam > 0.0 {
-            // M_ii = |L^{-1} G_i^T|^2.
-            v[..n].copy_from_slice(row);
-            solve_lower(n, l, &mut v[..n]);
-            lam * dot(&v[..n], &v[..n])
-        } else {
-            0.0
-        };
+    for (i, &pull) in pulls.iter().enumerate() {
+        let (resid, magnitude) = residual(&s.g[i * n..(i + 1) * n], s.h[i], z, zhat);
+        if check && settings.violated(resid, magnitude) {
+            return Err(QpError::Inaccurate {
+                kind: "inequality",
+                row: i,
+                violation: resid / magnitude,
+            });
+        }
         let (is_active, weak) = settings.classify(pull, resid, magnitude);
         if is_active {
             active.push(i);
@@ -425,24 +423,13 @@ fn classify_rows(
             status = Status::Degenerate;
         }
     }
-    status
+    Ok(status)
 }
 
-/// The final feasibility check of a solve: every inequality and equality row of the
-/// equilibrated problem `s` at `z`, relative to the row's magnitude (`zhat` the
-/// unconstrained minimiser).
-fn check_feasible(s: &Scaled, z: &[f64], zhat: &[f64], settings: &Settings) -> Result<()> {
+/// The final feasibility check of the equality rows of the equilibrated problem `s` at
+/// `z`, relative to each row's magnitude.
+fn check_equalities(s: &Scaled, z: &[f64], zhat: &[f64], settings: &Settings) -> Result<()> {
     let n = z.len();
-    for (i, &h) in s.h.iter().enumerate() {
-        let (resid, magnitude) = residual(&s.g[i * n..(i + 1) * n], h, z, zhat);
-        if settings.violated(resid, magnitude) {
-            return Err(QpError::Inaccurate {
-                kind: "inequality",
-                row: i,
-                violation: resid / magnitude,
-            });
-        }
-    }
     for (k, &b) in s.b.iter().enumerate() {
         let (resid, magnitude) = residual(&s.a[k * n..(k + 1) * n], b, z, zhat);
         if settings.violated(resid.abs(), magnitude) {
@@ -522,6 +509,8 @@ struct GiBuffers {
     in_act: Vec<bool>,
     /// Scaled multipliers of the inequality rows (`m`).
     lam_s: Vec<f64>,
+    /// Their pulls `lambda'_i M'_ii` (`m`).
+    pull: Vec<f64>,
     zhat: Vec<f64>,
 }
 
@@ -687,7 +676,7 @@ impl DenseSolver {
         };
         let outcome = gi::solve(&pb, &mut work, warm_start.unwrap_or(&[]), &self.settings)?;
         let q = outcome.q;
-        check_feasible(sc, &b.z[..n], &b.zhat[..n], &self.settings)?;
+        check_equalities(sc, &b.z[..n], &b.zhat[..n], &self.settings)?;
         out.z.clear();
         out.z.extend_from_slice(&b.z[..n]);
         b.lam_s.clear();
@@ -716,16 +705,25 @@ impl DenseSolver {
             *slot = value;
         }
         out.iterations = outcome.iterations;
+        // pull_i = lambda'_i M'_ii, and for a working row M'_ii = |L^{-1} n_i|^2 is the
+        // squared norm of its column of R (L^{-1} N = Q R with Q orthogonal).
+        b.pull.clear();
+        b.pull.resize(m, 0.0);
+        for (t, &id) in b.act[..q].iter().enumerate() {
+            if id < m {
+                let col = &b.r[t * n..t * n + t + 1];
+                b.pull[id] = b.lam_s[id] * dot(col, col);
+            }
+        }
         out.status = classify_rows(
             sc,
-            &b.l,
             &b.z[..n],
             &b.zhat[..n],
-            &b.lam_s,
+            &b.pull,
             &self.settings,
-            &mut b.d,
+            true,
             &mut out.active,
-        );
+        )?;
 
         let f = &mut self.fact;
         f.p.clear();

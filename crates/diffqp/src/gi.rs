@@ -337,10 +337,12 @@ pub(crate) fn solve(
                 continue;
             }
             let row = &pb.g[i * n..(i + 1) * n];
-            let (resid, scale) = residual(row, pb.h[i], &w.z[..n], &w.zhat[..n]);
+            let resid = dot(row, &w.z[..n]) - pb.h[i];
             if resid <= 0.0 {
                 continue;
             }
+            // The magnitude only for rows that are violated at all.
+            let (_, scale) = residual(row, pb.h[i], &w.z[..n], &w.zhat[..n]);
             if resid > settings.feasibility_tol * scale {
                 // Distance to the hyperplane.
                 let score = if w.norms[i] > 0.0 {

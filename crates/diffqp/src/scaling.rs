@@ -93,21 +93,23 @@ pub(crate) struct Scaled {
     pub row_scale: Vec<f64>,
 }
 
-/// Copy `rows` (`k x n`) and `rhs` scaled row by row, recording the factors.
+/// Copy `rows` (`k x n`) and `rhs` scaled row by row into the sized buffers, recording
+/// the factors.
 fn scale_rows(
     n: usize,
     rows: &[f64],
     rhs: &[f64],
-    out_rows: &mut Vec<f64>,
-    out_rhs: &mut Vec<f64>,
-    factors: &mut Vec<f64>,
+    out_rows: &mut [f64],
+    out_rhs: &mut [f64],
+    factors: &mut [f64],
     name: &'static str,
 ) -> Result<()> {
-    out_rows.clear();
-    out_rhs.clear();
-    for (i, (row, &r)) in rows.chunks_exact(n.max(1)).zip(rhs).enumerate() {
+    for (i, &r) in rhs.iter().enumerate() {
+        let row = &rows[i * n..(i + 1) * n];
         let c = row_normaliser(row, r);
-        out_rows.extend(row.iter().map(|v| v * c));
+        for (o, v) in out_rows[i * n..(i + 1) * n].iter_mut().zip(row) {
+            *o = v * c;
+        }
         let scaled = r * c;
         if !scaled.is_finite() {
             return Err(QpError::Range {
@@ -116,10 +118,15 @@ fn scale_rows(
                 value: scaled,
             });
         }
-        out_rhs.push(scaled);
-        factors.push(c);
+        out_rhs[i] = scaled;
+        factors[i] = c;
     }
     Ok(())
+}
+
+/// Resize without shrinking capacity (no allocation once the buffer is large enough).
+fn fit(v: &mut Vec<f64>, len: usize) {
+    v.resize(len, 0.0);
 }
 
 impl Scaled {
@@ -130,31 +137,37 @@ impl Scaled {
     /// right-hand side is beyond `2^1023` times its largest coefficient, or `q` beyond the
     /// range of `P`).
     pub fn fill(&mut self, qp: &DenseQp<'_>) -> Result<()> {
-        let n = qp.n();
+        let (n, m, n_eq) = (qp.n(), qp.m(), qp.n_eq());
         self.sigma = objective_normaliser(n, qp.p());
         let sigma = self.sigma;
-        self.p.clear();
-        self.p.extend(qp.p().iter().map(|v| v * sigma));
-        self.q.clear();
-        for (i, v) in qp.q().iter().enumerate() {
-            let s = v * sigma;
-            if !s.is_finite() {
+        fit(&mut self.p, n * n);
+        for (o, v) in self.p.iter_mut().zip(qp.p()) {
+            *o = v * sigma;
+        }
+        fit(&mut self.q, n);
+        for (i, (o, v)) in self.q.iter_mut().zip(qp.q()).enumerate() {
+            *o = v * sigma;
+            if !o.is_finite() {
                 return Err(QpError::Range {
                     name: "sigma q",
                     index: i,
-                    value: s,
+                    value: *o,
                 });
             }
-            self.q.push(s);
         }
-        self.row_scale.clear();
+        fit(&mut self.g, m * n);
+        fit(&mut self.h, m);
+        fit(&mut self.a, n_eq * n);
+        fit(&mut self.b, n_eq);
+        fit(&mut self.row_scale, m + n_eq);
+        let (ineq, eq) = self.row_scale.split_at_mut(m);
         scale_rows(
             n,
             qp.g(),
             qp.h(),
             &mut self.g,
             &mut self.h,
-            &mut self.row_scale,
+            ineq,
             "h / max |G_i|",
         )?;
         scale_rows(
@@ -163,7 +176,7 @@ impl Scaled {
             qp.b(),
             &mut self.a,
             &mut self.b,
-            &mut self.row_scale,
+            eq,
             "b / max |A_k|",
         )?;
         Ok(())
