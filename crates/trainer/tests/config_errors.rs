@@ -215,6 +215,18 @@ fn unknown_key_is_named() {
         &["horizont"],
     );
     rejects("[system]\nkind = \"boat\"\n", &["boat"]);
+    rejects(
+        "[system]\norder = 2\n[controller]\nkind = \"pid\"\n",
+        &["pid"],
+    );
+    rejects(
+        "[system]\norder = 2\n[net]\ncontext = \"everything\"\n",
+        &["everything"],
+    );
+    rejects(
+        "[system]\norder = 2\n[ecbf]\nsampled_data = 1\n",
+        &["sampled_data"],
+    );
     let err = Config::from_toml_str("[system]\norder = 2\n[bogus]\n").unwrap_err();
     assert!(matches!(err, Error::Toml(_)), "{err:?}");
 }
@@ -904,23 +916,26 @@ fn sizes_above_the_documented_limits() {
         tape_steps as f64 * 1e-6,
         obstacles(MAX_OBSTACLES)
     );
-    assert_eq!(common::toml(&at_tape).steps() * MAX_OBSTACLES, MAX_TAPE);
+    assert_eq!(common::toml(&at_tape).steps(), tape_steps);
+    let over = (tape_steps + 1) as f64 * 1e-6;
     let over_tape = format!(
-        "{BASE}[task]\ndt = 0.000001\nhorizon = {}\n[env]\n{}",
-        (tape_steps + 1) as f64 * 1e-6,
+        "{BASE}[task]\ndt = 0.000001\nhorizon = {over}\n[env]\n{}",
         obstacles(MAX_OBSTACLES)
     );
     refuses(
         &over_tape,
         "task.horizon",
-        "0.500001",
-        "500001 steps x 8 obstacles exceed the tape limit 4000000",
+        &over.to_string(),
+        &format!(
+            "{} steps x {MAX_OBSTACLES} obstacles exceed the tape limit {MAX_TAPE}",
+            tape_steps + 1
+        ),
     );
     refuses(
         &format!("{BASE}[env]\n{}", obstacles(MAX_OBSTACLES + 1)),
         "env.obstacles",
-        "9",
-        "must be at most 8",
+        &(MAX_OBSTACLES + 1).to_string(),
+        &format!("must be at most {MAX_OBSTACLES}"),
     );
     for (section, key, limit, field) in [
         ("train", "envs", MAX_ENVS, "train.envs"),
