@@ -2,7 +2,8 @@
 //! gradients.
 //!
 //! For a system `x' = f(x) + g(x) u`, barriers `h_j` with poles `p_j` (relative degree `r`)
-//! and optional input limits, [`SafetyFilter::filter`] solves the ECBF-QP
+//! and optional input limits ([`SafetyFilter::with_limits`]), [`SafetyFilter::filter`]
+//! solves the ECBF-QP
 //!
 //! ```text
 //! hard:   min_u |u - u_nom|^2                  s.t. a_j . u + b_j >= 0,  u_min <= u <= u_max
@@ -14,8 +15,13 @@
 //! condition merged in on chains). In [`FilterMode::Hard`] an infeasible QP (possible with
 //! several barriers or with limits) falls back to the slack QP with the mode's `zeta`, and
 //! the report says so; the limits are never softened. [`SafetyFilter::backward`] returns the
-//! gradients of `u_bar . u*` with respect to `u_nom`, `x`, the poles and every barrier's
-//! parameters (the QP's KKT adjoint, then the rows' adjoints).
+//! gradients of `u_bar . u*` with respect to `u_nom`, `x`, the poles, every barrier's
+//! parameters and the limits (the QP's KKT adjoint, then the rows' adjoints).
+//!
+//! With limits the forward-invariance guarantee needs the braking the rows ask for to be
+//! available: large poles on a fast approach ask for more than `u_max` gives, the hard QP
+//! is infeasible, the slack fallback is used and the step is reported infeasible. Such
+//! steps are where a state- or environment-dependent choice of poles matters.
 //!
 //! Poles are checked when set: finite and positive; [`SafetyFilter::check_start`] checks
 //! the validity bounds `p_(j,i) >= b_i(x_0)` of every barrier at a start state (the
@@ -27,7 +33,7 @@
 //! [`SafetyFilter::backward_step`]) write into caller buffers and allocate nothing; the
 //! convenience methods allocate their outputs.
 
-use diffqp::{ActiveSet, EcbfQp, EcbfSolution, Mode, QpError};
+use diffqp::{ActiveSet, EcbfGrads, EcbfQp, EcbfSolution, InputLimits, Mode, QpError};
 use dynamics::System;
 
 use crate::barrier::Barrier;
@@ -92,6 +98,8 @@ pub struct Filtered<const M: usize> {
     pub active: Vec<usize>,
     /// The hard QP was infeasible and the slack fallback was used.
     pub infeasible: bool,
+    /// Input coordinates at a limit.
+    pub saturated: Vec<usize>,
     /// The rows, `a_j . u + b_j >= 0`.
     pub rows: Vec<ConstraintRow<M>>,
     sol: EcbfSolution,
@@ -110,6 +118,11 @@ pub struct FilterGradients<const N: usize, const M: usize> {
     pub poles: Vec<f64>,
     /// With respect to each barrier's parameters.
     pub params: Vec<Vec<f64>>,
+    /// With respect to the lower input limits (zero for inactive or infinite limits and
+    /// without limits).
+    pub u_min: [f64; M],
+    /// With respect to the upper input limits.
+    pub u_max: [f64; M],
 }
 
 /// A safety filter for a system, a set of barriers and their poles (module docs).
@@ -219,6 +232,37 @@ where
         };
         filter.set_poles(poles)?;
         Ok(filter)
+    }
+
+    /// The same filter with the input limits `u_min <= u <= u_max` (componentwise; infinite
+    /// entries for a one-sided or absent limit, `u_min_i = u_max_i` fixes `u_i`).
+    ///
+    /// # Errors
+    /// [`Error::Qp`] with [`QpError::InvalidLimits`] for a NaN limit or `u_min_i > u_max_i`.
+    ///
+    /// # Example
+    /// ```
+    /// use dynamics::DoubleIntegrator2D;
+    /// use ecbf::{Circle, FilterConfig, SafetyFilter};
+    /// let di = DoubleIntegrator2D::new(0.02)?;
+    /// let obstacle = Circle::new(&[0.0, 0.0, 0.5])?;
+    /// let filter = SafetyFilter::new(di, vec![obstacle], 2, &[6.0, 3.0], FilterConfig::default())?
+    ///     .with_limits([-1.0, -1.0], [1.0, 1.0])?;
+    /// // Far from the obstacle only the limits act: the nominal (0, 3) is clipped.
+    /// let out = filter.filter(&[-5.0, 0.0, 0.0, 0.0], &[0.0, 3.0])?;
+    /// assert_eq!(out.u, [0.0, 1.0]);
+    /// assert_eq!(out.saturated, vec![1]);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn with_limits(mut self, u_min: [f64; M], u_max: [f64; M]) -> Result<Self> {
+        let limits = InputLimits::new(&u_min, &u_max)?;
+        self.qp = self.qp.with_limits(limits)?;
+        Ok(self)
+    }
+
+    /// The input limits, if any: `(u_min, u_max)`.
+    pub fn limits(&self) -> Option<(&[f64], &[f64])> {
+        self.qp.limits().map(|l| (l.u_min(), l.u_max()))
     }
 
     /// Replaces the poles (`m x r`, finite and positive). Allocation-free.
@@ -447,14 +491,34 @@ where
         u_nom_bar: &mut [f64; M],
         k_bar: &mut [f64],
     ) -> Result<()> {
-        let r = self.r;
-        if sol.active().is_empty() {
+        if sol.active().is_empty() && sol.active_bounds().is_empty() {
             *u_nom_bar = *u_bar;
             return Ok(());
         }
         let (a_bar, b_bar) = scratch;
+        let zeros = [0.0; diffqp::M_MAX];
+        let delta_bar = if delta_bar.is_empty() {
+            &zeros[..sol.m()]
+        } else {
+            delta_bar
+        };
         self.qp
             .backward(sol, a, u_bar, delta_bar, u_nom_bar, a_bar, b_bar)?;
+        self.rows_backward(x, tapes, sol, (a_bar, b_bar), x_bar, k_bar)
+    }
+
+    /// The rows' adjoints of the active rows given the QP's `a_bar`, `b_bar`.
+    #[inline]
+    fn rows_backward(
+        &self,
+        x: &[f64; N],
+        tapes: &[RowTape<M>],
+        sol: &EcbfSolution,
+        (a_bar, b_bar): (&[f64], &[f64]),
+        x_bar: &mut [f64; N],
+        k_bar: &mut [f64],
+    ) -> Result<()> {
+        let r = self.r;
         for j in sol.active().iter() {
             let mut row_bar = ConstraintRow {
                 a: [0.0; M],
@@ -511,6 +575,9 @@ where
             lambda: sol.lambda().to_vec(),
             active: sol.active().iter().collect(),
             infeasible,
+            saturated: (0..M)
+                .filter(|&i| sol.active_bounds().lower(i) || sol.active_bounds().upper(i))
+                .collect(),
             rows,
             sol,
             tapes,
@@ -536,16 +603,27 @@ where
         let mut a_bar = vec![0.0; m * M];
         let mut b_bar = vec![0.0; m];
         let delta_bar = vec![0.0; m];
-        self.backward_step(
-            x,
-            &out.a,
-            &out.tapes,
+        let mut u_min = [0.0; M];
+        let mut u_max = [0.0; M];
+        self.qp.backward_full(
             &out.sol,
+            &out.a,
             u_bar,
             &delta_bar,
-            (&mut a_bar, &mut b_bar),
+            EcbfGrads {
+                u_perf: &mut u_nom_bar,
+                a: &mut a_bar,
+                b: &mut b_bar,
+                u_min: &mut u_min,
+                u_max: &mut u_max,
+            },
+        )?;
+        self.rows_backward(
+            x,
+            &out.tapes,
+            &out.sol,
+            (&a_bar, &b_bar),
             &mut x_bar,
-            &mut u_nom_bar,
             &mut k_bar,
         )?;
         let mut poles = vec![0.0; m * r];
@@ -575,6 +653,8 @@ where
             x: x_bar,
             poles,
             params,
+            u_min,
+            u_max,
         })
     }
 }
