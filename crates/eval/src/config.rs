@@ -357,7 +357,7 @@ impl Table1Config {
     /// # Example
     /// ```
     /// let cfg = eval::Table1Config::embedded()?;
-    /// assert_eq!(cfg.optimum().grid_points, 10);
+    /// assert_eq!(cfg.optimum().grid_points, 8);
     /// let di = cfg.scenario(eval::Scenario::DoubleIntegrator);
     /// assert_eq!((di.order(), di.eval().experiments), (2, 200));
     /// # Ok::<(), eval::Error>(())

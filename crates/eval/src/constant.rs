@@ -47,7 +47,7 @@ impl Default for ConstantConfig {
         Self {
             grid_min: 0.5,
             grid_max: 200.0,
-            grid_points: 12,
+            grid_points: 8,
             learning_rate: 0.05,
         }
     }

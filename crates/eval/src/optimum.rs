@@ -81,9 +81,9 @@ impl Default for OptimumConfig {
         Self {
             grid_min: 0.5,
             grid_max: 200.0,
-            grid_points: 10,
-            max_combinations: 1000,
-            ratios: vec![1.0, 0.1, 0.025],
+            grid_points: 8,
+            max_combinations: 1100,
+            ratios: vec![1.0, 0.2, 0.05, 0.02],
             sweeps: 2,
             refine_starts: 3,
             iterations: 30,

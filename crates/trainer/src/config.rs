@@ -813,16 +813,12 @@ impl Config {
                 exact_len("system.u_min", lo, m)?;
                 exact_len("system.u_max", hi, m)?;
                 for i in 0..m {
-                    if lo[i].is_nan()
-                        || hi[i].is_nan()
-                        || lo[i] == f64::INFINITY
-                        || hi[i] == f64::NEG_INFINITY
-                    {
-                        return Err(invalid(
-                            &format!("system.u_min[{i}]"),
-                            lo[i],
-                            "limits must be numbers, u_min < +inf, u_max > -inf",
-                        ));
+                    let numbers = "limits must be numbers, u_min < +inf, u_max > -inf";
+                    if lo[i].is_nan() || lo[i] == f64::INFINITY {
+                        return Err(invalid(&format!("system.u_min[{i}]"), lo[i], numbers));
+                    }
+                    if hi[i].is_nan() || hi[i] == f64::NEG_INFINITY {
+                        return Err(invalid(&format!("system.u_max[{i}]"), hi[i], numbers));
                     }
                     if lo[i] > hi[i] {
                         return Err(invalid(

@@ -347,6 +347,7 @@ fn settings<const N: usize>(cfg: &Config) -> PlantSettings<N> {
         },
         pole_cap: cfg.pole_cap(),
         shapes: cfg.shapes().to_vec(),
+        limits: cfg.limits().map(|(lo, hi)| (lo.to_vec(), hi.to_vec())),
     }
 }
 

@@ -52,6 +52,7 @@ pub struct Plant<Sys, Ctrl, const N: usize, const M: usize> {
     rows: RowOptions,
     pole_cap: f64,
     shapes: Vec<ShapeKind>,
+    limits: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 /// The scalar settings of a [`Plant`].
@@ -79,6 +80,8 @@ pub struct PlantSettings<const N: usize> {
     pub pole_cap: f64,
     /// Shape of every obstacle.
     pub shapes: Vec<ShapeKind>,
+    /// Input limits `(u_min, u_max)` (length `M` each), hard in both QPs.
+    pub limits: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 /// Summary of one forward pass.
@@ -132,6 +135,7 @@ where
             rows: settings.rows,
             pole_cap: settings.pole_cap,
             shapes: settings.shapes,
+            limits: settings.limits,
         }
     }
 
@@ -249,8 +253,18 @@ where
             eps: plant.eps,
             pole_cap: plant.pole_cap,
         };
-        let filter =
+        let mut filter =
             SafetyFilter::new(plant.system.clone(), barriers, r, &vec![1.0; m * r], config)?;
+        if let Some((lo, hi)) = &plant.limits {
+            let len = |name: &str, v: &[f64]| {
+                <[f64; M]>::try_from(v).map_err(|_| Error::Config {
+                    field: format!("system.{name}"),
+                    value: format!("{v:?}"),
+                    reason: format!("needs {M} entries, one per input"),
+                })
+            };
+            filter = filter.with_limits(len("u_min", lo)?, len("u_max", hi)?)?;
+        }
         let tape = RowTape {
             lie: Lie::zeros(r)?,
             sampled: None,

@@ -1,6 +1,8 @@
 //! Seeded samplers for the environment distribution `P_e` and the start distribution `P_0`,
 //! with rejection of draws where the start or the goal is too close to an obstacle
-//! (`h < env.min_h_start_goal`).
+//! (`h < env.min_h_start_goal`). For systems whose poles are capped at `pole_cap_dt / dt`
+//! (those without the sampled-data row), a start is also rejected when a validity bound
+//! `b_i` (every pole at its bound) exceeds the cap: no pole vector would be valid there.
 //!
 //! Every episode has its own generator, derived from `(seed, stream, index)` by a
 //! SplitMix64 mix, so a sample never depends on how episodes are spread over threads.
@@ -12,7 +14,10 @@ use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 
+use std::sync::Arc;
+
 use crate::config::{Config, ObstacleConfig};
+use crate::problem::Problem;
 use crate::{Error, Result};
 
 /// One episode's environment and start: the parameter vector of every obstacle (its
@@ -193,6 +198,41 @@ pub fn h_at(cfg: &Config, j: usize, env: &[f64], y: &[f64]) -> f64 {
 /// # Errors
 /// [`Error::Config`] when `env.max_rejections` draws in a row are rejected.
 pub fn sample_episode(cfg: &Config, rng: &mut Xoshiro256PlusPlus) -> Result<Episode> {
+    let gate = pole_gate(cfg)?;
+    sample_gated(cfg, rng, gate.as_deref())
+}
+
+/// For systems whose poles are capped (no sampled-data row), the problem whose `eta0`
+/// decides if a start admits poles under the cap.
+fn pole_gate(cfg: &Config) -> Result<Option<Arc<dyn Problem>>> {
+    Ok(if cfg.pole_cap().is_finite() {
+        Some(crate::problem::problem(cfg)?)
+    } else {
+        None
+    })
+}
+
+/// Whether every obstacle's validity bounds (with every pole at its bound) stay under the
+/// pole cap at the start `x0`: otherwise no pole vector the head may emit is valid there.
+fn admits_capped_poles(problem: &dyn Problem, envs: &[Vec<f64>], x0: &[f64]) -> bool {
+    let cfg = problem.config();
+    let cap = cfg.pole_cap();
+    envs.iter().enumerate().all(|(j, e)| {
+        let Ok(eta0) = problem.eta0(j, e, x0) else {
+            return false;
+        };
+        match ecbf::sequential_poles(&eta0, cfg.ecbf().eps, |_, b| b) {
+            Ok((_, b)) => b.iter().all(|&b| b <= cap),
+            Err(_) => false,
+        }
+    })
+}
+
+fn sample_gated(
+    cfg: &Config,
+    rng: &mut Xoshiro256PlusPlus,
+    gate: Option<&dyn Problem>,
+) -> Result<Episode> {
     let env = cfg.env();
     let goal = &cfg.task().goal;
     let (lo, hi) = (cfg.start_low(), cfg.start_high());
@@ -211,7 +251,7 @@ pub fn sample_episode(cfg: &Config, rng: &mut Xoshiro256PlusPlus) -> Result<Epis
         let ok = envs.iter().enumerate().all(|(j, e)| {
             h_at(cfg, j, e, &x0[..k]) >= env.min_h_start_goal
                 && h_at(cfg, j, e, goal) >= env.min_h_start_goal
-        });
+        }) && gate.is_none_or(|p| admits_capped_poles(p, &envs, &x0));
         if ok {
             return Ok(Episode { envs, x0 });
         }
@@ -235,7 +275,8 @@ pub fn sample_episodes(
     stream: Stream,
     count: usize,
 ) -> Result<Vec<Episode>> {
+    let gate = pole_gate(cfg)?;
     (0..count as u64)
-        .map(|i| sample_episode(cfg, &mut episode_rng(seed, stream, i)))
+        .map(|i| sample_gated(cfg, &mut episode_rng(seed, stream, i), gate.as_deref()))
         .collect()
 }

@@ -232,7 +232,22 @@ impl TrainState {
     /// # Errors
     /// [`Error::Shape`] naming the mismatch.
     pub fn check_fits(&self, cfg: &Config) -> Result<()> {
-        check_net(cfg, &self.net)
+        check_net(cfg, &self.net)?;
+        let hidden = self.net.mlp().hidden_sizes();
+        if hidden != cfg.net().hidden.as_slice() {
+            return Err(Error::Shape(format!(
+                "state with hidden layers {hidden:?} cannot run a config with net.hidden = {:?}",
+                cfg.net().hidden
+            )));
+        }
+        let lr = self.adam.config().lr;
+        if lr != cfg.train().learning_rate {
+            return Err(Error::Shape(format!(
+                "state with learning rate {lr:e} cannot run a config with train.learning_rate = {:e}",
+                cfg.train().learning_rate
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -279,7 +294,27 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
             report.grad_norm
         )));
     }
-    state.adam.step(state.net.params_mut(), &batch.grad)?;
+    // The step lands on a copy; it is kept only if the stepped net still gives finite,
+    // valid poles on this iteration's episodes (a finite but ruinous step, from a huge
+    // learning rate, is refused like a non-finite one and changes nothing).
+    let mut net = state.net.clone();
+    let mut adam = state.adam.clone();
+    adam.step(net.params_mut(), &batch.grad)?;
+    let r = cfg.order();
+    let mut ws: Vec<AlphaNetWorkspace> = Vec::new();
+    for e in &episodes {
+        ws.resize_with(e.envs.len().max(ws.len()), || net.workspace());
+        let mut p = vec![0.0; e.envs.len() * r];
+        if let Err(err) = net_poles(problem, &net, e, &mut ws, &mut p) {
+            return Err(Error::NonFinite(format!(
+                "iteration {k}: the Adam step (learning rate {}) ruins the net ({err}); \
+                 parameters and moments are unchanged",
+                state.adam.config().lr
+            )));
+        }
+    }
+    state.net = net;
+    state.adam = adam;
     state.iteration += 1;
     Ok(report)
 }

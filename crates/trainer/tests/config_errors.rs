@@ -624,7 +624,6 @@ fn input_limits() {
 
 /// A NaN (or `-inf`) upper limit must be reported as `system.u_max[i]` with its own value.
 #[test]
-#[ignore = "bug: a NaN or -inf in system.u_max is reported as `system.u_min[i]` with u_min's value"]
 fn bad_upper_limit_names_u_max() {
     let numbers = "limits must be numbers, u_min < +inf, u_max > -inf";
     refuses(

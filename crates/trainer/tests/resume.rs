@@ -431,7 +431,6 @@ fn a_state_of_another_config_is_refused() {
 
 /// `check_fits` documents that it checks the learning rate too.
 #[test]
-#[ignore = "bug: TrainState::check_fits does not compare the learning rate (its doc says it does); a resumed run silently keeps the checkpoint's"]
 fn check_fits_refuses_another_learning_rate() {
     let state = TrainState::new(&small(1)).unwrap();
     let faster = small(1).with(|r| r.train.learning_rate = 1e-2).unwrap();
@@ -543,7 +542,6 @@ fn a_poisoned_gradient_is_refused_and_nothing_is_overwritten() {
 /// (its next forward overflows), so that step must be refused like a non-finite one, and
 /// the last good checkpoint must stay.
 #[test]
-#[ignore = "bug: an Adam step of ~1e300 is accepted (the parameters stay finite), the ruined net is checkpointed over the last good one, and the run fails one iteration later in the net's forward"]
 fn a_diverging_learning_rate_is_refused_and_nothing_is_overwritten() {
     let dir = TempDir::new("diverging");
     let (mut state, cfg, bytes) = good_run(&dir);

@@ -463,7 +463,6 @@ fn hard_steps_satisfy_their_rows() {
 /// `[system] u_min, u_max` are validated by the config and documented as hard input
 /// limits (never softened by the slack): every applied input must lie inside them.
 #[test]
-#[ignore = "bug: system.u_min/u_max are validated and stored (Config::limits) but never reach the plant or the filter: the rollout ignores them"]
 fn input_limits_bound_every_applied_input() {
     let cfg = common::toml(
         "[system]\norder = 2\nu_min = [-0.5, -0.25]\nu_max = [0.5, 0.25]\n[task]\nhorizon = 2.0\n",

@@ -325,7 +325,6 @@ fn h_at_and_barrier_of_bad_parameters() {
 /// (about 1 in 5000 draws here: close to the obstacle and fast) the sampler must reject
 /// such starts like those too close to an obstacle.
 #[test]
-#[ignore = "bug: the sampler accepts starts whose validity bound exceeds the pole cap (moving starts on the unicycle or the drag point mass); net_poles then fails with BoundAboveCap and the training iteration or evaluation aborts"]
 fn every_draw_admits_poles_under_the_cap() {
     for text in [
         format!(
