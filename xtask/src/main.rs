@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod benchmark;
 mod evaluate;
 mod gradcheck;
 mod optimize;
@@ -44,6 +45,8 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// The global per-episode optimum of the poles for one episode, to JSON.
     OptimizePoles(optimize::OptimizeArgs),
+    /// The benchmark beyond the paper: scenarios where learned gains should matter.
+    Benchmark(benchmark::BenchmarkArgs),
 }
 
 fn main() -> ExitCode {
@@ -67,5 +70,6 @@ fn main() -> ExitCode {
         Command::Gradcheck(args) => gradcheck::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::OptimizePoles(args) => optimize::run(&args),
+        Command::Benchmark(args) => benchmark::run(&args),
     }
 }

@@ -26,6 +26,7 @@
 //! generators, rayon with ordered collection, reductions in episode order).
 
 pub mod ablation;
+pub mod benchmark;
 pub mod config;
 pub mod constant;
 pub mod curve;
@@ -38,6 +39,7 @@ pub mod protocol;
 pub mod report;
 pub mod reproduce;
 
+pub use benchmark::{Benchmark, BenchmarkConfig, BenchmarkRun, run_benchmark};
 pub use config::{OptimumConfig, RawTable1Config, Scenario, Table1Config};
 pub use progress::{Progress, StageKind, StageTime, Timing};
 pub use report::{AblationReport, Check, Paired, PerMethod, Safety, ScenarioReport, Stat, Table1};

@@ -1,0 +1,476 @@
+//! The benchmark beyond the paper: scenarios chosen so that environment- and
+//! state-dependent gains should matter (moving starts, actuator limits, several obstacles,
+//! a wide range of obstacles, a nonlinear system), each with Ours, the best constant poles,
+//! random valid poles and the global per-environment optimum, the safety audit, deadlocks
+//! and paired statistics (the protocol of [`crate::protocol`]).
+//!
+//! The protocol file (`configs/benchmark.toml`, embedded) lists the scenarios by their
+//! config files (`configs/benchmark/*.toml`, embedded too) and the search settings. For
+//! every scenario the alpha-net is trained by Algorithm 1 with the scenario's `[train]` and
+//! `[net]` sections, the constant with the same budget; a scenario may also name a
+//! `reference` config whose net is trained and then applied to this scenario's test set
+//! (e.g. the paper's one-obstacle net per obstacle against a net that sees the others).
+//!
+//! Files under `out`: `benchmark.json` ([`Benchmark`]), `benchmark.md`,
+//! `episodes/<scenario>.json`, `models/<scenario>.json`, `config/*.toml` and
+//! `figures/benchmark_<scenario>.svg` (Ours against the constant on the two episodes where
+//! the filter acts most).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use trainer::train::{TrainState, train};
+
+use crate::constant::{ConstantConfig, train_constant};
+use crate::methods::{EpisodeEval, ours_poles, run_episode};
+use crate::optimum::OptimumConfig;
+use crate::paper_figures::{Compare, comparison_figure};
+use crate::progress::{Progress, Reporter, StageKind, Timing};
+use crate::protocol::{evaluate_scenario, par_map_chunked, safety_of};
+use crate::report::{Paired, Safety, ScenarioReport, Stat, title};
+use crate::{Error, Result, io_err};
+
+/// The embedded `configs/benchmark.toml`.
+pub const DEFAULT_BENCHMARK_TOML: &str = include_str!("../../../configs/benchmark.toml");
+
+/// The embedded scenario configs, by their path relative to `configs/`.
+pub const EMBEDDED_SCENARIOS: [(&str, &str); 6] = [
+    (
+        "benchmark/moving_starts.toml",
+        include_str!("../../../configs/benchmark/moving_starts.toml"),
+    ),
+    (
+        "benchmark/limits.toml",
+        include_str!("../../../configs/benchmark/limits.toml"),
+    ),
+    (
+        "benchmark/two_obstacles.toml",
+        include_str!("../../../configs/benchmark/two_obstacles.toml"),
+    ),
+    (
+        "benchmark/one_obstacle.toml",
+        include_str!("../../../configs/benchmark/one_obstacle.toml"),
+    ),
+    (
+        "benchmark/wide_obstacles.toml",
+        include_str!("../../../configs/benchmark/wide_obstacles.toml"),
+    ),
+    (
+        "benchmark/unicycle.toml",
+        include_str!("../../../configs/benchmark/unicycle.toml"),
+    ),
+];
+
+/// One scenario of the protocol file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioEntry {
+    /// Its name in the reports.
+    pub name: String,
+    /// Its config file (relative to the protocol file; embedded ones by their name).
+    pub config: PathBuf,
+    /// A config whose net is also trained and applied to this scenario's test set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<PathBuf>,
+    /// What the scenario is meant to show (printed in the report).
+    #[serde(default)]
+    pub purpose: String,
+}
+
+/// `configs/benchmark.toml` as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBenchmarkConfig {
+    /// The scenarios, in the table's order.
+    pub scenarios: Vec<ScenarioEntry>,
+    /// `[optimum]`.
+    #[serde(default)]
+    pub optimum: OptimumConfig,
+    /// `[constant]`.
+    #[serde(default)]
+    pub constant: ConstantConfig,
+    /// Draw figures.
+    #[serde(default = "yes")]
+    pub figures: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// A validated benchmark protocol with its resolved scenario configs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchmarkConfig {
+    raw: RawBenchmarkConfig,
+    scenarios: Vec<(trainer::Config, Option<trainer::Config>)>,
+}
+
+fn load_scenario(base: Option<&Path>, path: &Path, what: &str) -> Result<trainer::Config> {
+    let err = |source| Error::Scenario {
+        scenario: what.to_owned(),
+        source,
+    };
+    match base {
+        None => {
+            let name = path.to_string_lossy().replace('\\', "/");
+            let text = EMBEDDED_SCENARIOS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, t)| *t)
+                .ok_or_else(|| Error::Config {
+                    field: "scenarios.config".to_owned(),
+                    value: name.clone(),
+                    reason: "not an embedded scenario config (give --config FILE to use files)"
+                        .to_owned(),
+                })?;
+            trainer::Config::from_toml_str(text).map_err(err)
+        }
+        Some(dir) => trainer::Config::load(&dir.join(path)).map_err(err),
+    }
+}
+
+impl BenchmarkConfig {
+    /// The embedded protocol.
+    ///
+    /// # Errors
+    /// Those of [`BenchmarkConfig::validate`].
+    pub fn embedded() -> Result<Self> {
+        let raw: RawBenchmarkConfig =
+            toml::from_str(DEFAULT_BENCHMARK_TOML).map_err(|e| Error::Toml {
+                path: "embedded benchmark config".to_owned(),
+                message: e.to_string(),
+            })?;
+        Self::validate(raw, None)
+    }
+
+    /// Reads a protocol file; scenario paths are relative to its directory.
+    ///
+    /// # Errors
+    /// [`Error::Io`], [`Error::Toml`], and those of [`BenchmarkConfig::validate`].
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
+        let raw: RawBenchmarkConfig = toml::from_str(&text).map_err(|e| Error::Toml {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Self::validate(raw, Some(path.parent().unwrap_or(Path::new("."))))
+    }
+
+    /// Validates a parsed protocol (`base`: the directory of scenario paths, `None` for
+    /// the embedded configs).
+    ///
+    /// # Errors
+    /// [`Error::Config`] for an empty or duplicated scenario list, [`Error::Scenario`] for
+    /// a scenario config that fails validation, and the search settings' errors.
+    pub fn validate(raw: RawBenchmarkConfig, base: Option<&Path>) -> Result<Self> {
+        crate::config::validate_search(&raw.optimum, &raw.constant)?;
+        if raw.scenarios.is_empty() {
+            return Err(Error::Config {
+                field: "scenarios".to_owned(),
+                value: "[]".to_owned(),
+                reason: "needs at least one scenario".to_owned(),
+            });
+        }
+        let mut scenarios = Vec::with_capacity(raw.scenarios.len());
+        for (i, s) in raw.scenarios.iter().enumerate() {
+            if raw.scenarios[..i].iter().any(|o| o.name == s.name) {
+                return Err(Error::Config {
+                    field: format!("scenarios[{i}].name"),
+                    value: s.name.clone(),
+                    reason: "scenario names must be unique".to_owned(),
+                });
+            }
+            let cfg = load_scenario(base, &s.config, &s.name)?;
+            let reference = match &s.reference {
+                Some(p) => Some(load_scenario(base, p, &format!("{} (reference)", s.name))?),
+                None => None,
+            };
+            scenarios.push((cfg, reference));
+        }
+        Ok(Self { raw, scenarios })
+    }
+
+    /// The document as parsed.
+    pub fn raw(&self) -> &RawBenchmarkConfig {
+        &self.raw
+    }
+}
+
+/// A method besides the four (e.g. a reference net) on a scenario's test set.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VariantResult {
+    /// Its name.
+    pub name: String,
+    /// Test loss.
+    pub loss: Stat,
+    /// Ours against it, paired.
+    pub paired: Paired,
+    /// Its audit.
+    pub safety: Safety,
+    /// Its deadlocks.
+    pub deadlocks: usize,
+}
+
+/// One scenario's row: the report and the extras.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BenchmarkScenario {
+    /// The shared report fields (`name`, `experiments`, `ours`, `constant`, `random`,
+    /// `optimal`, `safety`, `deadlocks`, `paired`, ...).
+    #[serde(flatten)]
+    pub report: ScenarioReport,
+    /// What the scenario is meant to show.
+    pub purpose: String,
+    /// Other methods on the same test set.
+    pub variants: Vec<VariantResult>,
+    /// Training iterations of Ours.
+    pub train_iterations: usize,
+}
+
+/// `benchmark.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Benchmark {
+    /// One entry per scenario.
+    pub scenarios: Vec<BenchmarkScenario>,
+}
+
+impl Benchmark {
+    /// Whether any scenario has a continuous-time violation.
+    pub fn has_violation(&self) -> bool {
+        self.scenarios
+            .iter()
+            .any(|s| s.report.safety.violations > 0)
+    }
+
+    /// The table as Markdown (no wall time).
+    pub fn markdown_body(&self) -> String {
+        let mut out = String::new();
+        out.push_str("| Scenario | Random | Best constant | Ours | Global optimum | Ours vs constant (paired) | Ours vs optimum | violations | deadlocks (Ours / constant / random / optimum) | infeasible steps (Ours) |\n");
+        out.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+        let pm = |s: &Stat| format!("{:.3} ± {:.3}", s.mean, s.std);
+        for s in &self.scenarios {
+            let r = &s.report;
+            let vs_c = r.paired_with("constant").map_or("-".to_owned(), |p| {
+                format!(
+                    "{:+.2} % ({:+.3} ± {:.3}, wins {}/{})",
+                    p.percent, p.mean_diff, p.std_err, p.wins, p.n
+                )
+            });
+            let d = &r.deadlocks;
+            out.push_str(&format!(
+                "| {} | {} | {} | **{}** | {} | {} | {:+.2} % | {} | {} / {} / {} / {} | {} |\n",
+                title(&r.name),
+                pm(&r.random),
+                pm(&r.constant),
+                pm(&r.ours),
+                pm(&r.optimal),
+                vs_c,
+                r.ours_vs(&r.optimal),
+                r.safety.violations,
+                d.ours,
+                d.constant,
+                d.random,
+                d.optimal,
+                r.safety_by_method.ours.infeasible_steps,
+            ));
+        }
+        let variants: Vec<_> = self
+            .scenarios
+            .iter()
+            .flat_map(|s| s.variants.iter().map(move |v| (s, v)))
+            .collect();
+        if !variants.is_empty() {
+            out.push_str("\nOther methods on the same test sets (Ours - method, paired):\n\n");
+            out.push_str("| Scenario | method | loss | Ours - method | Ours wins | deadlocks | violations |\n|---|---|---|---|---|---|---|\n");
+            for (s, v) in variants {
+                out.push_str(&format!(
+                    "| {} | {} | {} | {:+.3} ± {:.3} ({:+.2} %) | {}/{} | {} | {} |\n",
+                    title(&s.report.name),
+                    v.name,
+                    pm(&v.loss),
+                    v.paired.mean_diff,
+                    v.paired.std_err,
+                    v.paired.percent,
+                    v.paired.wins,
+                    v.paired.n,
+                    v.deadlocks,
+                    v.safety.violations
+                ));
+            }
+        }
+        out.push_str("\nWhat each scenario is for:\n\n");
+        for s in &self.scenarios {
+            out.push_str(&format!("- **{}**: {}\n", title(&s.report.name), s.purpose));
+        }
+        out
+    }
+}
+
+/// What a benchmark run produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchmarkRun {
+    /// `benchmark.json`.
+    pub benchmark: Benchmark,
+    /// Where the time went.
+    pub timing: Timing,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+}
+
+fn write(path: PathBuf, bytes: &[u8], files: &mut Vec<PathBuf>) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    }
+    std::fs::write(&path, bytes).map_err(|e| io_err(&path, e))?;
+    files.push(path);
+    Ok(())
+}
+
+fn json<T: Serialize>(value: &T, path: &Path) -> Result<Vec<u8>> {
+    let mut text = serde_json::to_string_pretty(value).map_err(|e| io_err(path, e))?;
+    text.push('\n');
+    Ok(text.into_bytes())
+}
+
+fn train_net(
+    label: &str,
+    cfg: &trainer::Config,
+    rep: &mut Reporter<'_>,
+) -> Result<alphanet::AlphaNet> {
+    rep.start(
+        StageKind::Train,
+        format!("train {label}"),
+        cfg.train().iterations,
+    );
+    let (state, _) = train(cfg, TrainState::new(cfg)?, None, |r| {
+        rep.tick(1, Some(format!("loss {:.3}", r.loss)))
+    })?;
+    rep.finish();
+    Ok(state.net)
+}
+
+/// Runs the benchmark (module docs) and writes its files under `out`.
+///
+/// # Errors
+/// Those of training, the evaluation and the files.
+pub fn run_benchmark(
+    cfg: &BenchmarkConfig,
+    out: &Path,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<BenchmarkRun> {
+    let mut rep = Reporter::new(progress);
+    let mut files = Vec::new();
+    std::fs::create_dir_all(out).map_err(|e| io_err(out, e))?;
+    let mut rows = Vec::new();
+    for (entry, (scfg, reference)) in cfg.raw.scenarios.iter().zip(&cfg.scenarios) {
+        let name = entry.name.as_str();
+        let net = train_net(name, scfg, &mut rep)?;
+        rep.start(StageKind::Constant, format!("constant {name}"), 1);
+        let problem = trainer::problem::problem(scfg)?;
+        let constant = train_constant(&*problem, &cfg.raw.constant)?;
+        rep.tick(1, None);
+        rep.finish();
+        let ev = evaluate_scenario(
+            name,
+            scfg,
+            &net,
+            &constant.c,
+            &cfg.raw.optimum,
+            None,
+            &mut rep,
+        )?;
+        let mut variants = Vec::new();
+        if let Some(rcfg) = reference {
+            let label = format!("{name} reference");
+            let rnet = train_net(&label, rcfg, &mut rep)?;
+            let problem = &*problem;
+            rep.start(
+                StageKind::Evaluate,
+                format!("evaluate {label}"),
+                ev.episodes.len(),
+            );
+            let m = ev.episodes.first().map_or(1, |e| e.envs.len());
+            let evals: Vec<EpisodeEval> = par_map_chunked(
+                &ev.episodes,
+                &mut rep,
+                || {
+                    Ok((
+                        (0..m).map(|_| rnet.workspace()).collect::<Vec<_>>(),
+                        problem.rollout()?,
+                    ))
+                },
+                |(ws, rollout), _, ep| {
+                    let p = ours_poles(problem, &rnet, ep, ws)?;
+                    run_episode(problem, &mut **rollout, ep, &p)
+                },
+            )?;
+            rep.finish();
+            let losses: Vec<f64> = evals.iter().map(|e| e.loss).collect();
+            let ours: Vec<f64> = ev.records.iter().map(|r| r.ours.loss).collect();
+            variants.push(VariantResult {
+                name: format!(
+                    "reference net ({})",
+                    entry
+                        .reference
+                        .as_ref()
+                        .map_or(String::new(), |p| p.display().to_string())
+                ),
+                loss: Stat::of_subtasks(&losses, scfg.eval().subtasks),
+                paired: Paired::of("reference", &ours, &losses),
+                safety: safety_of(&evals.iter().collect::<Vec<_>>()),
+                deadlocks: evals.iter().filter(|e| e.deadlocked()).count(),
+            });
+        }
+        if cfg.raw.figures {
+            rep.start(StageKind::Figures, format!("figures {name}"), 1);
+            let path = out.join("figures").join(format!("benchmark_{name}.svg"));
+            comparison_figure(
+                &path,
+                &format!("{}: Ours vs the best constant poles", title(name)),
+                scfg,
+                &ev,
+                Compare::OursVsConstant,
+            )?;
+            files.push(path);
+            rep.tick(1, None);
+            rep.finish();
+        }
+        let models = out.join("models");
+        std::fs::create_dir_all(&models).map_err(|e| io_err(&models, e))?;
+        let model = models.join(format!("{name}.json"));
+        net.save_json(&model)?;
+        files.push(model);
+        let ep_path = out.join("episodes").join(format!("{name}.json"));
+        write(ep_path.clone(), &json(&ev.records, &ep_path)?, &mut files)?;
+        write(
+            out.join("config").join(format!("{name}.toml")),
+            scfg.to_toml().as_bytes(),
+            &mut files,
+        )?;
+        rows.push(BenchmarkScenario {
+            report: ev.report,
+            purpose: entry.purpose.clone(),
+            variants,
+            train_iterations: scfg.train().iterations,
+        });
+    }
+    rep.start(StageKind::Reports, "reports", 0);
+    let timing = rep.into_timing();
+    let benchmark = Benchmark { scenarios: rows };
+    let bpath = out.join("benchmark.json");
+    write(bpath.clone(), &json(&benchmark, &bpath)?, &mut files)?;
+    write(
+        out.join("benchmark.md"),
+        format!(
+            "{}\nWall time: {:.1} s\n",
+            benchmark.markdown_body(),
+            timing.wall_seconds
+        )
+        .as_bytes(),
+        &mut files,
+    )?;
+    Ok(BenchmarkRun {
+        benchmark,
+        timing,
+        files,
+    })
+}
