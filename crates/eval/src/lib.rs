@@ -50,7 +50,7 @@ pub use reproduce::{Reproduction, evaluate, reproduce_paper, reproduce_table1};
 #[non_exhaustive]
 pub enum Error {
     /// A field of the Table I configuration has an invalid value.
-    #[error("table1 config field `{field}` = {value}: {reason}")]
+    #[error("protocol config field `{field}` = {value}: {reason}")]
     Config {
         /// Dotted path of the field, e.g. `optimum.starts`.
         field: String,

@@ -1,0 +1,83 @@
+//! `cargo xtask benchmark`: a scaled-down protocol end to end (exit 0, the files, the
+//! table on stdout) and the exit status 2 of bad flags and files.
+
+mod common;
+
+use common::{assert_bad, config, s, stdout, tmp, xtask};
+
+/// A protocol of one scaled-down scenario (the shipped wide-obstacles config) in `dir`.
+fn tiny_protocol(dir: &std::path::Path) -> std::path::PathBuf {
+    let scenario = std::fs::read_to_string(config("benchmark/wide_obstacles.toml"))
+        .unwrap()
+        .replace("iterations = 400", "iterations = 2")
+        .replace("envs = 30", "envs = 3")
+        .replace("experiments = 200", "experiments = 4")
+        .replace("subtasks = 4", "subtasks = 2");
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::write(dir.join("wide.toml"), scenario).unwrap();
+    let path = dir.join("protocol.toml");
+    std::fs::write(
+        &path,
+        "figures = false\n[optimum]\ngrid_points = 3\nrefine_starts = 1\niterations = 3\n\
+         [constant]\ngrid_points = 3\n[[scenarios]]\nname = \"wide\"\nconfig = \"wide.toml\"\n\
+         purpose = \"sizes\"\n",
+    )
+    .unwrap();
+    path
+}
+
+#[test]
+fn a_small_protocol_runs_and_writes_its_files() {
+    let dir = tmp("bench-small");
+    let protocol = tiny_protocol(&dir);
+    let out = dir.join("out");
+    let o = xtask(&["benchmark", "--config", s(&protocol), "--out", s(&out)]);
+    assert_eq!(o.status.code(), Some(0), "{}", common::stderr(&o));
+    let text = stdout(&o);
+    assert!(
+        text.starts_with("| Scenario | Random | Best constant |"),
+        "{text}"
+    );
+    assert!(text.contains("| wide | "), "{text}");
+    assert!(text.contains("- **wide**: sizes"), "{text}");
+    for f in [
+        "benchmark.json",
+        "benchmark.md",
+        "config/wide.toml",
+        "episodes/wide.json",
+        "models/wide.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    assert!(!out.join("figures").exists());
+}
+
+#[test]
+fn bad_flags_and_files_exit_2() {
+    let dir = tmp("bench-bad");
+    let protocol = tiny_protocol(&dir);
+    // --out containing the protocol would overwrite what was read.
+    let o = xtask(&["benchmark", "--config", s(&protocol), "--out", s(&dir)]);
+    assert_bad(&o, &["--out", "--config"]);
+    let missing = dir.join("missing.toml");
+    let o = xtask(&[
+        "benchmark",
+        "--config",
+        s(&missing),
+        "--out",
+        s(&dir.join("o")),
+    ]);
+    assert_bad(&o, &["missing.toml"]);
+    std::fs::write(dir.join("bad.toml"), "scenarios = []\n").unwrap();
+    let o = xtask(&[
+        "benchmark",
+        "--config",
+        s(&dir.join("bad.toml")),
+        "--out",
+        s(&dir.join("o")),
+    ]);
+    assert_bad(&o, &["`scenarios` = []: needs at least one scenario"]);
+    assert!(!dir.join("o").exists());
+    let o = xtask(&["benchmark", "--frobnicate"]);
+    assert_bad(&o, &["--frobnicate"]);
+}
