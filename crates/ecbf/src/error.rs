@@ -108,7 +108,7 @@ pub enum Error {
         /// The rejected value.
         value: f64,
     },
-    /// The initial state lies inside or on the obstacle (DESIGN 2.3).
+    /// The initial state lies inside or on the obstacle (its `h <= 0`).
     #[error("x_0 is inside or on the obstacle: h(x_0) = {h} <= 0")]
     StartInsideObstacle {
         /// `h(x_0)`.

@@ -1,4 +1,4 @@
-//! `K_alpha` from the poles (the paper's Remark on pole placement; DESIGN 2.3).
+//! `K_alpha` from the poles (the paper's remark on pole placement).
 //!
 //! `prod_{i=1..r} (s + p_i) = s^r + k_{r-1} s^{r-1} + ... + k_0`, `K_alpha = [k_0, ..., k_{r-1}]`:
 //! `k_{r-j}` is the elementary symmetric polynomial `e_j(p)`. Then `F - G K_alpha` (the

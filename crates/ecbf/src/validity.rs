@@ -1,4 +1,4 @@
-//! The `v_i` family and the sequential validity bounds on the poles (DESIGN 2.3; the
+//! The `v_i` family and the sequential validity bounds on the poles (the
 //! paper's Theorem from Nguyen & Sreenath 2016 and its bound on `p_i`).
 //!
 //! `v_0 = h`, `v_i = v_{i-1}' + p_i v_{i-1}` (so `v_i = sum_{k=0..i} c^{(i)}_k h^(k)` with

@@ -83,7 +83,7 @@ fn kink_convention_zero_branch_has_zero_gradient() {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
-    /// With `p_i = b_i`, `v_i(x_0) >= eps v_{i-1}(x_0) > 0` (the margin of DESIGN 2.3), so
+    /// With `p_i = b_i`, `v_i(x_0) >= eps v_{i-1}(x_0) > 0` (the margin `eps`), so
     /// every later bound is well defined.
     #[test]
     fn margin_keeps_v_positive((eta0, _) in eta0_and_offsets()) {

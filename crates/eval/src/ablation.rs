@@ -1,4 +1,4 @@
-//! The paper's two ablations (DESIGN 2.8), on the quadruple integrator's test set:
+//! The paper's two ablations, on the quadruple integrator's test set:
 //!
 //! 1. **Fixed obstacle**: an alpha-net trained on ONE obstacle (the obstacle distribution
 //!    with zero standard deviations, i.e. every training episode has the obstacle at the

@@ -1,5 +1,5 @@
 //! Evaluation: the paper's Table I, the random-gain baseline, the per-environment optimum,
-//! the two ablations, Figures 1-5 (SVG) and the reports (JSON, Markdown) (DESIGN 2.8, 5).
+//! the two ablations, Figures 1-5 (SVG) and the reports (JSON, Markdown).
 //!
 //! The protocol of Table I, for each scenario (double integrator, quadruple integrator,
 //! double integrator with two obstacles evaluated with the single-obstacle net once per

@@ -7,7 +7,7 @@
 //!
 //! | file | content |
 //! |---|---|
-//! | `table1.json` | [`Table1`], the schema of DESIGN 5 plus extra fields |
+//! | `table1.json` | [`Table1`], the per-scenario schema (name, experiments, ours, constant, random, optimal, safety, deadlocks, paired) plus extra fields |
 //! | `table1.md` | our table beside the paper's, and the safety audit |
 //! | `ablations.json`, `ablations.md` | [`AblationReport`] (paper only) |
 //! | `config/*.toml` | the resolved table1 config and scenario configs |

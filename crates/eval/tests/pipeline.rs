@@ -1,6 +1,6 @@
 //! Scaled-down end-to-end runs of the whole pipeline (training, Ours, Random, the
 //! per-environment optimum, the safety audit, both ablations, figures and reports) into a
-//! temporary directory: the files and the `table1.json` schema of DESIGN 5, the optimum
+//! temporary directory: the files and the `table1.json` schema, the optimum
 //! never worse than Ours, bit-identical reruns, independence from the thread count, and
 //! the progress events.
 
@@ -110,7 +110,7 @@ fn end_to_end_reproduction_is_complete_and_deterministic() {
     assert!(svg.starts_with("<svg") && svg.contains("position x") && svg.contains("time [s]"));
     assert!(svg.contains("Ours, p = ") && svg.contains("global optimum, p = "));
 
-    // The schema of DESIGN 5.
+    // The schema.
     let t = json(&a.0.join("table1.json"));
     assert!(t["wall_seconds"].as_f64().unwrap() > 0.0);
     let names: Vec<&str> = t["scenarios"]
