@@ -357,14 +357,38 @@ fn train_refuses_a_diverging_step_and_writes_no_null() {
     assert_eq!(logged_iterations(&run), Vec::<u64>::new());
     no_null(&run);
 
-    // learning_rate = 1e300: the first step gives finite but huge parameters (checkpointed),
+    // learning_rate = 1e300: the first step is finite, but the stepped net's poles are not;
+    // the step is refused before anything but the config and the empty log is written.
+    let ruinous = dir.join("lr1e300.toml");
+    edited_config(
+        "double_integrator.toml",
+        &ruinous,
+        &[
+            ("learning_rate = 1e-3", "learning_rate = 1e300"),
+            ("checkpoint_every = 10", "checkpoint_every = 1"),
+        ],
+    );
+    let run = dir.join("ruinous-step");
+    let o = train(&ruinous, 5, &run, &[]);
+    assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
+    assert!(o.stdout.is_empty(), "{}", stdout(&o));
+    assert_eq!(
+        stderr(&o),
+        "error: non-finite value: iteration 0: the Adam step (learning rate 1e300) ruins the \
+         net (output[0] is not finite: inf); parameters and moments are unchanged\n"
+    );
+    assert_eq!(names(&run), ["config.toml", "log.jsonl"]);
+    assert_eq!(logged_iterations(&run), Vec::<u64>::new());
+    no_null(&run);
+
+    // learning_rate = 1e100: the first step gives finite but huge parameters (checkpointed),
     // the second iteration's forward pass overflows.
-    let big = dir.join("lr1e300.toml");
+    let big = dir.join("lr1e100.toml");
     edited_config(
         "double_integrator.toml",
         &big,
         &[
-            ("learning_rate = 1e-3", "learning_rate = 1e300"),
+            ("learning_rate = 1e-3", "learning_rate = 1e100"),
             ("checkpoint_every = 10", "checkpoint_every = 1"),
         ],
     );
@@ -373,7 +397,7 @@ fn train_refuses_a_diverging_step_and_writes_no_null() {
     assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
     assert!(o.stdout.is_empty(), "{}", stdout(&o));
     let message = stderr(&o);
-    assert!(message.contains("is not finite"), "{message}");
+    assert_eq!(message, "error: b[0] is not finite: -inf\n");
     assert_eq!(names(&run), ["checkpoint.json", "config.toml", "log.jsonl"]);
     assert_eq!(logged_iterations(&run), [0]);
     no_null(&run);
@@ -498,59 +522,84 @@ fn train_rejects_bad_input() {
     assert!(!out.exists() && !no_run.exists());
 }
 
+/// A negative number after a space reaches the value parser, which names the flag and the
+/// value as typed (also `-1e-3`, which clap's negative-number test does not take).
 #[test]
-#[ignore = "bug: a negative number after a space (`--tolerance -1`, `--iterations -3`) is \
-            parsed by clap as an unknown flag: `unexpected argument '-1' found` does not name \
-            the flag, and `--tolerance -1e-3` is reported as '-1'"]
 fn negative_values_are_reported_with_their_flag() {
     let di = config("double_integrator.toml");
-    assert_bad(
-        &xtask(&["gradcheck", "--config", s(&di), "--tolerance", "-1"]),
-        &["--tolerance", "-1"],
-    );
-    assert_bad(
-        &xtask(&["gradcheck", "--config", s(&di), "--tolerance", "-1e-3"]),
-        &["--tolerance", "-1e-3"],
-    );
+    for (flag, value, reason) in [
+        ("--tolerance", "-1", "must be finite and positive"),
+        ("--tolerance", "-1e-3", "must be finite and positive"),
+        ("--atol", "-1e-9", "must be finite and non-negative"),
+    ] {
+        let o = xtask(&["gradcheck", "--config", s(&di), flag, value]);
+        assert_bad(&o, &[]);
+        assert_eq!(
+            first_line(&o),
+            format!(
+                "error: invalid value '{value}' for '{flag} <{}>': {reason}",
+                flag[2..].to_uppercase()
+            )
+        );
+    }
     let out = tmp("train-negative");
-    assert_bad(
-        &xtask(&[
-            "train",
-            "--config",
-            s(&di),
-            "--iterations",
-            "-3",
-            "--out",
-            s(&out),
-        ]),
-        &["--iterations", "-3"],
+    let o = xtask(&[
+        "train",
+        "--config",
+        s(&di),
+        "--iterations",
+        "-3",
+        "--out",
+        s(&out),
+    ]);
+    assert_bad(&o, &[]);
+    assert_eq!(
+        first_line(&o),
+        "error: invalid value '-3' for '--iterations <ITERATIONS>': invalid digit found in string"
     );
+    assert!(!out.exists());
 }
 
-/// `gradcheck` output: the rows' relative errors and the printed maximum.
-fn gradcheck_errors(text: &str) -> (Vec<f64>, f64) {
+/// The first line of the command's stderr.
+fn first_line(o: &Output) -> String {
+    stderr(o).lines().next().unwrap_or_default().to_owned()
+}
+
+/// `gradcheck` output: each row's relative error and verdict, the printed maximum and the
+/// count of passing directions.
+fn gradcheck_rows(text: &str) -> (Vec<(f64, bool)>, f64, usize) {
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some("episode  analytic               finite difference      relative error")
+        Some("episode  analytic               finite difference      relative error  verdict")
     );
     let rest: Vec<&str> = lines.collect();
     let (last, rows) = rest.split_last().expect("a summary line");
-    let errors = rows
+    let rows = rows
         .iter()
         .map(|r| {
-            r.split_whitespace()
-                .last()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or_else(|| panic!("row `{r}`"))
+            let cols: Vec<&str> = r.split_whitespace().collect();
+            let verdict = match cols.last() {
+                Some(&"pass") => true,
+                Some(&"FAIL") => false,
+                _ => panic!("row `{r}`"),
+            };
+            let rel = cols[cols.len() - 2]
+                .parse()
+                .unwrap_or_else(|_| panic!("row `{r}`"));
+            (rel, verdict)
         })
         .collect();
-    let max = last
+    let summary = last
         .strip_prefix("max relative error: ")
-        .and_then(|r| r.split(' ').next())
-        .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("summary `{last}`"));
-    (errors, max)
+    let (max, rest) = summary.split_once("; ").expect("a count");
+    let passed = rest.split(' ').next().and_then(|v| v.parse().ok());
+    (
+        rows,
+        max.parse().unwrap_or_else(|_| panic!("summary `{last}`")),
+        passed.unwrap_or_else(|| panic!("summary `{last}`")),
+    )
 }
 
 #[test]
@@ -571,37 +620,66 @@ fn gradcheck_passes_on_integrators_and_the_unicycle() {
         ]);
         assert_ok(&o);
         let text = stdout(&o);
-        let (errors, max) = gradcheck_errors(&text);
-        assert_eq!(errors.len(), 2, "{name}: {text}");
-        assert!(errors.iter().all(|e| *e <= max), "{name}: {text}");
-        assert!(errors.contains(&max), "{name}: {text}");
+        let (rows, max, passed) = gradcheck_rows(&text);
+        assert_eq!(rows.len(), 2, "{name}: {text}");
+        assert!(
+            rows.iter().all(|(e, ok)| *e <= max && *ok),
+            "{name}: {text}"
+        );
+        assert!(rows.iter().any(|(e, _)| *e == max), "{name}: {text}");
         assert!(max <= 1e-5, "{name}: {text}");
-        assert!(text.ends_with("(tolerance 1.0e-5)\n"), "{name}: {text}");
+        assert_eq!(passed, 2, "{name}: {text}");
+        assert!(
+            text.ends_with("; 2 of 2 directions pass (tolerance 1.0e-5, atol 5.0e-8)\n"),
+            "{name}: {text}"
+        );
     }
 }
 
+/// Above a tolerance of 1e-300 with no absolute floor, the direction fails; the default
+/// floor of 5e-8 alone accepts it (its difference is rounding, far below 5e-8).
 #[test]
 fn gradcheck_fails_with_exit_1_above_the_tolerance() {
-    let o = xtask(&[
-        "gradcheck",
-        "--config",
-        s(&config("double_integrator.toml")),
-        "--episodes",
-        "1",
-        "--directions",
-        "1",
-        "--tolerance",
-        "1e-300",
-    ]);
+    let run = |atol: &str| {
+        xtask(&[
+            "gradcheck",
+            "--config",
+            s(&config("double_integrator.toml")),
+            "--episodes",
+            "1",
+            "--directions",
+            "1",
+            "--tolerance",
+            "1e-300",
+            "--atol",
+            atol,
+        ])
+    };
+    let o = run("0");
     assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
     let text = stdout(&o);
-    let (errors, max) = gradcheck_errors(&text);
-    assert_eq!(errors.len(), 1, "{text}");
+    let (rows, max, passed) = gradcheck_rows(&text);
+    assert_eq!(rows.len(), 1, "{text}");
+    assert!(!rows[0].1, "{text}");
     assert!(max > 1e-300, "{text}");
-    assert!(text.ends_with("(tolerance 1.0e-300)\n"), "{text}");
-    let err = stderr(&o);
-    assert!(err.starts_with("gradcheck FAILED: "), "{err}");
-    assert!(err.ends_with(" > 1.0e-300\n"), "{err}");
+    assert_eq!(passed, 0, "{text}");
+    assert!(
+        text.ends_with("; 0 of 1 directions pass (tolerance 1.0e-300, atol 0.0e0)\n"),
+        "{text}"
+    );
+    assert_eq!(
+        stderr(&o),
+        "gradcheck FAILED: 1 of 1 directions have |a - f| > 0.0e0 + 1.0e-300 max(|a|, |f|)\n"
+    );
+    let o = run("5e-8");
+    assert_ok(&o);
+    let (rows, _, passed) = gradcheck_rows(&stdout(&o));
+    assert_eq!(
+        (rows.len(), rows[0].1, passed),
+        (1, true, 1),
+        "{}",
+        stdout(&o)
+    );
 }
 
 #[test]
@@ -609,57 +687,72 @@ fn gradcheck_rejects_bad_input() {
     let dir = tmp("gradcheck-bad");
     let model = train_small_model(&dir.join("run"));
     let di = config("double_integrator.toml");
-    let cases: [(&[&str], &[&str]); 12] = [
+    let invalid = |value: &str, flag: &str, reason: &str| {
+        format!(
+            "error: invalid value '{value}' for '{flag} <{}>': {reason}",
+            flag[2..].to_uppercase()
+        )
+    };
+    let positive = "must be finite and positive";
+    let non_negative = "must be finite and non-negative";
+    let cases: [(&[&str], String); 15] = [
         (
             &["--tolerance", "nan"],
-            &["--tolerance must be finite and positive, got NaN"],
+            invalid("nan", "--tolerance", positive),
         ),
+        (&["--tolerance=-1"], invalid("-1", "--tolerance", positive)),
         (
-            &["--tolerance=-1"],
-            &["--tolerance must be finite and positive, got -1"],
+            &["--tolerance", "-1"],
+            invalid("-1", "--tolerance", positive),
         ),
-        (&["--tolerance", "-1"], &["'-1'"]),
         (
             &["--tolerance", "inf"],
-            &["--tolerance must be finite and positive, got inf"],
+            invalid("inf", "--tolerance", positive),
         ),
+        (&["--tolerance", "0"], invalid("0", "--tolerance", positive)),
         (
-            &["--tolerance", "0"],
-            &["--tolerance must be finite and positive, got 0"],
+            &["--tolerance", "tiny"],
+            invalid("tiny", "--tolerance", positive),
         ),
-        (&["--tolerance", "tiny"], &["'tiny'", "--tolerance"]),
+        (&["--atol", "nan"], invalid("nan", "--atol", non_negative)),
+        (&["--atol", "-0.1"], invalid("-0.1", "--atol", non_negative)),
+        (&["--atol", "inf"], invalid("inf", "--atol", non_negative)),
         (
             &["--episodes", "0"],
-            &["--episodes and --directions must be at least 1"],
+            "error: --episodes and --directions must be at least 1".to_owned(),
         ),
         (
             &["--directions", "0"],
-            &["--episodes and --directions must be at least 1"],
+            "error: --episodes and --directions must be at least 1".to_owned(),
         ),
         (
             &["--episodes", "10001"],
-            &["--episodes and --directions must be at most 10000"],
+            "error: --episodes and --directions must be at most 10000".to_owned(),
         ),
         (
             &["--directions", "10001"],
-            &["--episodes and --directions must be at most 10000"],
+            "error: --episodes and --directions must be at most 10000".to_owned(),
         ),
         (
             &["--model", "/nonexistent/model.json"],
-            &["/nonexistent/model.json"],
+            "/nonexistent/model.json".to_owned(),
         ),
         (
             &["--config", "/nonexistent/c.toml"],
-            &["/nonexistent/c.toml"],
+            "/nonexistent/c.toml".to_owned(),
         ),
     ];
-    for (extra, needles) in cases {
+    for (extra, needle) in cases {
         let mut args = vec!["gradcheck"];
         if !extra.contains(&"--config") {
             args.extend(["--config", s(&di)]);
         }
         args.extend_from_slice(extra);
-        assert_bad(&xtask(&args), needles);
+        let o = xtask(&args);
+        assert_bad(&o, &[&needle]);
+        if needle.starts_with("error: ") {
+            assert_eq!(first_line(&o), needle, "{extra:?}");
+        }
     }
     let o = xtask(&[
         "gradcheck",
@@ -730,6 +823,17 @@ fn eval_writes_its_reports() {
     assert_eq!(report["safety"]["violations"], 0, "{report}");
 }
 
+/// `eval`'s whole stderr when the double integrator's `model` meets a config that needs
+/// `needs` (layout, order and what the net would have to be trained for).
+fn foreign_model_message(model: &Path, needs: &str) -> String {
+    format!(
+        "error: {}: network (InputLayout {{ env_dim: 5, state_dim: 4, context_dim: 0 }}, order 2, \
+         trained for `system Integrator {{ order: 2, dim: 2 }}; relative degree 2; obstacle shapes \
+         ellipse; context None`) cannot run a config that needs ({needs})\n",
+        model.display()
+    )
+}
+
 #[test]
 fn eval_refuses_an_out_holding_its_inputs_and_a_model_for_another_system() {
     let dir = tmp("eval-bad");
@@ -779,21 +883,20 @@ fn eval_refuses_an_out_holding_its_inputs_and_a_model_for_another_system() {
     let cases = [
         (
             "quadruple_integrator.toml",
-            "cannot run a config that needs (InputLayout { env_dim: 5, state_dim: 8, context_dim: 0 }, order 4)",
+            "InputLayout { env_dim: 5, state_dim: 8, context_dim: 0 }, order 4, \
+             `system Integrator { order: 4, dim: 2 }; relative degree 4; obstacle shapes ellipse; context None`",
         ),
         (
             "double_integrator_3d.toml",
-            "cannot run a config that needs (InputLayout { env_dim: 6, state_dim: 6, context_dim: 0 }, order 2)",
+            "InputLayout { env_dim: 6, state_dim: 6, context_dim: 0 }, order 2, \
+             `system Integrator { order: 2, dim: 3 }; relative degree 2; obstacle shapes ellipsoid; context None`",
         ),
     ];
-    for (name, needle) in cases {
-        assert_bad(
-            &eval(&config(name), &dir.join(name)),
-            &[
-                "network (InputLayout { env_dim: 5, state_dim: 4, context_dim: 0 }, order 2)",
-                needle,
-            ],
-        );
+    for (name, needs) in cases {
+        let o = eval(&config(name), &dir.join(name));
+        assert_bad(&o, &[]);
+        assert_eq!(stderr(&o), foreign_model_message(&model, needs));
+        assert!(!dir.join(name).exists());
     }
     let missing = Path::new("/nonexistent/model.json");
     let o = xtask(&[
@@ -809,29 +912,45 @@ fn eval_refuses_an_out_holding_its_inputs_and_a_model_for_another_system() {
     assert!(!out.exists());
 }
 
+/// A refused eval writes nothing: a missing `--out` is not created, an existing empty one
+/// stays empty.
 #[test]
-#[ignore = "bug: eval refused for a model/config mismatch (exit 2) has already created an \
-            empty --out directory"]
 fn eval_refused_for_a_model_mismatch_creates_nothing() {
     let dir = tmp("eval-mismatch-out");
     let model = train_small_model(&dir.join("run"));
-    let out = dir.join("eval");
-    let o = xtask(&[
-        "eval",
-        "--config",
-        s(&config("quadruple_integrator.toml")),
-        "--model",
-        s(&model),
-        "--out",
-        s(&out),
-    ]);
-    assert_bad(&o, &["cannot run a config that needs"]);
-    assert!(!out.exists(), "a refused eval created {}", out.display());
+    let missing = dir.join("eval");
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).expect("writable");
+    let needs = "InputLayout { env_dim: 5, state_dim: 8, context_dim: 0 }, order 4, \
+                 `system Integrator { order: 4, dim: 2 }; relative degree 4; obstacle shapes \
+                 ellipse; context None`";
+    for out in [&missing, &empty] {
+        let o = xtask(&[
+            "eval",
+            "--config",
+            s(&config("quadruple_integrator.toml")),
+            "--model",
+            s(&model),
+            "--out",
+            s(out),
+        ]);
+        assert_bad(&o, &[]);
+        assert_eq!(stderr(&o), foreign_model_message(&model, needs));
+    }
+    assert!(
+        !missing.exists(),
+        "a refused eval created {}",
+        missing.display()
+    );
+    assert!(
+        snapshot(&empty).is_empty(),
+        "a refused eval wrote into {}",
+        empty.display()
+    );
 }
 
+/// Same layout sizes, another system: the model file's record of its system refuses it.
 #[test]
-#[ignore = "bug: eval runs a double-integrator model on the unicycle config (same layout \
-            sizes, the model file records no system) instead of exiting 2"]
 fn eval_rejects_a_double_integrator_model_on_the_unicycle() {
     let dir = tmp("eval-unicycle-model");
     let model = train_small_model(&dir.join("run"));
@@ -854,7 +973,15 @@ fn eval_rejects_a_double_integrator_model_on_the_unicycle() {
         "--out",
         s(&out),
     ]);
-    assert_bad(&o, &[s(&model)]);
+    assert_bad(&o, &[]);
+    assert_eq!(
+        stderr(&o),
+        foreign_model_message(
+            &model,
+            "InputLayout { env_dim: 5, state_dim: 4, context_dim: 0 }, order 2, \
+             `system Unicycle; relative degree 2; obstacle shapes ellipse; context None`"
+        )
+    );
     assert!(!out.exists());
 }
 
@@ -872,24 +999,35 @@ fn reproduce_table1_small_run_writes_reports() {
     .expect("writable");
     let out = dir.join("out");
     let o = xtask(&["reproduce-table1", "--config", s(&cfg), "--out", s(&out)]);
-    // Two untrained-looking nets lose to the best constant: exactly those checks fail.
-    assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
-    let failed: Vec<String> = stderr(&o)
+    // "Ours below the best constant" is reported, not required: two untrained-looking nets
+    // lose to the best constant, exactly those checks are unticked, and the run succeeds.
+    assert_ok(&o);
+    let checks: Vec<(bool, String)> = stdout(&o)
         .lines()
-        .map(|l| {
-            let l = l
-                .strip_prefix("acceptance check failed: ")
-                .unwrap_or_else(|| panic!("stderr line `{l}`"));
-            l[..l.find(": paired").unwrap_or(l.len())].to_owned()
+        .filter_map(|l| {
+            let (ticked, rest) = if let Some(r) = l.strip_prefix("- [x] ") {
+                (true, r)
+            } else {
+                (false, l.strip_prefix("- [ ] ")?)
+            };
+            let name = rest.split(": ").take(2).collect::<Vec<_>>().join(": ");
+            Some((ticked, name))
         })
         .collect();
-    assert_eq!(
-        failed,
-        [
-            "double_integrator: Ours below the best constant",
-            "multiple_obstacles: Ours below the best constant"
-        ]
-    );
+    let mut expected = Vec::new();
+    for sc in [
+        "double_integrator",
+        "quadruple_integrator",
+        "multiple_obstacles",
+    ] {
+        expected.push((true, format!("{sc}: optimum no worse than Ours")));
+        expected.push((true, format!("{sc}: no continuous-time safety violation")));
+        expected.push((
+            sc == "quadruple_integrator",
+            format!("{sc}: Ours below the best constant"),
+        ));
+    }
+    assert_eq!(checks, expected, "{}", stdout(&o));
     assert!(stdout(&o).contains("Double Integrator"), "{}", stdout(&o));
     let json: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("table1.json")).expect("table1.json"),

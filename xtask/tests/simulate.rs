@@ -520,16 +520,16 @@ fn simulate_rejects_a_model_for_another_system() {
             "quadruple_integrator.toml",
             "0,0,6,6,0",
             "-1,0,0,0,0,0,0,0",
-            "the config needs layout InputLayout { env_dim: 5, state_dim: 8, context_dim: 0 } and order 4",
+            "InputLayout { env_dim: 5, state_dim: 8, context_dim: 0 } and order 4",
         ),
         (
             "double_integrator_3d.toml",
             "0,0,0,6,6,6",
             "-1,0,0,0,0,0",
-            "the config needs layout InputLayout { env_dim: 6, state_dim: 6, context_dim: 0 } and order 2",
+            "InputLayout { env_dim: 6, state_dim: 6, context_dim: 0 } and order 2",
         ),
     ];
-    for (name, env, x0, needle) in cases {
+    for (name, env, x0, needs) in cases {
         let o = xtask(&[
             "simulate",
             "--config",
@@ -543,23 +543,22 @@ fn simulate_rejects_a_model_for_another_system() {
             "--out",
             s(&out),
         ]);
-        assert_bad(
-            &o,
-            &[
-                &format!(
-                    "{}: network with layout InputLayout {{ env_dim: 5, state_dim: 4, context_dim: 0 }} and order 2",
-                    model.display()
-                ),
-                needle,
-            ],
+        assert_bad(&o, &[]);
+        assert_eq!(
+            stderr(&o),
+            format!(
+                "error: {}: shape mismatch: network with layout InputLayout {{ env_dim: 5, \
+                 state_dim: 4, context_dim: 0 }} and order 2 cannot run a config with layout \
+                 {needs}\n",
+                model.display()
+            )
         );
         assert!(!out.exists());
     }
 }
 
+/// Same layout sizes, another system: the model file's record of its system refuses it.
 #[test]
-#[ignore = "bug: a double-integrator model runs on the unicycle config (same layout sizes, \
-            the model file records no system), exit 0 instead of 2"]
 fn simulate_rejects_a_double_integrator_model_on_the_unicycle() {
     let dir = tmp("simulate-unicycle-model");
     let model = train_small_model(&dir.join("run"));
@@ -575,19 +574,55 @@ fn simulate_rejects_a_double_integrator_model_on_the_unicycle() {
         "--out",
         s(&out),
     ]);
-    assert_bad(&o, &[s(&model)]);
+    assert_bad(&o, &[]);
+    assert_eq!(
+        stderr(&o),
+        format!(
+            "error: {}: shape mismatch: network trained for `system Integrator {{ order: 2, dim: \
+             2 }}; relative degree 2; obstacle shapes ellipse; context None` cannot run a config \
+             for `system Unicycle; relative degree 2; obstacle shapes ellipse; context None`\n",
+            model.display()
+        )
+    );
     assert!(!out.exists());
 }
 
 #[test]
 fn simulate_exits_3_on_a_continuous_time_violation() {
-    // The unicycle's filter has no sampled-data row; with huge poles and a fast start
-    // straight at the obstacle the held input carries it inside within step 12.
+    // The unicycle's filter has no sampled-data row; with huge poles (allowed by raising
+    // the pole cap to 50 / dt = 2500) and a fast start straight at the obstacle the held
+    // input carries it inside within step 12.
     let out = tmp("simulate-violation.csv");
-    let o = xtask(&[
+    let shipped = xtask(&[
         "simulate",
         "--config",
         s(&config("unicycle.toml")),
+        "--p=1000,1000",
+        "--env=0,0,6,6,0",
+        "--x0=-1,0,0,3",
+        "--out",
+        s(&out),
+    ]);
+    assert_bad(&shipped, &[]);
+    assert_eq!(
+        stderr(&shipped),
+        "error: pole 0 = 1000 exceeds the filter's pole cap 25 (fast poles are unsafe between \
+         samples on this system)\n"
+    );
+    assert!(!out.exists());
+    let cfg = tmp("simulate-violation.toml");
+    edited_config(
+        "unicycle.toml",
+        &cfg,
+        &[(
+            "lambda_delta = 100.0",
+            "lambda_delta = 100.0\npole_cap_dt = 50.0",
+        )],
+    );
+    let o = xtask(&[
+        "simulate",
+        "--config",
+        s(&cfg),
         "--p=1000,1000",
         "--env=0,0,6,6,0",
         "--x0=-1,0,0,3",

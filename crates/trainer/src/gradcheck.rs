@@ -4,16 +4,28 @@
 //!
 //! The episodes come from the configuration's own distributions (so moving starts, limits
 //! and nonlinear systems are checked wherever a config has them).
+//!
+//! Acceptance of one direction, with analytic `a = dL/dtheta . v` and finite difference
+//! `f = (L(theta + h v) - L(theta - h v)) / 2h`:
+//!
+//! `|a - f| <= atol + rtol * max(|a|, |f|)`.
+//!
+//! The relative part `rtol` (default `1e-5`) is the accuracy expected of BPTT against a
+//! central difference (truncation error `O(h^2)`). The absolute floor `atol` (default `5e-8`)
+//! covers the rounding of the finite difference itself, about `eps_mach |L| / h`, which
+//! does not shrink with the derivative: without it a direction whose derivative is about
+//! `1e-12` in both forms would fail on relative error alone (measured on the moving starts:
+//! the rounding difference is `2e-8` at the default step `h = 1e-5`).
 
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::Result;
 use crate::config::Config;
 use crate::problem::problem;
 use crate::rollout::QpKind;
 use crate::sampler::{Stream, episode_rng, sample_episodes};
 use crate::train::{TrainState, episode_loss_grad};
+use crate::{Error, Result};
 
 /// Settings of [`gradcheck`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -28,6 +40,10 @@ pub struct GradcheckOptions {
     pub seed: u64,
     /// Which QP the rollout uses.
     pub kind: QpKind,
+    /// Relative tolerance `rtol` of the acceptance test (module docs); finite, `>= 0`.
+    pub rtol: f64,
+    /// Absolute floor `atol` of the acceptance test (module docs); finite, `>= 0`.
+    pub atol: f64,
 }
 
 impl Default for GradcheckOptions {
@@ -38,6 +54,8 @@ impl Default for GradcheckOptions {
             step: 1e-5,
             seed: 7,
             kind: QpKind::Slack,
+            rtol: 1e-5,
+            atol: 5e-8,
         }
     }
 }
@@ -51,20 +69,49 @@ pub struct DirectionCheck {
     pub analytic: f64,
     /// `(L(theta + h v) - L(theta - h v)) / 2h`.
     pub finite_difference: f64,
-    /// `|analytic - fd| / max(|analytic|, |fd|, 1e-8)`.
+    /// `|analytic - fd| / max(|analytic|, |fd|, 1e-8)`, for reporting.
     pub relative_error: f64,
+    /// Whether the direction passes `|a - f| <= atol + rtol * max(|a|, |f|)` ([`agrees`]).
+    pub passed: bool,
+}
+
+/// The acceptance test `|a - f| <= atol + rtol * max(|a|, |f|)` of an analytic derivative
+/// `a` against a finite difference `f` (false if either is NaN).
+///
+/// # Example
+/// ```
+/// use trainer::gradcheck::agrees;
+/// // Both about 1e-12: far apart relatively, within the absolute floor.
+/// assert!(agrees(1e-12, 3e-12, 1e-5, 5e-8));
+/// assert!(!agrees(1e-12, 3e-12, 1e-5, 0.0));
+/// // The floor does not hide a real error.
+/// assert!(!agrees(1.0, 1.0 + 1e-4, 1e-5, 5e-8));
+/// ```
+pub fn agrees(analytic: f64, finite_difference: f64, rtol: f64, atol: f64) -> bool {
+    let scale = analytic.abs().max(finite_difference.abs());
+    (analytic - finite_difference).abs() <= atol + rtol * scale
 }
 
 /// Checks the BPTT gradient of `state`'s network under `cfg`. Returns every direction's
-/// result; the caller compares the largest relative error with its tolerance.
+/// result, each with its verdict under `opts.rtol` and `opts.atol`.
 ///
 /// # Errors
-/// Those of the sampler, the rollout and the net.
+/// [`Error::Config`] naming `rtol` or `atol` unless it is finite and `>= 0`; those of the
+/// sampler, the rollout and the net.
 pub fn gradcheck(
     cfg: &Config,
     state: &TrainState,
     opts: &GradcheckOptions,
 ) -> Result<Vec<DirectionCheck>> {
+    for (field, v) in [("rtol", opts.rtol), ("atol", opts.atol)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::Config {
+                field: format!("gradcheck.{field}"),
+                value: v.to_string(),
+                reason: "must be finite and non-negative".to_owned(),
+            });
+        }
+    }
     state.check_fits(cfg)?;
     let problem = problem(cfg)?;
     let episodes = sample_episodes(cfg, opts.seed, Stream::Other(1), opts.episodes)?;
@@ -105,6 +152,7 @@ pub fn gradcheck(
                 analytic,
                 finite_difference: fd,
                 relative_error: rel,
+                passed: agrees(analytic, fd, opts.rtol, opts.atol),
             });
         }
     }

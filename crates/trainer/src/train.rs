@@ -307,7 +307,7 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
         let mut p = vec![0.0; e.envs.len() * r];
         if let Err(err) = net_poles(problem, &net, e, &mut ws, &mut p) {
             return Err(Error::NonFinite(format!(
-                "iteration {k}: the Adam step (learning rate {}) ruins the net ({err}); \
+                "iteration {k}: the Adam step (learning rate {:e}) ruins the net ({err}); \
                  parameters and moments are unchanged",
                 state.adam.config().lr
             )));

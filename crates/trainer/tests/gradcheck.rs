@@ -6,12 +6,12 @@
 
 mod common;
 
-use trainer::Config;
-use trainer::gradcheck::{GradcheckOptions, gradcheck};
+use trainer::gradcheck::{GradcheckOptions, agrees, gradcheck};
 use trainer::problem::problem;
 use trainer::rollout::QpKind;
 use trainer::sampler::{Stream, sample_episodes};
 use trainer::train::TrainState;
+use trainer::{Config, Error};
 
 fn check(name: &str, c: &Config, kind: QpKind) {
     let state = TrainState::new(c).unwrap();
@@ -23,17 +23,12 @@ fn check(name: &str, c: &Config, kind: QpKind) {
     assert_eq!(res.len(), opts.episodes * opts.directions);
     for d in &res {
         eprintln!("{name} {kind:?}: {d:?}");
-        // Relative agreement to 1e-5, with a floor for the rounding of the finite
-        // difference itself, which dominates the relative error of a direction whose
-        // derivative is small: measured on the moving starts, the difference to BPTT is
-        // 2e-8 at the default step 1e-5, 2e-7 at 1e-6 and 3e-9 at 1e-4 (it scales as
-        // 1 / step: rounding, not a gradient error).
+        // The module's acceptance test with the defaults (rtol 1e-5, atol 5e-8).
         let error = (d.analytic - d.finite_difference).abs();
-        assert!(
-            error <= 1e-5 * d.analytic.abs().max(d.finite_difference.abs()) + 5e-8,
-            "{name} {kind:?}: {d:?}"
-        );
-        let rel = error / d.analytic.abs().max(d.finite_difference.abs()).max(1e-8);
+        let scale = d.analytic.abs().max(d.finite_difference.abs());
+        assert!(d.passed, "{name} {kind:?}: {d:?}");
+        assert!(error <= 1e-5 * scale + 5e-8, "{name} {kind:?}: {d:?}");
+        let rel = error / scale.max(1e-8);
         assert!(
             (d.relative_error - rel).abs() <= 1e-12,
             "the reported relative error: {d:?}"
@@ -153,6 +148,51 @@ fn moving_starts_bind_the_bounds_and_match() {
     for cfg in [&moving, &accelerating] {
         for kind in [QpKind::Slack, QpKind::Hard] {
             check("moving starts", cfg, kind);
+        }
+    }
+}
+
+/// The acceptance test `|a - f| <= atol + rtol * max(|a|, |f|)`: the absolute floor
+/// accepts a derivative of about 1e-12 in both forms, which relative error alone refuses,
+/// and does not hide an error above it.
+#[test]
+fn acceptance_has_an_absolute_floor() {
+    let d = GradcheckOptions::default();
+    assert_eq!((d.rtol, d.atol), (1e-5, 5e-8));
+    assert!(agrees(1e-12, 3e-12, d.rtol, d.atol));
+    assert!(agrees(-2e-12, 1e-12, d.rtol, d.atol));
+    assert!(!agrees(1e-12, 3e-12, d.rtol, 0.0));
+    // At the floor exactly (scale 5e-8 adds 5e-13 of relative slack), and just past it.
+    assert!(agrees(0.0, 5e-8, d.rtol, d.atol));
+    assert!(!agrees(0.0, 5.1e-8, d.rtol, d.atol));
+    // Relative: 1 + 1e-5 against 1 passes, 1 + 1e-4 does not.
+    assert!(agrees(1.0, 1.0 + 1e-5, d.rtol, d.atol));
+    assert!(!agrees(1.0, 1.0 + 1e-4, d.rtol, d.atol));
+    assert!(!agrees(f64::NAN, 0.0, d.rtol, d.atol));
+    assert!(!agrees(0.0, f64::NAN, d.rtol, d.atol));
+}
+
+#[test]
+fn tolerances_are_validated() {
+    let c = common::config("double_integrator.toml");
+    let state = TrainState::new(&c).unwrap();
+    for (rtol, atol, field, value) in [
+        (-1.0, 5e-8, "gradcheck.rtol", "-1"),
+        (f64::NAN, 5e-8, "gradcheck.rtol", "NaN"),
+        (1e-5, f64::INFINITY, "gradcheck.atol", "inf"),
+        (1e-5, -1e-9, "gradcheck.atol", "-0.000000001"),
+    ] {
+        let opts = GradcheckOptions {
+            rtol,
+            atol,
+            ..GradcheckOptions::default()
+        };
+        match gradcheck(&c, &state, &opts) {
+            Err(e @ Error::Config { .. }) => assert_eq!(
+                e.to_string(),
+                format!("config field `{field}` = {value}: must be finite and non-negative")
+            ),
+            other => panic!("rtol {rtol}, atol {atol}: {other:?}"),
         }
     }
 }
