@@ -9,9 +9,21 @@ pub enum Error {
     ParameterCount {
         /// The shape.
         shape: &'static str,
-        /// Required count (the maximum for polygons).
+        /// Required count.
         expected: usize,
         /// Count received.
+        got: usize,
+    },
+    /// A polygon's vertex list is not 3 to [`MAX_VERTICES`](crate::MAX_VERTICES) `(x, y)`
+    /// pairs.
+    #[error(
+        "polygon: needs at least 3 and at most {max} vertices (an even number of 6 to \
+         {max_params} parameters), got {got} parameters",
+        max = crate::MAX_VERTICES,
+        max_params = 2 * crate::MAX_VERTICES
+    )]
+    PolygonVertexCount {
+        /// Number of parameters received.
         got: usize,
     },
     /// A shape parameter is not finite.

@@ -453,7 +453,7 @@ impl ConvexPolygon {
     /// counter-clockwise order, strictly convex) and sharpness `kappa > 0` (1/length).
     ///
     /// # Errors
-    /// [`Error::ParameterCount`] for an odd count or fewer than 3 or more than
+    /// [`Error::PolygonVertexCount`] for an odd count or fewer than 3 or more than
     /// `MAX_VERTICES` vertices, [`Error::NonFiniteParameter`],
     /// [`Error::NonPositiveParameter`] for `kappa`, [`Error::NotConvex`] unless every turn
     /// is strictly counter-clockwise.
@@ -471,11 +471,7 @@ impl ConvexPolygon {
     pub fn new(vertices: &[f64], kappa: f64) -> Result<Self> {
         let n = vertices.len();
         if !n.is_multiple_of(2) || !(6..=2 * MAX_VERTICES).contains(&n) {
-            return Err(Error::ParameterCount {
-                shape: "polygon",
-                expected: 2 * MAX_VERTICES,
-                got: n,
-            });
+            return Err(Error::PolygonVertexCount { got: n });
         }
         check_params("polygon", vertices, n)?;
         if !(kappa.is_finite() && kappa > 0.0) {

@@ -357,13 +357,27 @@ fn parameter_validation_polygon() {
     for n in [0usize, 2, 4, 7, 2 * MAX_VERTICES + 1, 2 * MAX_VERTICES + 2] {
         assert_eq!(
             ConvexPolygon::new(&vec![0.0; n], 10.0),
-            Err(Error::ParameterCount {
-                shape: "polygon",
-                expected: 2 * MAX_VERTICES,
-                got: n
-            }),
+            Err(Error::PolygonVertexCount { got: n }),
             "{n} entries"
         );
+    }
+    // The message says what is allowed: 32 parameters is the most, not a requirement.
+    assert_eq!(
+        ConvexPolygon::new(&[0.0; 34], 10.0)
+            .unwrap_err()
+            .to_string(),
+        "polygon: needs at least 3 and at most 16 vertices (an even number of 6 to 32 \
+         parameters), got 34 parameters"
+    );
+    // 3 and 16 vertices (regular polygons) are accepted.
+    for count in [3usize, MAX_VERTICES] {
+        let v: Vec<f64> = (0..count)
+            .flat_map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / count as f64;
+                [a.cos(), a.sin()]
+            })
+            .collect();
+        assert!(ConvexPolygon::new(&v, 10.0).is_ok(), "{count} vertices");
     }
     for kappa in [0.0, -1.0, f64::INFINITY] {
         assert_eq!(

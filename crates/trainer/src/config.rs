@@ -91,8 +91,7 @@ pub struct SystemConfig {
     /// Order `r` of an integrator chain (2: double, 4: quadruple integrator).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub order: Option<usize>,
-    /// Spatial dimension of the integrator chain or the drag point mass (2 or 3; chains
-    /// also 1).
+    /// Spatial dimension of the integrator chain or the drag point mass (2 or 3).
     #[serde(default = "default_dim")]
     pub dim: usize,
     /// RK4 substeps per control period (nonlinear systems).
@@ -625,11 +624,13 @@ fn system_spec(s: &SystemConfig) -> Result<SystemSpec> {
                 ));
             }
             let max_order = if s.dim == 2 { MAX_ORDER } else { 4 };
-            if !(1..=3).contains(&s.dim) {
+            // Every obstacle shape is planar or spatial, so a chain on a line has nothing
+            // to avoid.
+            if !(2..=3).contains(&s.dim) {
                 return Err(invalid(
                     "system.dim",
                     s.dim,
-                    "integrator chains support dim 1, 2 or 3",
+                    "integrator chains support dim 2 or 3 (no obstacle shape is 1-dimensional)",
                 ));
             }
             if order > max_order {

@@ -410,7 +410,6 @@ pub fn problem(cfg: &Config) -> Result<Arc<dyn Problem>> {
     let substeps = cfg.raw().system.substeps;
     match (cfg.system(), cfg.controller()) {
         (SystemSpec::Integrator { order, dim }, _) => chains!(cfg, order, dim;
-            (1, 1, 1), (2, 1, 2), (3, 1, 3), (4, 1, 4),
             (1, 2, 2), (2, 2, 4), (3, 2, 6), (4, 2, 8), (5, 2, 10), (6, 2, 12), (7, 2, 14), (8, 2, 16),
             (1, 3, 3), (2, 3, 6), (3, 3, 9), (4, 3, 12),
         ),

@@ -319,18 +319,12 @@ fn wrong_system_order_and_dimension() {
         "5",
         "chains in 3 dimensions support orders 1..=4",
     );
-    refuses(
-        "[system]\norder = 5\ndim = 1\n",
-        "system.order",
-        "5",
-        "chains in 1 dimensions support orders 1..=4",
-    );
-    for dim in [0, 4] {
+    for dim in [0, 1, 4] {
         refuses(
             &format!("[system]\norder = 2\ndim = {dim}\n"),
             "system.dim",
             &dim.to_string(),
-            "integrator chains support dim 1, 2 or 3",
+            "integrator chains support dim 2 or 3 (no obstacle shape is 1-dimensional)",
         );
     }
     // The largest and smallest orders of every dimension with a shape are accepted.
@@ -345,15 +339,21 @@ fn wrong_system_order_and_dimension() {
     }
 }
 
-/// `dim = 1` chains have no built-in 1D shape: every shipped shape is 2D or 3D, so the
-/// config names the shape.
+/// A chain on a line is refused by its dimension, before its obstacles: every shape is
+/// planar or spatial, so the 1-dimensional goal and start box would not help.
 #[test]
-fn one_dimensional_chain_has_no_shape() {
+fn one_dimensional_chain_is_refused_by_its_dimension() {
     refuses(
         "[system]\norder = 2\ndim = 1\n[task]\ngoal = [1.0]\nstart_low = [-1.0]\nstart_high = [-1.0]\n",
-        "env.obstacles[0].shape",
-        "ellipse",
-        "a 2-dimensional shape on a system whose position has 1 entries",
+        "system.dim",
+        "1",
+        "integrator chains support dim 2 or 3 (no obstacle shape is 1-dimensional)",
+    );
+    refuses(
+        "[system]\norder = 5\ndim = 1\n",
+        "system.dim",
+        "1",
+        "integrator chains support dim 2 or 3 (no obstacle shape is 1-dimensional)",
     );
 }
 
@@ -762,9 +762,26 @@ fn obstacle_fields() {
         "NaN",
         "must be finite",
     );
-    rejects(
+    refuses(
         &format!("{BASE}[[env.obstacles]]\nshape = \"polygon\"\nvertices = [0.0, 0.0, 1.0]\n"),
-        &["env.obstacles[0].vertices", "[0.0, 0.0, 1.0]"],
+        "env.obstacles[0].vertices",
+        "[0.0, 0.0, 1.0]",
+        "polygon: needs at least 3 and at most 16 vertices (an even number of 6 to 32 \
+         parameters), got 3 parameters",
+    );
+    // 17 vertices: 34 parameters, two more than the most a polygon takes.
+    let seventeen: Vec<f64> = (0..17)
+        .flat_map(|i| {
+            let a = std::f64::consts::TAU * f64::from(i) / 17.0;
+            [a.cos(), a.sin()]
+        })
+        .collect();
+    refuses(
+        &format!("{BASE}[[env.obstacles]]\nshape = \"polygon\"\nvertices = {seventeen:?}\n"),
+        "env.obstacles[0].vertices",
+        &format!("{seventeen:?}"),
+        "polygon: needs at least 3 and at most 16 vertices (an even number of 6 to 32 \
+         parameters), got 34 parameters",
     );
     refuses(
         &format!("{BASE}[[env.obstacles]]\n[[env.obstacles]]\ncenter_std = nan\n"),
