@@ -72,16 +72,26 @@ fn refuses_starting(toml: &str, field: &str, value: &str, reason_start: &str) {
 
 #[test]
 fn shipped_configs_load_and_round_trip() {
+    // Every scenario config: configs/*.toml but the two protocol files, and the
+    // benchmark's scenarios under configs/benchmark/.
     let mut names: Vec<String> = std::fs::read_dir(configs_dir())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.ends_with(".toml") && n != "table1.toml")
+        .filter(|n| n.ends_with(".toml") && n != "table1.toml" && n != "benchmark.toml")
+        .chain(
+            std::fs::read_dir(configs_dir().join("benchmark"))
+                .unwrap()
+                .map(|e| format!("benchmark/{}", e.unwrap().file_name().to_string_lossy())),
+        )
         .collect();
     names.sort();
     for name in [
         "double_integrator.toml",
         "double_integrator_3d.toml",
+        "double_integrator_limits.toml",
         "multiple_obstacles.toml",
+        "benchmark/limits.toml",
+        "benchmark/unicycle.toml",
         "quadruple_integrator.toml",
         "unicycle.toml",
     ] {
