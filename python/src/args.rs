@@ -26,16 +26,38 @@ pub(crate) struct Input<'py> {
 }
 
 impl<'py> Input<'py> {
-    /// `obj` as a `float64` array whose axes are named `axes` (e.g. `["B", "m", "d"]`).
+    /// `obj` as a `float64` array whose axes are named `axes` (e.g. `["B", "m", "d"]`), with
+    /// finite entries only.
     ///
     /// # Errors
-    /// `TypeError` if `obj` is not a NumPy array; `ValueError` for another dtype or another
-    /// number of axes.
+    /// `TypeError` if `obj` is not a NumPy array; `ValueError` for another dtype, another
+    /// number of axes or a NaN or infinite entry.
     pub(crate) fn new(
         obj: &Bound<'py, PyAny>,
         name: &'static str,
         axes: &[&str],
     ) -> PyResult<Self> {
+        let input = Self::read(obj, name, axes)?;
+        input.check(f64::is_finite, "is not finite")?;
+        Ok(input)
+    }
+
+    /// As [`Input::new`], but infinite entries are accepted (NaN is not): for limits, where
+    /// `-inf`/`+inf` stands for a missing side.
+    ///
+    /// # Errors
+    /// As [`Input::new`], for a NaN entry.
+    pub(crate) fn new_extended(
+        obj: &Bound<'py, PyAny>,
+        name: &'static str,
+        axes: &[&str],
+    ) -> PyResult<Self> {
+        let input = Self::read(obj, name, axes)?;
+        input.check(|v| !v.is_nan(), "is NaN")?;
+        Ok(input)
+    }
+
+    fn read(obj: &Bound<'py, PyAny>, name: &'static str, axes: &[&str]) -> PyResult<Self> {
         let untyped = obj.cast::<PyUntypedArray>().map_err(|_| {
             PyTypeError::new_err(format!(
                 "{name} must be a numpy.ndarray of float64 with shape {}, got {}",
@@ -76,9 +98,7 @@ impl<'py> Input<'py> {
         let array = typed
             .try_readonly()
             .map_err(|e| value_error(format!("{name} cannot be read: {e}")))?;
-        let input = Self { name, shape, array };
-        input.check_finite()?;
-        Ok(input)
+        Ok(Self { name, shape, array })
     }
 
     /// The argument's name.
@@ -98,26 +118,29 @@ impl<'py> Input<'py> {
             .map_err(|e| value_error(format!("{} cannot be read: {e}", self.name)))
     }
 
-    /// `ValueError` naming the first NaN or infinite entry by its multi-index.
-    fn check_finite(&self) -> PyResult<()> {
-        match self.values()?.iter().position(|v| !v.is_finite()) {
+    /// `ValueError` naming the first entry (in C order) for which `ok` fails, by its
+    /// multi-index: `A[1, 0, 1] is not finite: NaN`.
+    fn check(&self, ok: impl Fn(f64) -> bool, what: &str) -> PyResult<()> {
+        match self.values()?.iter().position(|&v| !ok(v)) {
             None => Ok(()),
-            Some(flat) => {
-                let mut index = vec![0; self.shape.len()];
-                let mut rest = flat;
-                for (i, n) in index.iter_mut().zip(&self.shape).rev() {
-                    *i = rest % n;
-                    rest /= n;
-                }
-                let joined: Vec<String> = index.iter().map(usize::to_string).collect();
-                Err(value_error(format!(
-                    "{}[{}] is not finite: {}",
-                    self.name,
-                    joined.join(", "),
-                    self.values()?[flat]
-                )))
-            }
+            Some(flat) => Err(value_error(format!(
+                "{} {what}: {}",
+                self.entry(flat),
+                self.values()?[flat]
+            ))),
         }
+    }
+
+    /// `A[1, 0, 1]`: the entry at C-order position `flat`, for messages.
+    pub(crate) fn entry(&self, flat: usize) -> String {
+        let mut index = vec![0; self.shape.len()];
+        let mut rest = flat;
+        for (i, n) in index.iter_mut().zip(&self.shape).rev() {
+            *i = rest % n;
+            rest /= n;
+        }
+        let joined: Vec<String> = index.iter().map(usize::to_string).collect();
+        format!("{}[{}]", self.name, joined.join(", "))
     }
 
     /// `ValueError` unless the shape is `expected`; `why` says where `expected` comes from.
@@ -195,6 +218,11 @@ pub(crate) fn output<'py, T: numpy::Element>(
     shape: &[usize],
 ) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
     PyArray1::from_vec(py, values).reshape(shape)
+}
+
+/// The number of axes of `obj` if it is a NumPy array.
+pub(crate) fn ndim(obj: &Bound<'_, PyAny>) -> Option<usize> {
+    obj.cast::<PyUntypedArray>().ok().map(|a| a.ndim())
 }
 
 /// `(4, 2)`, or `(4,)` for one axis.

@@ -6,7 +6,6 @@
 //! failure is reported for the lowest failing instance index, again independent of the
 //! thread count.
 
-use diffqp::QpError;
 use pyo3::PyErr;
 use rayon::iter::ParallelIterator;
 
@@ -20,16 +19,24 @@ pub(crate) const CHUNK: usize = 1024;
 pub(crate) struct InstanceError {
     /// Index of the instance in the batch.
     pub(crate) index: usize,
-    /// What the solver reported.
-    pub(crate) error: QpError,
+    /// What went wrong: the solver's message, or why the instance was refused.
+    pub(crate) message: String,
 }
 
 impl InstanceError {
-    /// A `ValueError` with the solver's message, prefixed by the function and the instance.
+    /// The failure of instance `index` with the Rust error `error`.
+    pub(crate) fn new(index: usize, error: impl std::fmt::Display) -> Self {
+        Self {
+            index,
+            message: error.to_string(),
+        }
+    }
+
+    /// A `ValueError` with the message, prefixed by the function and the instance.
     pub(crate) fn into_py(self, function: &str) -> PyErr {
         value_error(format!(
             "{function}: instance {}: {}",
-            self.index, self.error
+            self.index, self.message
         ))
     }
 }

@@ -11,6 +11,7 @@
 
 mod args;
 mod batch;
+mod limits;
 mod qp;
 
 use pyo3::prelude::*;

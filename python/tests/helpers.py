@@ -42,3 +42,26 @@ def kkt_residuals(u_perf, A, b, u, info, zeta):
         "stationarity_delta": (delta - target_delta) / (delta + target_delta + tiny),
         "complementarity": np.where(lam > 0.0, row / (row_size + tiny), 0.0),
     }
+
+
+def active_set_is_the_combined_test(u_perf, A, b, u, info, zeta):
+    """Whether info["active"] holds every row with lam_j M_j - row_j > 2e-9 rho_j and no row
+    with lam_j M_j - row_j < 0.5e-9 rho_j: the solver's combined test
+    lam_j M_j - row_j > 1e-9 rho_j, with margins for rounding at the threshold.
+
+    M_j = |a_j|^2 / 2 + 1 / (2 zeta) is the row's curvature in the dual (no zeta term for a
+    hard QP; the fallback weight for the instances flagged infeasible), row_j = a_j . u +
+    b_j + delta_j and rho_j = |b_j| + delta_j + sum_k |A_jk| (|u_k| + |u_perf_k|) + lam_j M_j
+    the magnitude of the terms the test compares.
+    """
+    lam, delta = info["lam"], info["delta"]
+    if zeta is None:
+        inv2z = np.where(info["infeasible"], 0.5 / info["fallback_zeta"], 0.0)[:, None]
+    else:
+        inv2z = 0.5 / zeta
+    mass = 0.5 * np.einsum("imk,imk->im", A, A) + inv2z
+    row = np.einsum("imk,ik->im", A, u) + b + delta
+    pull = lam * mass
+    rho = np.abs(b) + delta + np.einsum("imk,ik->im", np.abs(A), np.abs(u) + np.abs(u_perf)) + pull
+    score = pull - row
+    return bool(np.all(info["active"][score > 2e-9 * rho]) and not np.any(info["active"][score < 0.5e-9 * rho]))

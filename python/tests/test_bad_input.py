@@ -116,7 +116,7 @@ def test_no_inputs(fn):
 
 
 @both
-@pytest.mark.parametrize("m, d, what", [(9, 2, "m_max = 9 is invalid"), (1, 5, "d = 5 is invalid")])
+@pytest.mark.parametrize("m, d, what", [(33, 2, "m_max = 33 is invalid"), (1, 5, "d = 5 is invalid")])
 def test_sizes_beyond_the_solver_name_a_and_the_rust_message(fn, m, d, what):
     with pytest.raises(ValueError, match=r"A has shape \(3, %d, %d\), which the solver does not support: %s" % (m, d, what)):
         call(fn, *good(m=m, d=d))
@@ -150,13 +150,31 @@ def test_not_an_array(fn, name):
 
 
 def test_a_solver_failure_names_the_instance_and_keeps_the_rust_message():
-    # Finite inputs whose closed form overflows: |a|^2 = 1e-320 (subnormal) in a hard row.
-    u_perf, A, b, _ = good(n=3, m=1)
-    A[:] = 0.0
-    A[1, 0, 0] = 1e-160
+    # Finite inputs whose solution overflows: u_0 >= 1e160 / 1e-160 = 1e320 in instance 1.
+    u_perf, A, b, _ = good(n=3, m=2)
+    A[:] = [[1.0, 0.0], [0.0, 1.0]]
+    A[1] = [[1e-160, 0.0], [0.0, 1e-160]]
     b[:] = 1.0
-    b[1, 0] = -1.0
-    with pytest.raises(ValueError, match=re.escape("ecbf_qp: instance 1: numerical failure: ")):
+    b[1] = [-1e160, -1.0]
+    message = "instance 1: numerical failure: the ECBF-QP solution overflowed"
+    with pytest.raises(ValueError, match=re.escape("ecbf_qp: " + message)):
         diffcbf.ecbf_qp(u_perf, A, b)
-    with pytest.raises(ValueError, match=re.escape("ecbf_qp_vjp: instance 1: numerical failure: ")):
+    with pytest.raises(ValueError, match=re.escape("ecbf_qp_vjp: " + message)):
         diffcbf.ecbf_qp_vjp(u_perf, A, b, np.ones((3, 2)))
+
+
+@pytest.mark.parametrize("zeta", [None, 1e3])
+@pytest.mark.parametrize("fn", [diffcbf.ecbf_qp, diffcbf.ecbf_qp_vjp], ids=["fwd", "vjp"])
+def test_a_row_value_that_overflows_is_refused_not_ignored(fn, zeta):
+    # Reproducer: a . u_perf + b = -1e308 - 1e308 overflows to -inf, and the one-row closed
+    # form returned u = u_perf (violating the row by 1e308) with lam = 0 and no error.
+    u_perf = np.array([[0.5, 0.0], [-1e308, 0.0]])
+    A = np.array([[[1.0, 0.0]], [[1.0, 0.0]]])
+    b = np.array([[0.0], [-1e308]])
+    message = "instance 1: row 0: A[1, 0] . u_perf[1] + b[1, 0] overflows f64 (|b| = 1e308"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        call(fn, u_perf, A, b, np.ones((2, 2)), zeta=zeta)
+    # Rows that fit are solved: the same row one power of ten smaller binds exactly.
+    u, info = diffcbf.ecbf_qp(u_perf / 10, A, b / 10)
+    assert u.tolist() == [[0.05, 0.0], [1e307, 0.0]]
+    assert info["active"].tolist() == [[False], [True]]

@@ -34,10 +34,10 @@ SCRIPT = textwrap.dedent(
             h.update(x.tobytes())
         for x in diffcbf.ecbf_qp_vjp(u_perf, A, b, u_bar, zeta):
             h.update(x.tobytes())
-    # One hard row with |a|^2 = 1e-320 (subnormal) overflows in instances 1500 and 4000.
-    u_perf, A, b = random_batch(47, %d, 1, 2)
-    A[[1500, 4000]] = [[1e-160, 0.0]]
-    b[[1500, 4000]] = -1.0
+    # Two hard rows whose solution u_0 = 1e320 overflows in instances 1500 and 4000.
+    u_perf, A, b = random_batch(47, %d, 2, 2)
+    A[[1500, 4000]] = [[1e-160, 0.0], [0.0, 1e-160]]
+    b[[1500, 4000]] = [-1e160, -1.0]
     try:
         diffcbf.ecbf_qp(u_perf, A, b)
     except ValueError as e:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import diffcbf
-from helpers import kkt_residuals, random_batch
+from helpers import active_set_is_the_combined_test, kkt_residuals, random_batch
 
 SIZES = [(1, 1), (1, 2), (2, 2), (3, 2), (4, 3), (8, 4), (8, 1)]
 
@@ -24,15 +24,12 @@ def test_kkt_conditions(m, d, zeta, scale):
         assert np.all(np.isfinite(res)), name
         assert np.abs(res).max() <= 1e-9, (name, np.abs(res).max())
     assert np.all(info["lam"] >= 0.0) and np.all(info["delta"] >= 0.0)
-    # The active set is the combined test lam_j - row_j > 1e-9 s_j with the row scale
-    # s_j = 1 + |b_j| + |delta_j| + max_k lam_k + sum_i |A_ji u_i| (up to rounding at the
-    # threshold).
-    row = np.einsum("imk,ik->im", A, u) + b + info["delta"]
-    s = (1.0 + np.abs(b) + info["delta"] + info["lam"].max(axis=1, keepdims=True)
-         + np.einsum("imk,ik->im", np.abs(A), np.abs(u)))
-    score = info["lam"] - row
-    assert np.all(info["active"][score > 2e-9 * s])
-    assert not np.any(info["active"][score < 0.5e-9 * s])
+    # The active set is the combined test lam_j M_j - row_j > 1e-9 rho_j of the solver, with
+    # M_j = |a_j|^2 / 2 + 1 / (2 zeta) (no zeta term for the hard QP; the fallback's zeta
+    # for its instances) and the row's magnitude
+    # rho_j = |b_j| + delta_j + sum_k |A_jk| (|u_k| + |u_perf_k|) + lam_j M_j (up to
+    # rounding at the threshold).
+    assert active_set_is_the_combined_test(u_perf, A, b, u, info, zeta)
     if zeta is not None or m == 1:
         # A slack QP is always feasible, one random hard row unless a = 0.
         assert not info["infeasible"].any()
