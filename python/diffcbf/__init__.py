@@ -7,10 +7,23 @@ Instance ``i`` of a batch is the ECBF-QP
     hard QP (zeta None):  min_u |u - u_perf[i]|^2   s.t.  A[i] u + b[i] >= 0
 
 ``ecbf_qp`` solves a batch exactly (active-set method), ``ecbf_qp_vjp`` returns the
-KKT-adjoint gradients of ``sum(u_bar * u)``. Arrays are NumPy ``float64``. The torch
+KKT-adjoint gradients of ``sum(u_bar * u)``; both take optional box limits ``u_min``,
+``u_max``. ``simulate``, ``train`` and ``evaluate`` run one test-time episode, Algorithm 1
+and the evaluation of a trained alpha-net from a config, as the command line does; a
+safety violation raises ``SafetyViolation``. Arrays are NumPy ``float64``. The torch
 wrapper ``diffcbf.torch.EcbfQpLayer`` is importable where torch is installed.
 """
 
 from ._diffcbf import FALLBACK_ZETA, __version__, ecbf_qp, ecbf_qp_vjp
+from .pipeline import SafetyViolation, evaluate, simulate, train
 
-__all__ = ["FALLBACK_ZETA", "__version__", "ecbf_qp", "ecbf_qp_vjp"]
+__all__ = [
+    "FALLBACK_ZETA",
+    "SafetyViolation",
+    "__version__",
+    "ecbf_qp",
+    "ecbf_qp_vjp",
+    "evaluate",
+    "simulate",
+    "train",
+]

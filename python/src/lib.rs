@@ -12,6 +12,7 @@
 mod args;
 mod batch;
 mod limits;
+mod pipeline;
 mod qp;
 
 use pyo3::prelude::*;
@@ -20,5 +21,6 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _diffcbf(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    qp::register(module)
+    qp::register(module)?;
+    pipeline::register(module)
 }

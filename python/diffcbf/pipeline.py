@@ -1,0 +1,166 @@
+"""The pipeline from Python: one test-time episode, training and evaluation, run by the same
+Rust code as ``cargo xtask simulate``, ``train`` and ``eval``.
+
+An episode integrates ``x' = f(x) + g(x) u`` under zero-order hold with the config's step
+``dt``. At sample ``t`` the performance controller gives ``u_perf[t]``, the ECBF-QP
+``min |u - u_perf[t]|^2  s.t.  L_f^r h_j + L_g L_f^(r-1) h_j u + K_alpha(p_j) eta_j >= 0``
+(hard at test time, with the config's margin on ``h`` and input limits) gives ``u[t]``,
+held until ``t + 1``. The continuous-time audit computes the exact minimum of every
+``h_j`` over each hold interval; a negative minimum raises :class:`SafetyViolation`.
+"""
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from . import _diffcbf
+
+__all__ = ["SafetyViolation", "simulate", "train", "evaluate"]
+
+
+class SafetyViolation(RuntimeError):
+    """The continuous-time audit found ``h < 0``.
+
+    Attributes: ``step`` (the hold interval of the minimum), ``time`` (seconds since the
+    episode start), ``min_h`` (the minimum of ``h``, negative), ``obstacle`` (its index) and
+    ``result`` (what the call would have returned: the episode's arrays for
+    :func:`simulate`, the report for :func:`evaluate`).
+    """
+
+    def __init__(self, message, *, step, time, min_h, obstacle, result):
+        super().__init__(message)
+        self.step = step
+        self.time = time
+        self.min_h = min_h
+        self.obstacle = obstacle
+        self.result = result
+
+
+def _config(config):
+    """``(source, is_path)``: a ``pathlib.Path`` or a ``str`` without a newline or ``=`` is
+    a file name, any other ``str`` is the TOML text itself."""
+    if isinstance(config, os.PathLike):
+        return os.fspath(config), True
+    if isinstance(config, str):
+        return config, not ("\n" in config or "=" in config)
+    raise TypeError(f"config must be a path or TOML text (str), got {type(config).__name__}")
+
+
+def _floats(name, value):
+    try:
+        return [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a sequence of numbers, got {value!r}") from None
+
+
+def simulate(config, env, x0, *, poles=None, model_path=None, slack=False):
+    """One test-time episode, exactly as ``cargo xtask simulate`` runs it.
+
+    ``config``: a config file (``configs/*.toml``) or its TOML text. ``env``: one parameter
+    vector per obstacle (the shape's, e.g. ``[cx, cy, l1, l2, theta]`` for an ellipse);
+    with as many vectors as the config has obstacles, obstacle ``j`` has the config's shape
+    ``j``, otherwise every obstacle has the shape of the config's first obstacle.
+    ``x0``: the initial state (``n``). The gains come from ``poles`` (``r`` poles applied
+    to every obstacle, finite, positive and at or above the validity bounds at ``x0``) or
+    from the trained alpha-net ``model_path`` (``model.json``). ``slack=True`` uses the
+    training QP with slack instead of the hard test-time QP.
+
+    Returns a dict of NumPy arrays, the columns of the CLI's CSV: ``t`` (T+1,), ``x``
+    (T+1, n), ``u_perf`` and ``u`` (T, M) (row ``t`` is held from sample ``t`` to
+    ``t + 1``), ``delta`` (T, m), ``h`` (T+1, m) (the true barrier at the samples, without
+    the margin), ``poles`` (m, r); and the scalars ``loss``, ``state_cost``,
+    ``slack_cost``, ``infeasible_steps``, ``min_h`` (the continuous-time minimum of ``h``),
+    ``min_h_step``, ``min_h_time``, ``min_h_obstacle``, ``audit_exact`` and ``violation``
+    (``min_h < 0``).
+
+    Raises :class:`SafetyViolation` (with the dict as ``.result``) when ``min_h < 0``,
+    ``ValueError`` for a bad config, obstacle, state, pole or model file.
+    """
+    source, is_path = _config(config)
+    envs = [_floats("env[%d]" % j, e) for j, e in enumerate(env)]
+    model = None if model_path is None else os.fspath(model_path)
+    poles = None if poles is None else _floats("poles", poles)
+    result = _diffcbf._simulate(source, is_path, envs, _floats("x0", x0), poles, model, bool(slack))
+    if result["violation"]:
+        raise SafetyViolation(
+            f"safety violation: h = {result['min_h']:.6e} < 0 for obstacle #{result['min_h_obstacle'] + 1} "
+            f"in step {result['min_h_step']} (t = {result['min_h_time']:.6f} s)",
+            step=result["min_h_step"],
+            time=result["min_h_time"],
+            min_h=result["min_h"],
+            obstacle=result["min_h_obstacle"],
+            result=result,
+        )
+    return result
+
+
+def train(config, out_dir, iterations=None):
+    """Algorithm 1 from a config into the new run directory ``out_dir``, exactly as
+    ``cargo xtask train --config CONFIG --out OUT_DIR [--iterations N]``: writes
+    ``model.json``, ``checkpoint.json``, ``log.jsonl`` and the resolved ``config.toml``.
+
+    Returns ``{"iterations": N, "log": [...], "model": path, "checkpoint": path}`` where
+    ``log`` holds the per-iteration reports, the records of ``log.jsonl`` (``iteration``,
+    ``loss``, ``state_cost``, ``slack_cost``, ``grad_norm``, ``p_min``, ``p_max``).
+    Raises ``ValueError`` for a bad config or an ``out_dir`` that already holds a run,
+    ``RuntimeError`` if training fails.
+    """
+    source, is_path = _config(config)
+    if iterations is not None and (isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0):
+        raise ValueError(f"iterations = {iterations!r} is invalid: a non-negative integer")
+    out = Path(out_dir)
+    log, done = _diffcbf._train(source, is_path, os.fspath(out), iterations)
+    return {
+        "iterations": done,
+        "log": json.loads(log),
+        "model": str(out / "model.json"),
+        "checkpoint": str(out / "checkpoint.json"),
+    }
+
+
+def evaluate(config, model_path, out_dir=None, *, name=None):
+    """The evaluation of ``cargo xtask eval --config CONFIG --model MODEL --out OUT_DIR``:
+    Ours, the best constant poles, random valid gains and the per-environment optimum on the
+    config's test set, with the continuous-time safety audit. Writes ``eval.json``,
+    ``eval.md``, ``episodes.json``, ``constant.json``, ``config.toml`` and
+    ``figures/ours_vs_optimum.svg`` under ``out_dir`` (a temporary directory, removed
+    afterwards, when ``None``).
+
+    Returns ``{"report": ..., "episodes": [...]}``: the contents of ``eval.json`` (the
+    scenario row: ``ours``, ``constant``, ``random``, ``optimal`` statistics, ``safety``,
+    ...) and of ``episodes.json`` (every method's result on every test episode). ``name``
+    is the scenario name in the report (default: the config file's stem, or
+    ``"scenario"``).
+
+    Raises :class:`SafetyViolation` (with the dict as ``.result``) when any method's episode
+    has ``h < 0`` over continuous time, ``ValueError`` for a bad config or model.
+    """
+    source, is_path = _config(config)
+    if name is None:
+        name = Path(source).stem if is_path else "scenario"
+    model = os.fspath(model_path)
+    if out_dir is None:
+        with tempfile.TemporaryDirectory() as tmp:
+            report, episodes = _diffcbf._evaluate(source, is_path, model, tmp, name)
+    else:
+        report, episodes = _diffcbf._evaluate(source, is_path, model, os.fspath(out_dir), name)
+    result = {"report": json.loads(report), "episodes": json.loads(episodes)}
+    safety = result["report"]["safety"]
+    if safety["violations"] > 0:
+        worst = min(
+            ((rec[method], rec["index"], method) for rec in result["episodes"] for method in ("ours", "constant", "random", "optimal")),
+            key=lambda item: item[0]["min_h"],
+        )
+        ev, index, method = worst
+        raise SafetyViolation(
+            f"safety violation: {safety['violations']} episodes with h < 0 over continuous time; "
+            f"the lowest, h = {ev['min_h']:.6e}, in test episode {index} ({method}), "
+            f"obstacle #{ev['min_h_obstacle'] + 1}, step {ev['min_h_step']} (t = {ev['min_h_time']:.6f} s)",
+            step=ev["min_h_step"],
+            time=ev["min_h_time"],
+            min_h=ev["min_h"],
+            obstacle=ev["min_h_obstacle"],
+            result=result,
+        )
+    return result
