@@ -1,0 +1,173 @@
+"""diffcbf.simulate, train and evaluate: the episode the CLI writes, bit for bit; the
+safety audit as an exception; training and evaluation results as the CLI's JSON; bad input.
+
+The fixture `fixtures/simulate_di.csv` was written by the Rust CLI with
+
+    cargo run --release -p xtask -- simulate --config configs/double_integrator.toml \\
+        --p 6,6 --env 0,0,6,6,0.3 --x0 -1.0,0.05,0,0 --out python/tests/fixtures/simulate_di.csv
+
+(shortest round-trip decimals, so every float parses back to its exact bits).
+"""
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import diffcbf
+
+ROOT = Path(__file__).resolve().parents[2]
+DI = ROOT / "configs" / "double_integrator.toml"
+FIXTURE = Path(__file__).parent / "fixtures" / "simulate_di.csv"
+
+# A short double-integrator task without the sampled-data row or margin: large poles let h
+# dip below zero between samples, which only the continuous-time audit sees.
+SMALL = """
+[system]
+order = 2
+[task]
+horizon = 2.0
+[ecbf]
+h_margin = 0.0
+sampled_data = false
+[net]
+hidden = [8]
+[train]
+iterations = 3
+envs = 4
+[eval]
+experiments = 8
+subtasks = 2
+"""
+ENV = [[0.0, 0.0, 6.0, 6.0, 0.3]]
+X0 = [-1.0, 0.05, 2.0, 0.0]
+
+
+def test_simulate_reproduces_the_cli_csv_bit_for_bit():
+    rows = FIXTURE.read_text().splitlines()
+    header = rows[0].split(",")
+    assert header == ["t", "x0", "x1", "x2", "x3", "u_perf0", "u_perf1", "u0", "u1", "delta0", "h0"]
+    table = [[float(v) if v else np.nan for v in row.split(",")] for row in rows[1:]]
+    table = np.array(table)
+    r = diffcbf.simulate(DI, [[0, 0, 6, 6, 0.3]], [-1.0, 0.05, 0, 0], poles=[6, 6])
+    steps = len(table) - 1
+    assert steps == 400
+    col = {name: j for j, name in enumerate(header)}
+    assert r["t"].tobytes() == table[:, col["t"]].tobytes()
+    assert r["x"].tobytes() == np.ascontiguousarray(table[:, col["x0"]:col["x3"] + 1]).tobytes()
+    assert r["u_perf"].tobytes() == np.ascontiguousarray(table[:-1, col["u_perf0"]:col["u_perf1"] + 1]).tobytes()
+    assert r["u"].tobytes() == np.ascontiguousarray(table[:-1, col["u0"]:col["u1"] + 1]).tobytes()
+    assert r["delta"].tobytes() == np.ascontiguousarray(table[:-1, col["delta0"]:col["delta0"] + 1]).tobytes()
+    assert r["h"].tobytes() == np.ascontiguousarray(table[:, col["h0"]:col["h0"] + 1]).tobytes()
+    assert np.isnan(table[-1, col["u0"]])
+    assert r["poles"].tolist() == [[6.0, 6.0]]
+    assert r["violation"] is False and r["min_h"] > 0.0 and r["audit_exact"] is True
+    # The continuous-time minimum is at most the smallest sampled h.
+    assert r["min_h"] <= r["h"].min()
+
+
+def test_simulate_accepts_the_config_as_text_and_as_str_path():
+    by_path = diffcbf.simulate(str(DI), ENV, [-1.0, 0.05, 0, 0], poles=[6, 6])
+    by_text = diffcbf.simulate(DI.read_text(), ENV, [-1.0, 0.05, 0, 0], poles=[6, 6])
+    assert by_path["x"].tobytes() == by_text["x"].tobytes()
+
+
+def test_a_violation_between_samples_raises_with_step_time_and_min_h():
+    safe = diffcbf.simulate(SMALL, ENV, X0, poles=[20.0, 20.0])
+    assert safe["min_h"] > 0.0
+    with pytest.raises(diffcbf.SafetyViolation) as caught:
+        diffcbf.simulate(SMALL, ENV, X0, poles=[50.0, 50.0])
+    e = caught.value
+    assert isinstance(e, RuntimeError)
+    assert e.min_h < 0.0 and e.obstacle == 0
+    assert e.step == e.result["min_h_step"] and e.time == e.result["min_h_time"]
+    assert e.step * 0.02 <= e.time <= (e.step + 1) * 0.02
+    assert e.result["violation"] is True and e.result["min_h"] == e.min_h
+    # The audit's minimum over continuous time is below every sampled h.
+    assert e.min_h < e.result["h"].min()
+    assert re.match(r"safety violation: h = -\d\.\d+e-\d+ < 0 for obstacle #1 in step \d+ \(t = ", str(e))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"poles": [3.0, 3.0]}, "poles: p1 = 3 is below its validity bound b1 = 4.885643 for obstacle #1"),
+        ({"poles": [6.0]}, "poles: the system has relative degree r = 2, got 1 poles"),
+        ({"poles": [6.0, -1.0]}, "poles: poles must be finite and positive, got -1"),
+        ({"poles": [6.0, 6.0], "x0": [0.0, 0.0, 0.0]}, "x0: the config's system has n = 4 states, got 3"),
+        ({"poles": [6.0, 6.0], "x0": [0.0, 0.0, 0.0, 0.0]}, "x0 starts inside or on obstacle #1"),
+        ({"poles": [6.0, 6.0], "env": [[0.0, 0.0, -6.0, 6.0, 0.3]]}, "env[0] = [0.0, 0.0, -6.0, 6.0, 0.3]: "),
+        ({}, "give poles=[p1, .., pr] or model_path=FILE"),
+        ({"poles": [6.0, 6.0], "model_path": "model.json"}, "give either poles or model_path, not both"),
+    ],
+)
+def test_bad_simulate_arguments_are_value_errors_naming_them(kwargs, message):
+    args = {"env": ENV, "x0": X0, **kwargs}
+    with pytest.raises(ValueError, match=re.escape(message)):
+        diffcbf.simulate(SMALL, **args)
+
+
+def test_a_bad_config_names_the_field():
+    with pytest.raises(ValueError, match=re.escape("task.dt")):
+        diffcbf.simulate(SMALL.replace("horizon = 2.0", "horizon = 2.0\ndt = -1.0"), ENV, X0, poles=[6, 6])
+    with pytest.raises(ValueError, match="no_such_config.toml"):
+        diffcbf.simulate("no_such_config.toml", ENV, X0, poles=[6, 6])
+    with pytest.raises(TypeError, match="config must be a path or TOML text"):
+        diffcbf.simulate(3, ENV, X0, poles=[6, 6])
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    return out, diffcbf.train(SMALL, out)
+
+
+def test_train_writes_the_cli_files_and_returns_the_log(run):
+    out, result = run
+    assert result["iterations"] == 3
+    assert [r["iteration"] for r in result["log"]] == [0, 1, 2]
+    assert set(result["log"][0]) == {"iteration", "loss", "state_cost", "slack_cost", "grad_norm", "p_min", "p_max"}
+    written = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    assert written == result["log"]
+    for name in ("model.json", "checkpoint.json", "config.toml"):
+        assert (out / name).is_file()
+    assert result["model"] == str(out / "model.json")
+
+
+def test_train_is_deterministic_and_refuses_an_existing_run(run, tmp_path):
+    out, result = run
+    again = diffcbf.train(SMALL, tmp_path / "again")
+    assert again["log"] == result["log"]
+    assert (tmp_path / "again" / "model.json").read_bytes() == (out / "model.json").read_bytes()
+    with pytest.raises(ValueError, match="already holds a training run"):
+        diffcbf.train(SMALL, out)
+    longer = diffcbf.train(SMALL, tmp_path / "longer", iterations=5)
+    assert longer["iterations"] == 5 and longer["log"][:3] == result["log"]
+    with pytest.raises(ValueError, match="iterations = -1 is invalid"):
+        diffcbf.train(SMALL, tmp_path / "bad", iterations=-1)
+
+
+def test_simulate_with_the_trained_model(run):
+    out, _ = run
+    r = diffcbf.simulate(SMALL, ENV, X0, model_path=out / "model.json")
+    assert r["poles"].shape == (1, 2) and np.all(r["poles"] > 0.0)
+    with pytest.raises(ValueError, match=re.escape(str(out / "model.json"))):
+        diffcbf.simulate(ROOT / "configs" / "quadruple_integrator.toml", ENV, [-1.0, 0.05] + [0.0] * 6, model_path=out / "model.json")
+
+
+def test_evaluate_returns_the_cli_json(run, tmp_path):
+    out, _ = run
+    result = diffcbf.evaluate(SMALL, out / "model.json", tmp_path / "eval")
+    report = result["report"]
+    assert report == json.loads((tmp_path / "eval" / "eval.json").read_text())
+    assert result["episodes"] == json.loads((tmp_path / "eval" / "episodes.json").read_text())
+    assert report["experiments"] == 8 and report["subtasks"] == 2 and report["name"] == "scenario"
+    assert len(result["episodes"]) == 8
+    assert report["safety"]["violations"] == 0
+    assert report["safety"]["min_h"] == min(
+        rec[m]["min_h"] for rec in result["episodes"] for m in ("ours", "constant", "random", "optimal")
+    )
+    # Without out_dir the files go to a temporary directory; the results are the same.
+    assert diffcbf.evaluate(SMALL, out / "model.json")["report"] == report
