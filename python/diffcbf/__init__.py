@@ -14,11 +14,12 @@ safety violation raises ``SafetyViolation``. Arrays are NumPy ``float64``. The t
 wrapper ``diffcbf.torch.EcbfQpLayer`` is importable where torch is installed.
 """
 
-from ._diffcbf import FALLBACK_ZETA, __version__, ecbf_qp, ecbf_qp_vjp
+from ._diffcbf import FALLBACK_ZETA, SafetyFilter, __version__, ecbf_qp, ecbf_qp_vjp
 from .pipeline import SafetyViolation, evaluate, simulate, train
 
 __all__ = [
     "FALLBACK_ZETA",
+    "SafetyFilter",
     "SafetyViolation",
     "__version__",
     "ecbf_qp",

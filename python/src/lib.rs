@@ -11,6 +11,7 @@
 
 mod args;
 mod batch;
+mod filter;
 mod limits;
 mod pipeline;
 mod qp;
@@ -22,5 +23,6 @@ use pyo3::prelude::*;
 fn _diffcbf(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("__version__", env!("CARGO_PKG_VERSION"))?;
     qp::register(module)?;
-    pipeline::register(module)
+    pipeline::register(module)?;
+    filter::register(module)
 }
