@@ -18,7 +18,7 @@
 //! the limits.
 //!
 //! The systems are the ones configs build: integrator chains of order `r` in `dim`
-//! dimensions (the table of [`chains`]) and the unicycle; each is a monomorphised
+//! dimensions (the table of the `chains!` macro) and the unicycle; each is a monomorphised
 //! [`ecbf::SafetyFilter`] behind the object-safe [`DynFilter`].
 
 use ecbf::dynamics::{IntegratorChain, System, Unicycle};
@@ -77,7 +77,9 @@ fn array<const K: usize>(name: &'static str, v: &[f64]) -> ecbf::Result<[f64; K]
     })
 }
 
-impl<Sys: System<N, M>, const N: usize, const M: usize> DynFilter for SafetyFilter<Sys, Shape, N, M> {
+impl<Sys: System<N, M>, const N: usize, const M: usize> DynFilter
+    for SafetyFilter<Sys, Shape, N, M>
+{
     fn n(&self) -> usize {
         N
     }
@@ -196,7 +198,9 @@ impl PySafetyFilter {
     ) -> PyResult<Self> {
         let m = params.len();
         if m == 0 {
-            return Err(bad("params: give one parameter vector per barrier (got none)"));
+            return Err(bad(
+                "params: give one parameter vector per barrier (got none)",
+            ));
         }
         if shapes.len() != m && shapes.len() != 1 {
             return Err(bad(format!(
@@ -300,7 +304,10 @@ impl PySafetyFilter {
         info.set_item("delta", output(py, s.delta, &[m])?)?;
         let flags = |set: &[usize], len: usize| (0..len).map(|j| set.contains(&j)).collect();
         info.set_item("active", output::<bool>(py, flags(&s.active, m), &[m])?)?;
-        info.set_item("saturated", output::<bool>(py, flags(&s.saturated, mi), &[mi])?)?;
+        info.set_item(
+            "saturated",
+            output::<bool>(py, flags(&s.saturated, mi), &[mi])?,
+        )?;
         info.set_item("infeasible", s.infeasible)?;
         info.set_item("A", output(py, s.a, &[m, mi])?)?;
         info.set_item("b", output(py, s.b, &[m])?)?;

@@ -151,7 +151,9 @@ fn _simulate<'py>(
         )));
     }
     if let Some(v) = x0.iter().find(|v| !v.is_finite()) {
-        return Err(bad(format!("x0: entries must be finite, got {v} in {x0:?}")));
+        return Err(bad(format!(
+            "x0: entries must be finite, got {v} in {x0:?}"
+        )));
     }
     let margin = cfg.ecbf().h_margin;
     for (j, e) in envs.iter().enumerate() {
