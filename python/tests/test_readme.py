@@ -49,3 +49,12 @@ def test_readme_example_prints_what_it_says(code, monkeypatch):
     with contextlib.redirect_stdout(out):
         exec(compile(code, str(README), "exec"), {})
     assert out.getvalue().splitlines() == expected
+
+
+def test_the_root_readme_section_runs(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    text = (README.parent / "README_SECTION.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    scope = {}
+    exec(compile(code, "README_SECTION.md", "exec"), scope)
+    assert scope["ep"]["violation"] is False and scope["info"]["active"].tolist() == [True]
