@@ -34,6 +34,13 @@ SCRIPT = textwrap.dedent(
             h.update(x.tobytes())
         for x in diffcbf.ecbf_qp_vjp(u_perf, A, b, u_bar, zeta):
             h.update(x.tobytes())
+        # Limits shared by the batch: their gradient is a sum over every chunk.
+        lim = {"u_min": np.array([-0.5, -1.0]), "u_max": np.full(u_perf.shape, 0.75)}
+        u, info = diffcbf.ecbf_qp(u_perf, A, b, zeta, **lim)
+        for x in (u, info["mu_lower"], info["mu_upper"], info["active_lower"], info["active_upper"]):
+            h.update(x.tobytes())
+        for x in diffcbf.ecbf_qp_vjp(u_perf, A, b, u_bar, zeta, **lim):
+            h.update(x.tobytes())
     # Two hard rows whose solution u_0 = 1e320 overflows in instances 1500 and 4000.
     u_perf, A, b = random_batch(47, %d, 2, 2)
     A[[1500, 4000]] = [[1e-160, 0.0], [0.0, 1e-160]]
