@@ -5,9 +5,12 @@
 //! Layout, so that more bindings slot in beside the existing ones: `args` converts and
 //! checks NumPy inputs and builds outputs, `batch` runs independent instances on the
 //! rayon pool with thread-count-independent results and errors, and each binding module
-//! (today `qp`: the ECBF-QP `min |u - u_perf|^2 + zeta |delta|^2  s.t.
-//! A u + b + delta >= 0` of `diffqp`, forward and vector-Jacobian product) registers its
-//! functions in `_diffcbf`. The GIL is released while a batch is solved.
+//! registers its functions in `_diffcbf`: `qp` (the ECBF-QP `min |u - u_perf|^2 +
+//! zeta |delta|^2  s.t.  A u + b + delta >= 0, u_min <= u <= u_max` of `diffqp`, forward
+//! and vector-Jacobian product, with `limits` checking the box), `filter` (the safety
+//! filter of `ecbf`) and `pipeline` (one episode, training and evaluation through
+//! `trainer` and `eval`). The GIL is released while a batch, an episode, a training run or
+//! an evaluation runs.
 
 mod args;
 mod batch;
