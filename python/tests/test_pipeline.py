@@ -171,3 +171,21 @@ def test_evaluate_returns_the_cli_json(run, tmp_path):
     )
     # Without out_dir the files go to a temporary directory; the results are the same.
     assert diffcbf.evaluate(SMALL, out / "model.json")["report"] == report
+
+
+def test_evaluate_raises_on_a_violation_with_the_report(run, tmp_path):
+    # Random valid poles up to 200 above their bounds: the random baseline's large poles
+    # leave h < 0 between samples in some test episodes.
+    out, _ = run
+    wide = SMALL.replace("subtasks = 2", "subtasks = 2\nrandom_width = 200.0")
+    with pytest.raises(diffcbf.SafetyViolation) as caught:
+        diffcbf.evaluate(wide, out / "model.json", tmp_path / "eval")
+    e = caught.value
+    report, episodes = e.result["report"], e.result["episodes"]
+    assert report["safety"]["violations"] > 0
+    assert e.min_h == report["safety"]["min_h"] < 0.0
+    worst = [rec[m] for rec in episodes for m in ("ours", "constant", "random", "optimal") if rec[m]["min_h"] == e.min_h]
+    assert worst and (worst[0]["min_h_step"], worst[0]["min_h_time"]) == (e.step, e.time)
+    assert re.search(r"safety violation: \d+ episodes with h < 0 over continuous time; the lowest, h = -", str(e))
+    # As with the CLI, the reports are written before the violation is reported.
+    assert json.loads((tmp_path / "eval" / "eval.json").read_text()) == report
