@@ -54,14 +54,16 @@ def _floats(name, value):
         raise TypeError(f"{name} must be a sequence of numbers, got {value!r}") from None
 
 
-def simulate(config, env, x0, *, poles=None, model_path=None, slack=False):
+def simulate(config, env=None, x0=None, *, poles=None, model_path=None, slack=False, test_episode=0):
     """One test-time episode, exactly as ``cargo xtask simulate`` runs it.
 
     ``config``: a config file (``configs/*.toml``) or its TOML text. ``env``: one parameter
     vector per obstacle (the shape's, e.g. ``[cx, cy, l1, l2, theta]`` for an ellipse);
     with as many vectors as the config has obstacles, obstacle ``j`` has the config's shape
     ``j``, otherwise every obstacle has the shape of the config's first obstacle.
-    ``x0``: the initial state (``n``). The gains come from ``poles`` (``r`` poles applied
+    ``x0``: the initial state (``n``). Without ``env`` and ``x0`` the episode is test
+    episode ``test_episode`` of the config (one of the ``eval.experiments`` episodes that
+    ``cargo xtask eval`` evaluates). The gains come from ``poles`` (``r`` poles applied
     to every obstacle, finite, positive and at or above the validity bounds at ``x0``) or
     from the trained alpha-net ``model_path`` (``model.json``). ``slack=True`` uses the
     training QP with slack instead of the hard test-time QP.
@@ -78,10 +80,13 @@ def simulate(config, env, x0, *, poles=None, model_path=None, slack=False):
     ``ValueError`` for a bad config, obstacle, state, pole or model file.
     """
     source, is_path = _config(config)
-    envs = [_floats("env[%d]" % j, e) for j, e in enumerate(env)]
+    envs = None if env is None else [_floats("env[%d]" % j, e) for j, e in enumerate(env)]
+    x0 = None if x0 is None else _floats("x0", x0)
     model = None if model_path is None else os.fspath(model_path)
     poles = None if poles is None else _floats("poles", poles)
-    result = _diffcbf._simulate(source, is_path, envs, _floats("x0", x0), poles, model, bool(slack))
+    if isinstance(test_episode, bool) or not isinstance(test_episode, int) or test_episode < 0:
+        raise ValueError(f"test_episode = {test_episode!r} is invalid: a non-negative integer")
+    result = _diffcbf._simulate(source, is_path, envs, x0, poles, model, bool(slack), test_episode)
     if result["violation"]:
         raise SafetyViolation(
             f"safety violation: h = {result['min_h']:.6e} < 0 for obstacle #{result['min_h_obstacle'] + 1} "

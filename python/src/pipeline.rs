@@ -120,20 +120,38 @@ fn episode_poles(
 }
 
 /// One test-time episode, as `cargo xtask simulate` runs it; see `diffcbf.simulate`.
+/// Without `envs` and `x0` the episode is test episode `test_episode` of the config (the
+/// `eval.experiments` episodes `cargo xtask eval` evaluates).
 #[pyfunction]
-#[pyo3(signature = (config_source, config_is_path, envs, x0, poles, model, slack))]
+#[pyo3(signature = (config_source, config_is_path, envs, x0, poles, model, slack, test_episode))]
 #[allow(clippy::too_many_arguments)]
 fn _simulate<'py>(
     py: Python<'py>,
     config_source: &str,
     config_is_path: bool,
-    envs: Vec<Vec<f64>>,
-    x0: Vec<f64>,
+    envs: Option<Vec<Vec<f64>>>,
+    x0: Option<Vec<f64>>,
     poles: Option<Vec<f64>>,
     model: Option<PathBuf>,
     slack: bool,
+    test_episode: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cfg = config(config_source, config_is_path)?;
+    let (envs, x0) = match (envs, x0) {
+        (Some(envs), Some(x0)) => (envs, x0),
+        (None, None) => {
+            let mut set = eval::protocol::test_set(&cfg).map_err(failed)?;
+            let count = set.len();
+            if test_episode >= count {
+                return Err(bad(format!(
+                    "test_episode = {test_episode} is invalid: the config's test set has {count} episodes (eval.experiments)"
+                )));
+            }
+            let e = set.swap_remove(test_episode);
+            (e.envs, e.x0)
+        }
+        _ => return Err(bad("give both env and x0, or neither (a test episode of the config)")),
+    };
     if envs.is_empty() {
         return Err(bad("env: give at least one obstacle"));
     }

@@ -160,6 +160,19 @@ def test_simulate_with_the_trained_model(run):
 def test_evaluate_returns_the_cli_json(run, tmp_path):
     out, _ = run
     result = diffcbf.evaluate(SMALL, out / "model.json", tmp_path / "eval")
+    # simulate without env and x0 runs the config's test episodes: Ours' loss, poles and
+    # audit there are the evaluation's, bit for bit.
+    for k in (0, 5):
+        ep = diffcbf.simulate(SMALL, model_path=out / "model.json", test_episode=k)
+        rec = result["episodes"][k]
+        assert rec["index"] == k
+        assert ep["x"][0].tolist() == rec["x0"]
+        assert ep["loss"] == rec["ours"]["loss"] and ep["min_h"] == rec["ours"]["min_h"]
+        assert ep["poles"].ravel().tolist() == rec["ours"]["p"]
+    with pytest.raises(ValueError, match=re.escape("test_episode = 8 is invalid: the config's test set has 8 episodes")):
+        diffcbf.simulate(SMALL, model_path=out / "model.json", test_episode=8)
+    with pytest.raises(ValueError, match=re.escape("give both env and x0, or neither")):
+        diffcbf.simulate(SMALL, ENV, model_path=out / "model.json")
     report = result["report"]
     assert report == json.loads((tmp_path / "eval" / "eval.json").read_text())
     assert result["episodes"] == json.loads((tmp_path / "eval" / "episodes.json").read_text())
