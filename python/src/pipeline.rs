@@ -150,7 +150,11 @@ fn _simulate<'py>(
             let e = set.swap_remove(test_episode);
             (e.envs, e.x0)
         }
-        _ => return Err(bad("give both env and x0, or neither (a test episode of the config)")),
+        _ => {
+            return Err(bad(
+                "give both env and x0, or neither (a test episode of the config)",
+            ));
+        }
     };
     if envs.is_empty() {
         return Err(bad("env: give at least one obstacle"));
