@@ -167,3 +167,29 @@ proptest! {
         }
     }
 }
+
+/// A one-row value `a . u_perf + b` that overflows to `-inf` from finite data (the row
+/// wants a multiplier) is an error naming it, never `u = u_perf` with `lambda = 0`; ten
+/// times smaller data is solved exactly.
+#[test]
+fn an_overflowing_row_value_is_an_error_not_u_perf() {
+    for mode in [Mode::Hard, Mode::Slack(1e3)] {
+        let mut qp = EcbfQp::new(2, 1).unwrap();
+        let err = qp
+            .solve(&[-1e308, 0.0], &[1.0, 0.0], &[-1e308], mode, None)
+            .unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "a . u_perf + b[0] is out of the range of f64 after scaling: -inf"
+        );
+        let sol = qp
+            .solve(&[-1e307, 0.0], &[1.0, 0.0], &[-1e307], mode, None)
+            .unwrap();
+        if mode == Mode::Hard {
+            // The row a . u + b >= 0 binds: u_0 = -b = 1e307.
+            assert_eq!(sol.u(), &[1e307, 0.0]);
+        } else {
+            assert!(sol.u()[0] > -1e307 && sol.lambda()[0] > 0.0, "{sol:?}");
+        }
+    }
+}

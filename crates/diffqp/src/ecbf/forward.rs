@@ -198,6 +198,15 @@ impl EcbfQp {
             magnitude += 2.0 * (ai * u_perf[i]).abs();
             aa += ai * ai;
         }
+        // The row value at u_perf must be a number: with `a . u_perf` and `b` near the top
+        // of f64 it overflows to +-inf and the tests below would compare inf with inf.
+        if !(r.is_finite() && magnitude.is_finite()) {
+            return Err(QpError::Range {
+                name: "a . u_perf + b",
+                index: 0,
+                value: if r.is_nan() { magnitude } else { r },
+            });
+        }
         let mass = 0.5 * aa + c * c * inv2z;
         let (mut lambda, mut delta, mut pull) = (0.0, 0.0, 0.0);
         if -r > self.settings.feasibility_tol * magnitude {
