@@ -7,7 +7,7 @@
 //! and the global per-environment optimum on the test set with the continuous-time safety
 //! audit, and writes `benchmark.json` (deterministic for a given protocol), `benchmark.md`,
 //! `episodes/`, `models/`, `config/` and `figures/` under `--out` (default
-//! `results/benchmark`). Exit status: 0 on success, 1 when the run fails, 2 for a bad flag
+//! `results/benchmark`; one that already holds files needs `--force`). Exit status: 0 on success, 1 when the run fails, 2 for a bad flag
 //! or config file, 3 when the audit finds `h < 0` in any episode of any method.
 
 use std::path::PathBuf;
@@ -16,7 +16,7 @@ use std::process::ExitCode;
 use eval::BenchmarkConfig;
 
 use crate::reproduce::{on_progress, progress_bar};
-use crate::util::{EXIT_VIOLATION, check_out};
+use crate::util::{EXIT_VIOLATION, check_fresh, check_out};
 
 /// Arguments of `cargo xtask benchmark`.
 #[derive(clap::Args)]
@@ -27,6 +27,9 @@ pub struct BenchmarkArgs {
     /// Output directory.
     #[arg(long, value_name = "DIR", default_value = "results/benchmark")]
     out: PathBuf,
+    /// Replace the files of an `--out` that already holds some.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Runs `cargo xtask benchmark`.
@@ -34,6 +37,10 @@ pub fn run(args: &BenchmarkArgs) -> ExitCode {
     if let Some(c) = &args.config
         && let Err(e) = check_out("--out", &args.out, true, &[("--config", c.as_path())])
     {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
+    if let Err(e) = check_fresh("--out", &args.out, args.force) {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }

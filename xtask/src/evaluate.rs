@@ -7,7 +7,8 @@
 //! and prints the table. A config with several obstacles evaluates the net once per
 //! obstacle constraint. Exit status 2 for a bad flag, config or model file (or an `--out`
 //! that contains them), 1 if the evaluation fails, 3 when the audit finds `h < 0` in any
-//! method's episode (the reports are written, stderr says where).
+//! method's episode (the reports are written, stderr says where). An `--out` that already
+//! holds files needs `--force`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,7 +16,7 @@ use std::process::ExitCode;
 use alphanet::AlphaNet;
 
 use crate::reproduce::{on_progress, progress_bar};
-use crate::util::{EXIT_VIOLATION, check_out};
+use crate::util::{EXIT_VIOLATION, check_fresh, check_out};
 
 /// Arguments of `cargo xtask eval`.
 #[derive(clap::Args)]
@@ -29,6 +30,9 @@ pub struct EvalArgs {
     /// Output directory.
     #[arg(long, value_name = "DIR", default_value = "results/eval")]
     out: PathBuf,
+    /// Replace the files of an `--out` that already holds some.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Runs `cargo xtask eval`.
@@ -41,7 +45,9 @@ pub fn run(args: &EvalArgs) -> ExitCode {
             ("--config", args.config.as_path()),
             ("--model", args.model.as_path()),
         ],
-    ) {
+    )
+    .and_then(|()| check_fresh("--out", &args.out, args.force))
+    {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }

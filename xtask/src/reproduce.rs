@@ -6,7 +6,7 @@
 //! replaces it. They train what they need, evaluate Ours, Random and the per-environment
 //! optimum with the continuous-time safety audit, and write the reports, configs, models
 //! and figures under `--out` (default `results`). `reproduce-paper` adds both ablations
-//! and Figure 5.
+//! and Figure 5. An `--out` that already holds files needs `--force`.
 //!
 //! Progress: an indicatif bar on stderr when it is a terminal (hidden otherwise). Stdout:
 //! the table beside the paper's, the checks and where the time went. Exit status: 0 when
@@ -30,6 +30,9 @@ pub struct ReproduceTable1Args {
     /// Output directory.
     #[arg(long, value_name = "DIR", default_value = "results")]
     out: PathBuf,
+    /// Replace the files of an `--out` that already holds some.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Arguments of `cargo xtask reproduce-paper`.
@@ -41,16 +44,19 @@ pub struct ReproducePaperArgs {
     /// Output directory.
     #[arg(long, value_name = "DIR", default_value = "results")]
     out: PathBuf,
+    /// Replace the files of an `--out` that already holds some.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Runs `cargo xtask reproduce-table1`.
 pub fn run_table1(args: &ReproduceTable1Args) -> ExitCode {
-    run(args.config.as_deref(), &args.out, false)
+    run(args.config.as_deref(), &args.out, args.force, false)
 }
 
 /// Runs `cargo xtask reproduce-paper`.
 pub fn run_paper(args: &ReproducePaperArgs) -> ExitCode {
-    run(args.config.as_deref(), &args.out, true)
+    run(args.config.as_deref(), &args.out, args.force, true)
 }
 
 fn load_config(path: Option<&Path>) -> Result<Table1Config, eval::Error> {
@@ -101,7 +107,7 @@ pub(crate) fn on_progress(bar: &ProgressBar) -> impl FnMut(Progress) + '_ {
     }
 }
 
-fn run(config: Option<&Path>, out: &Path, paper: bool) -> ExitCode {
+fn run(config: Option<&Path>, out: &Path, force: bool, paper: bool) -> ExitCode {
     let cfg = match load_config(config) {
         Ok(c) => c,
         Err(e) => {
@@ -109,6 +115,13 @@ fn run(config: Option<&Path>, out: &Path, paper: bool) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    let inputs: Vec<(&str, &Path)> = config.iter().map(|c| ("--config", *c)).collect();
+    if let Err(e) = crate::util::check_out("--out", out, true, &inputs)
+        .and_then(|()| crate::util::check_fresh("--out", out, force))
+    {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let bar = progress_bar();
     let result = {
         let mut cb = on_progress(&bar);

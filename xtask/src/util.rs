@@ -99,3 +99,29 @@ pub fn check_out(
     }
     Ok(())
 }
+
+/// Refuses an output directory (`flag` names it) that already holds files unless `force`:
+/// a second run would silently replace results (or another command's run) there.
+pub fn check_fresh(flag: &str, out: &std::path::Path, force: bool) -> Result<(), String> {
+    if out.is_file() {
+        return Err(format!(
+            "{flag} {} is a file, not a directory",
+            out.display()
+        ));
+    }
+    if force {
+        return Ok(());
+    }
+    let first = std::fs::read_dir(out)
+        .ok()
+        .and_then(|mut entries| entries.next())
+        .and_then(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned());
+    match first {
+        Some(name) => Err(format!(
+            "{flag} {} already holds files (e.g. {name}): choose another directory, or give --force to replace what this command writes there",
+            out.display()
+        )),
+        None => Ok(()),
+    }
+}

@@ -50,6 +50,50 @@ fn a_small_protocol_runs_and_writes_its_files() {
         assert!(out.join(f).is_file(), "{f}");
     }
     assert!(!out.join("figures").exists());
+
+    // A second run into the same directory is refused and changes nothing; --force replaces.
+    let before = std::fs::read(out.join("benchmark.json")).unwrap();
+    std::fs::write(out.join("benchmark.json"), b"mine").unwrap();
+    let o = xtask(&["benchmark", "--config", s(&protocol), "--out", s(&out)]);
+    assert_bad(&o, &["--out", "already holds files", "--force"]);
+    assert_eq!(std::fs::read(out.join("benchmark.json")).unwrap(), b"mine");
+    let o = xtask(&[
+        "benchmark",
+        "--config",
+        s(&protocol),
+        "--out",
+        s(&out),
+        "--force",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", common::stderr(&o));
+    assert_eq!(std::fs::read(out.join("benchmark.json")).unwrap(), before);
+}
+
+/// `eval` and `reproduce-table1` into a directory that holds a training run are refused
+/// (exit 2) and leave every file as it was.
+#[test]
+fn eval_and_reproduce_never_replace_a_run_without_force() {
+    let dir = tmp("bench-no-replace");
+    let run = dir.join("run");
+    let trained = common::train_small_model(&run);
+    // The model outside the run, so that only the run's files stand in the way.
+    let model = dir.join("model.json");
+    std::fs::copy(&trained, &model).unwrap();
+    let snapshot = common::snapshot(&run);
+    let o = xtask(&[
+        "eval",
+        "--config",
+        s(&config("double_integrator.toml")),
+        "--model",
+        s(&model),
+        "--out",
+        s(&run),
+    ]);
+    assert_bad(&o, &["--out", "already holds files", "--force"]);
+    assert_eq!(common::snapshot(&run), snapshot);
+    let o = xtask(&["reproduce-table1", "--out", s(&run)]);
+    assert_bad(&o, &["--out", "already holds files"]);
+    assert_eq!(common::snapshot(&run), snapshot);
 }
 
 #[test]

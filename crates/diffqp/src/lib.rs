@@ -67,7 +67,15 @@
 //! the range of f64. Nothing panics on user data.
 //!
 //! # Performance
-//! PERFORMANCE_TABLE
+//! Criterion medians (`cargo bench -p diffqp`) on a 2-core x86-64 machine shared with other
+//! jobs (so pessimistic), forward + backward:
+//!
+//! | bench id | median |
+//! |---|---|
+//! | `ecbf_qp/fwd_bwd/m1` (one row, 2 inputs) | 58.7 ns |
+//! | `ecbf_qp/fwd_bwd/m1_box` (one row and box limits on both inputs) | 112.5 ns |
+//! | `ecbf_qp/fwd_bwd/m32` (32 rows) | 4.69 us |
+//! | `dense_qp/fwd_bwd/n3_m3` | 518 ns |
 
 mod adjoint;
 pub mod dense;
