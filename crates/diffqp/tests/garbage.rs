@@ -174,7 +174,7 @@ proptest! {
 #[test]
 fn an_overflowing_row_value_is_an_error_not_u_perf() {
     for mode in [Mode::Hard, Mode::Slack(1e3)] {
-        let mut qp = EcbfQp::new(2, 1).unwrap();
+        let qp = EcbfQp::new(2, 1).unwrap();
         let err = qp
             .solve(&[-1e308, 0.0], &[1.0, 0.0], &[-1e308], mode, None)
             .unwrap_err();
