@@ -7,14 +7,16 @@ use common::{assert_bad, config, s, stdout, tmp, xtask};
 
 /// A protocol of one scaled-down scenario (the shipped wide-obstacles config) in `dir`.
 fn tiny_protocol(dir: &std::path::Path) -> std::path::PathBuf {
-    let scenario = std::fs::read_to_string(config("benchmark/wide_obstacles.toml"))
-        .unwrap()
-        .replace("iterations = 400", "iterations = 2")
-        .replace("envs = 30", "envs = 3")
-        .replace("experiments = 200", "experiments = 4")
-        .replace("subtasks = 4", "subtasks = 2");
-    std::fs::create_dir_all(dir).unwrap();
-    std::fs::write(dir.join("wide.toml"), scenario).unwrap();
+    common::edited_config(
+        "benchmark/wide_obstacles.toml",
+        &dir.join("wide.toml"),
+        &[
+            ("iterations = 400", "iterations = 2"),
+            ("envs = 30", "envs = 3"),
+            ("experiments = 200", "experiments = 4"),
+            ("subtasks = 4", "subtasks = 2"),
+        ],
+    );
     let path = dir.join("protocol.toml");
     std::fs::write(
         &path,
