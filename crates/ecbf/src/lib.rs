@@ -32,16 +32,16 @@
 //! entries of the state; vector-Jacobian products either return the gradient or **add**
 //! into the caller's buffer, as each function says.
 
-mod barrier;
+pub mod barrier;
 mod error;
-mod filter;
-mod gains;
-mod intersample;
+pub mod filter;
+pub mod gains;
+pub mod intersample;
 mod lie;
-mod row;
+pub mod row;
 pub mod sampled;
-mod shapes;
-mod validity;
+pub mod shapes;
+pub mod validity;
 
 pub use barrier::{Barrier, MAX_PARAMS, MAX_POS_DIM, Quadric};
 pub use diffqp;

@@ -73,7 +73,11 @@ pub struct Ellipse {
 }
 
 impl Ellipse {
-    /// The ellipse `e = [cx, cy, l1, l2, theta]`.
+    /// The ellipse `e = [cx, cy, l1, l2, theta]`: centre `c`, weights `l_i = 1 / a_i^2` of
+    /// the semi-axes `a_i` (a larger `l` is a smaller obstacle), and
+    /// `h(y) = (y - c)^T R^T diag(l1, l2) R (y - c) - 1` with `R = [[cos, -sin], [sin, cos]]`
+    /// of `theta`: the `l1` axis points along `(cos theta, -sin theta)`, so a positive `theta`
+    /// turns the ellipse clockwise (the unicycle's heading, by contrast, is counter-clockwise).
     ///
     /// # Errors
     /// [`Error::NonFiniteParameter`], [`Error::NonPositiveParameter`] for `l1`, `l2`.
