@@ -27,7 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pole_cap: 0.5 / dt,
         ..FilterConfig::default()
     };
-    let filter = SafetyFilter::new(car.clone(), obstacles.clone(), 2, &[4.0; 8], config)?
+    let filter = SafetyFilter::new(car, obstacles.clone(), 2, &[4.0; 8], config)?
         .with_limits([-2.0, -3.0], [2.0, 3.0])?;
     let mut x = [-1.5, 0.1, 0.0, 0.0];
     filter.check_start(&x)?;
