@@ -32,8 +32,16 @@
 //! whenever `h(y_0) > 0`, **whatever the poles, the obstacle and `dt`**.
 //!
 //! `psi -> +inf` as `s -> 0` (`h(y_0) > 0`), its critical points are the roots of
-//! `s P'(s) - r P(s)` (found exactly by the root isolation of [`crate::polynomial_min`]), so
-//! `b_s` is exact. For `r = 1` it is `(1 - KAPPA) h / dt`: at most a step `h -> KAPPA h`; for
+//! `s P'(s) - r P(s)`, a polynomial of degree `r - 1`, so `b_s` is exact: in closed form up
+//! to `r = 4` (the root of a line, the quadratic formula, a cubic's monotone pieces from
+//! the quadratic formula of its derivative with a bracketed Newton iteration in each) and
+//! by root isolation beyond (the methods and tolerances of [`crate::polynomial_min`]).
+//! `psi` is also evaluated at the stationary points of that polynomial, where rounding can
+//! hide a double root: `psi` anywhere in the step is at least its minimum, so more points
+//! only bring `b_s` closer to the exact minimum from above. What rounding leaves (relative
+//! `1e-16` of the terms of `psi`) is absorbed by the reserve `KAPPA (s / dt) h(y_0)` unless
+//! the terms of `P` exceed `h(y_0)` some `1e13` times. For `r = 1` it is
+//! `(1 - KAPPA) h / dt`: at most a step `h -> KAPPA h`; for
 //! `r = 2` with an approach `g_1 < 0` that would reach the tangent plane inside the step it
 //! is about `-g_1^2 / (2 h)`: brake at least `v^2 / (2 d)`.
 //!
@@ -53,7 +61,7 @@ use dynamics::System;
 use dynamics::ad::Dual;
 
 use crate::barrier::Barrier;
-use crate::intersample::real_roots;
+use crate::intersample::{MAX_POLY_DEGREE, critical_points};
 use crate::{MAX_ORDER, Result};
 
 /// The fraction of `h` the row guarantees at the end of a step (module docs).
@@ -131,25 +139,37 @@ where
         pc[j] = gj / FACT[j];
     }
     pc[1] -= KAPPA * h0 / dt;
+    let best = min_psi(&pc[..=deg], r, dt, critical_points);
+    best.b.is_finite().then_some(best)
+}
+
+/// `min_{0 < s <= dt} psi(s)` for `P = pc` (ascending) over `dt` and the critical points
+/// of `psi` that `points` returns (the roots of `s P'(s) - r P(s)` in `(0, dt)`, or a
+/// superset: `psi` anywhere in the step is at least its minimum).
+#[inline]
+fn min_psi<F>(pc: &[f64], r: usize, dt: f64, points: F) -> SampledRow
+where
+    F: Fn(&[f64], f64, f64, &mut [f64; MAX_POLY_DEGREE]) -> usize,
+{
     let psi = |s: f64| {
         let mut acc = 0.0;
-        for c in pc[..=deg].iter().rev() {
+        for c in pc.iter().rev() {
             acc = acc * s + c;
         }
         FACT[r] * acc / s.powi(r as i32)
     };
     // s P'(s) - r P(s) = sum_j (j - r) pc_j s^j.
     let mut crit = [0.0; MAX_ORDER + 1];
-    for j in 0..=deg {
-        crit[j] = (j as f64 - r as f64) * pc[j];
+    for (j, (c, p)) in crit.iter_mut().zip(pc).enumerate() {
+        *c = (j as f64 - r as f64) * p;
     }
     let mut best = SampledRow {
         b: psi(dt),
         s_min: dt,
         dt,
     };
-    let mut roots = [0.0; 2 * MAX_ORDER];
-    let n = real_roots(&crit[..=deg], 0.0, dt, &mut roots);
+    let mut roots = [0.0; MAX_POLY_DEGREE];
+    let n = points(&crit[..pc.len()], 0.0, dt, &mut roots);
     for &s in &roots[..n] {
         let v = psi(s);
         if s > 0.0 && v < best.b {
@@ -157,7 +177,7 @@ where
             best.s_min = s;
         }
     }
-    best.b.is_finite().then_some(best)
+    best
 }
 
 /// Vector-Jacobian product of [`sampled_row`]'s offset in the state, for the cotangent
@@ -205,4 +225,142 @@ where
     }
     crate::error::check_finite("sampled-data row gradient", &x_bar)?;
     Ok(x_bar)
+}
+
+#[cfg(test)]
+mod tests {
+    //! [`min_psi`] through the closed forms of [`critical_points`] (orders 1..4: the
+    //! critical polynomial `s P' - r P` has degree `r - 1`) against the generic root
+    //! search, on offsets built from the roots of that polynomial (inside the step, at its
+    //! end, double, triple, outside) and from raw `h`, `g_j` with zero leading terms.
+
+    use super::*;
+    use crate::intersample::sign_changes;
+    use proptest::prelude::*;
+
+    /// The rounding scale of `psi` at `s`: `r! sum |pc_j| s^j / s^r`.
+    fn psi_scale(pc: &[f64], r: usize, s: f64) -> f64 {
+        let terms: f64 = pc
+            .iter()
+            .enumerate()
+            .map(|(j, p)| p.abs() * s.powi(j as i32))
+            .sum();
+        FACT[r] * terms / s.powi(r as i32)
+    }
+
+    /// `P` (ascending, degree `max(1, r - 1)`) whose critical polynomial is
+    /// `k prod (s - rho_i)` for `r - 1` roots `rho_i = dt t_i`, signed so that its constant
+    /// term `-r h` is negative.
+    fn offset_from_roots(r: usize, t: &[f64], dt: f64) -> Vec<f64> {
+        let mut crit = vec![1.0];
+        for &ti in &t[..r - 1] {
+            let rho = dt * ti;
+            let mut next = vec![0.0; crit.len() + 1];
+            for (j, cj) in crit.iter().enumerate() {
+                next[j + 1] += cj;
+                next[j] -= rho * cj;
+            }
+            crit = next;
+        }
+        if crit[0] > 0.0 {
+            crit.iter_mut().for_each(|c| *c = -*c);
+        }
+        let mut pc: Vec<f64> = crit
+            .iter()
+            .enumerate()
+            .map(|(j, c)| c / (j as f64 - r as f64))
+            .collect();
+        pc.resize((r - 1).max(1) + 1, 0.0);
+        pc
+    }
+
+    /// Root positions `t` in step units: inside, at the end, repeated, outside, tiny.
+    fn root_t() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            Just(1.0),
+            Just(0.5),
+            0.0f64..1.0,
+            -1.0f64..2.0,
+            (-12.0f64..-1.0).prop_map(|e| 10f64.powf(e)),
+        ]
+    }
+
+    fn case() -> impl Strategy<Value = (usize, Vec<f64>, f64)> {
+        let dt = (-3.0f64..1.0).prop_map(|e| 10f64.powf(e));
+        let by_roots = (
+            2usize..=4,
+            prop::collection::vec(root_t(), 3),
+            prop::collection::vec(0usize..3, 3),
+            dt.clone(),
+        )
+            .prop_map(|(r, mut t, repeat, dt)| {
+                // A repeat index below i copies an earlier root: double and triple roots.
+                for i in 1..3 {
+                    if repeat[i] < i {
+                        t[i] = t[repeat[i]];
+                    }
+                }
+                (r, offset_from_roots(r, &t, dt), dt)
+            });
+        let raw = (
+            1usize..=4,
+            (-3.0f64..3.0).prop_map(|e| 10f64.powf(e)),
+            prop::collection::vec(prop_oneof![1 => Just(0.0), 3 => -50.0f64..50.0], 3),
+            dt,
+        )
+            .prop_map(|(r, h, g, dt)| {
+                let mut pc = vec![0.0; (r - 1).max(1) + 1];
+                pc[0] = h;
+                for j in 1..r {
+                    pc[j] = g[j - 1] / FACT[j];
+                }
+                pc[1] -= KAPPA * h / dt;
+                (r, pc, dt)
+            });
+        prop_oneof![by_roots, raw]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4096))]
+
+        #[test]
+        fn closed_forms_match_the_generic_search((r, pc, dt) in case()) {
+            prop_assume!(pc[0] > 0.0);
+            let fast = min_psi(&pc, r, dt, critical_points);
+            let generic = min_psi(&pc, r, dt, sign_changes);
+            let tol = 1e-12 * psi_scale(&pc, r, fast.s_min).max(psi_scale(&pc, r, generic.s_min));
+            prop_assert!(fast.s_min > 0.0 && fast.s_min <= dt);
+            prop_assert!(
+                fast.b <= generic.b + tol && generic.b <= fast.b + tol,
+                "closed form {fast:?} vs generic {generic:?} (tol {tol})"
+            );
+            let psi = |s: f64| FACT[r] * pc.iter().rev().fold(0.0, |a, c| a * s + c) / s.powi(r as i32);
+            let n = 4000;
+            for i in 1..=n {
+                let s = dt * i as f64 / n as f64;
+                let v = psi(s);
+                let tol = 1e-12 * psi_scale(&pc, r, s).max(psi_scale(&pc, r, fast.s_min));
+                prop_assert!(fast.b <= v + tol, "psi({s}) = {v} below b_s {fast:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn closed_forms_of_known_offsets() {
+        // r = 3, dt = 1: crit = -(s - 0.5)^2, P = 1/12 - s/2 + s^2: a double root, psi
+        // never rises, so the minimum is psi(dt) = 6 P(1) = 3.5 (psi(0.5) = 4).
+        let pc = offset_from_roots(3, &[0.5, 0.5], 1.0);
+        let m = min_psi(&pc, 3, 1.0, critical_points);
+        let psi_dt = 6.0 * pc.iter().rev().sum::<f64>();
+        assert!((psi_dt - 3.5).abs() < 1e-15);
+        assert_eq!((m.b, m.s_min), (psi_dt, 1.0));
+        // r = 3: crit = -(s - 0.25)(s - 0.75), P = 1/16 - s/2 + s^2: psi falls until 0.25,
+        // rises until 0.75 and falls again; its minimum is the smaller of psi(0.25) = 0 and
+        // psi(dt) = 3.375.
+        let pc = offset_from_roots(3, &[0.25, 0.75], 1.0);
+        let psi = |s: f64| 6.0 * (pc[0] + pc[1] * s + pc[2] * s * s) / (s * s * s);
+        let m = min_psi(&pc, 3, 1.0, critical_points);
+        assert_eq!((psi(0.25), psi(1.0)), (0.0, 3.375));
+        assert!(m.b.abs() < 1e-15 && (m.s_min - 0.25).abs() < 1e-15, "{m:?}");
+    }
 }
