@@ -496,9 +496,10 @@ where
             return Ok(());
         }
         let (a_bar, b_bar) = scratch;
-        let zeros = [0.0; diffqp::M_MAX];
+        // A static, not a local array: no zeroing per step.
+        static ZEROS: [f64; diffqp::M_MAX] = [0.0; diffqp::M_MAX];
         let delta_bar = if delta_bar.is_empty() {
-            &zeros[..sol.m()]
+            &ZEROS[..sol.m()]
         } else {
             delta_bar
         };

@@ -11,6 +11,11 @@
 //! | [`ConvexPolygon`] | 2 | vertices `[x_0, y_0, x_1, y_1, ...]` | `LSE_kappa(s_i(y)) - ln(V) / kappa` |
 //!
 //! Ellipse and ellipsoid weights are `l_i = 1 / a_i^2` for the semi-axes `a_i`.
+//!
+//! What depends on the parameters only (the ellipse's `Q`, `1 / radius^2`, the unit normal,
+//! the [`Quadric`] form the closed-form paths read) is computed once, by the constructor,
+//! which also validates the parameters; evaluating `h` at a state does only the
+//! state-dependent part.
 //! `R(theta) = [[cos, -sin], [sin, cos]]`, so the axis with weight `l1` points along
 //! `(cos theta, -sin theta)`: a positive `theta` turns the ellipse clockwise.
 //!
@@ -70,6 +75,7 @@ pub struct Ellipse {
     e: [f64; 5],
     /// `Q` row-major.
     q: [[f64; 2]; 2],
+    quad: Quadric,
 }
 
 impl Ellipse {
@@ -93,13 +99,21 @@ impl Ellipse {
         let (s, c) = e[4].sin_cos();
         let (l1, l2) = (e[2], e[3]);
         let q12 = (l2 - l1) * s * c;
-        Ok(Self {
-            e,
-            q: [
-                [l1 * c * c + l2 * s * s, q12],
-                [q12, l1 * s * s + l2 * c * c],
-            ],
-        })
+        let q = [
+            [l1 * c * c + l2 * s * s, q12],
+            [q12, l1 * s * s + l2 * c * c],
+        ];
+        let mut qq = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        qq[0][..2].copy_from_slice(&q[0]);
+        qq[1][..2].copy_from_slice(&q[1]);
+        let quad = Quadric {
+            dim: 2,
+            q: qq,
+            c: [e[0], e[1], 0.0],
+            g: [0.0; MAX_POS_DIM],
+            k: -1.0,
+        };
+        Ok(Self { e, q, quad })
     }
 
     /// [`Ellipse::new`] from a slice.
@@ -155,17 +169,9 @@ impl<const N: usize> Barrier<N> for Ellipse {
         true
     }
 
+    #[inline]
     fn quadric(&self) -> Option<Quadric> {
-        let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
-        q[0][..2].copy_from_slice(&self.q[0]);
-        q[1][..2].copy_from_slice(&self.q[1]);
-        Some(Quadric {
-            dim: 2,
-            q,
-            c: [self.e[0], self.e[1], 0.0],
-            g: [0.0; MAX_POS_DIM],
-            k: -1.0,
-        })
+        Some(self.quad)
     }
 
     fn name(&self) -> &'static str {
@@ -177,6 +183,7 @@ impl<const N: usize> Barrier<N> for Ellipse {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ellipsoid {
     e: [f64; 6],
+    quad: Quadric,
 }
 
 impl Ellipsoid {
@@ -198,8 +205,19 @@ impl Ellipsoid {
         for (name, v) in [("l1", e[3]), ("l2", e[4]), ("l3", e[5])] {
             positive("ellipsoid", name, v)?;
         }
+        let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        for (i, row) in q.iter_mut().enumerate() {
+            row[i] = e[3 + i];
+        }
         Ok(Self {
             e: [e[0], e[1], e[2], e[3], e[4], e[5]],
+            quad: Quadric {
+                dim: 3,
+                q,
+                c: [e[0], e[1], e[2]],
+                g: [0.0; MAX_POS_DIM],
+                k: -1.0,
+            },
         })
     }
 }
@@ -236,18 +254,9 @@ impl<const N: usize> Barrier<N> for Ellipsoid {
         true
     }
 
+    #[inline]
     fn quadric(&self) -> Option<Quadric> {
-        let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
-        for (i, row) in q.iter_mut().enumerate() {
-            row[i] = self.e[3 + i];
-        }
-        Some(Quadric {
-            dim: 3,
-            q,
-            c: [self.e[0], self.e[1], self.e[2]],
-            g: [0.0; MAX_POS_DIM],
-            k: -1.0,
-        })
+        Some(self.quad)
     }
 
     fn name(&self) -> &'static str {
@@ -260,6 +269,7 @@ impl<const N: usize> Barrier<N> for Ellipsoid {
 pub struct Ball<const D: usize> {
     theta: [f64; MAX_POS_DIM + 1],
     inv_r2: f64,
+    quad: Quadric,
 }
 
 /// A disc obstacle in the plane, `[cx, cy, radius]`.
@@ -288,9 +298,23 @@ impl<const D: usize> Ball<D> {
         positive(name, "radius", theta[D])?;
         let mut t = [0.0; MAX_POS_DIM + 1];
         t[..=D].copy_from_slice(theta);
+        let inv_r2 = 1.0 / (theta[D] * theta[D]);
+        let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        let mut c = [0.0; MAX_POS_DIM];
+        for i in 0..D {
+            q[i][i] = inv_r2;
+            c[i] = theta[i];
+        }
         Ok(Self {
             theta: t,
-            inv_r2: 1.0 / (theta[D] * theta[D]),
+            inv_r2,
+            quad: Quadric {
+                dim: D,
+                q,
+                c,
+                g: [0.0; MAX_POS_DIM],
+                k: -1.0,
+            },
         })
     }
 }
@@ -327,20 +351,9 @@ impl<const D: usize, const N: usize> Barrier<N> for Ball<D> {
         true
     }
 
+    #[inline]
     fn quadric(&self) -> Option<Quadric> {
-        let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
-        let mut c = [0.0; MAX_POS_DIM];
-        for i in 0..D {
-            q[i][i] = self.inv_r2;
-            c[i] = self.theta[i];
-        }
-        Some(Quadric {
-            dim: D,
-            q,
-            c,
-            g: [0.0; MAX_POS_DIM],
-            k: -1.0,
-        })
+        Some(self.quad)
     }
 
     fn name(&self) -> &'static str {
@@ -353,6 +366,7 @@ impl<const D: usize, const N: usize> Barrier<N> for Ball<D> {
 pub struct HalfSpace<const D: usize> {
     theta: [f64; MAX_POS_DIM + 1],
     unit: [f64; MAX_POS_DIM],
+    quad: Quadric,
 }
 
 /// A wall in the plane, `[nx, ny, offset]`: safe where `n . y >= offset |n|`.
@@ -385,7 +399,17 @@ impl<const D: usize> HalfSpace<D> {
         for i in 0..D {
             unit[i] = theta[i] / norm;
         }
-        Ok(Self { theta: t, unit })
+        Ok(Self {
+            theta: t,
+            unit,
+            quad: Quadric {
+                dim: D,
+                q: [[0.0; MAX_POS_DIM]; MAX_POS_DIM],
+                c: [0.0; MAX_POS_DIM],
+                g: unit,
+                k: -theta[D],
+            },
+        })
     }
 }
 
@@ -421,14 +445,9 @@ impl<const D: usize, const N: usize> Barrier<N> for HalfSpace<D> {
         true
     }
 
+    #[inline]
     fn quadric(&self) -> Option<Quadric> {
-        Some(Quadric {
-            dim: D,
-            q: [[0.0; MAX_POS_DIM]; MAX_POS_DIM],
-            c: [0.0; MAX_POS_DIM],
-            g: self.unit,
-            k: -self.theta[D],
-        })
+        Some(self.quad)
     }
 
     fn name(&self) -> &'static str {
@@ -721,14 +740,17 @@ impl<const N: usize> Barrier<N> for Shape {
         delegate!(self, b => Barrier::<N>::h(b, x))
     }
 
+    #[inline]
     fn position_dim(&self) -> Option<usize> {
         delegate!(self, b => Barrier::<N>::position_dim(b))
     }
 
+    #[inline]
     fn convex_in_position(&self) -> bool {
         delegate!(self, b => Barrier::<N>::convex_in_position(b))
     }
 
+    #[inline]
     fn quadric(&self) -> Option<Quadric> {
         delegate!(self, b => Barrier::<N>::quadric(b))
     }
