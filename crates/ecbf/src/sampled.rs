@@ -113,6 +113,7 @@ where
 /// The sampled-data row offset `b_s` at `x`, given `h(y_0)` (`h0`, the true barrier) and
 /// `grad h(y_0)` (`grad`, the ECBF row's `a` on a chain); `None` when `h0 <= 0` (the state
 /// is already unsafe, nothing can be guaranteed) or the system is not a chain.
+#[inline]
 pub fn sampled_row<Sys, const N: usize, const M: usize>(
     sys: &Sys,
     x: &[f64; N],
@@ -145,8 +146,10 @@ where
 
 /// `min_{0 < s <= dt} psi(s)` for `P = pc` (ascending) over `dt` and the critical points
 /// of `psi` that `points` returns (the roots of `s P'(s) - r P(s)` in `(0, dt)`, or a
-/// superset: `psi` anywhere in the step is at least its minimum).
-#[inline]
+/// superset: `psi` anywhere in the step is at least its minimum). Inlined so that on a
+/// chain `r` is the constant `N / M`: the fast path of `points` and the powers of `s` are
+/// then picked at compile time.
+#[inline(always)]
 fn min_psi<F>(pc: &[f64], r: usize, dt: f64, points: F) -> SampledRow
 where
     F: Fn(&[f64], f64, f64, &mut [f64; MAX_POLY_DEGREE]) -> usize,
