@@ -12,7 +12,8 @@
 //! **Generic path (any system, any barrier, `r <= MAX_GENERIC_ORDER`).** Hold `u` constant
 //! and expand the trajectory `x(t)` of `x' = f(x) + g(x) u` from `x` as a Taylor series:
 //! `x_{k+1} = [f(x(t)) + g(x(t)) u]_k / (k + 1)`, one vector-field evaluation on truncated
-//! series ([`dynamics::ad::Taylor`]) per coefficient. Then `h(x(t)) = sum_k c_k t^k` with
+//! series ([`dynamics::ad::Taylor`]) per coefficient (the first, `x_1 = f(x) + g(x) u`,
+//! in plain arithmetic: it needs the field at the point only). Then `h(x(t)) = sum_k c_k t^k` with
 //! `h^(k) = k! c_k`. For `k < r`, `c_k` does not depend on `u` (that is the relative degree;
 //! it is checked: an input dependence below order `r` is [`Error::RelativeDegree`]), so
 //! `eta_k = k! c_k`, and `c_r` is affine in `u`: evaluating with `u` as dual variables at
@@ -331,7 +332,14 @@ where
 {
     let mut xs: [Taylor<S, K>; N] = x.map(Taylor::constant);
     let ut: [Taylor<S, K>; M] = u.map(Taylor::constant);
-    for k in 0..K - 1 {
+    // x_1 = f(x) + g(x) u needs the field at the point only: plain arithmetic, not series.
+    if K > 1 {
+        let f0 = sys.vector_field(x, u);
+        for i in 0..N {
+            xs[i].c[1] = f0[i];
+        }
+    }
+    for k in 1..K - 1 {
         let f = sys.vector_field(&xs, &ut);
         for i in 0..N {
             xs[i].c[k + 1] = f[i].c[k] / (k + 1) as f64;
