@@ -151,8 +151,13 @@ fn bracketed_root(c: &[f64], mut a: f64, mut b: f64, fa: f64) -> f64 {
 
 /// Keeps the points of `pts` inside `(lo, hi)`, ascending and distinct, in `out`;
 /// returns how many.
-fn inside_sorted<const K: usize>(mut pts: [f64; K], lo: f64, hi: f64, out: &mut [f64]) -> usize {
-    pts.sort_unstable_by(f64::total_cmp);
+fn inside_sorted(mut pts: [f64; 3], lo: f64, hi: f64, out: &mut [f64]) -> usize {
+    // A three-element sorting network (the points are finite or infinite, never NaN).
+    for (i, j) in [(0, 1), (1, 2), (0, 1)] {
+        if pts[j] < pts[i] {
+            pts.swap(i, j);
+        }
+    }
     let mut n = 0;
     for p in pts {
         if p > lo && p < hi && (n == 0 || p > out[n - 1]) {
