@@ -246,7 +246,8 @@ fn filters(c: &mut Criterion) {
         wall([0.0, -1.0], -0.6),
     ];
     let poles = [2.0, 3.0, 2.5, 3.5, 1.5, 2.0, 1.5, 2.0];
-    let f = SafetyFilter::new(car, bars, 2, &poles, FilterConfig::default()).expect("valid filter");
+    let f = SafetyFilter::new(car, bars.clone(), 2, &poles, FilterConfig::default())
+        .expect("valid filter");
     let (x, u_nom, u_bar) = ([-0.75, 0.05, 0.3, 1.4], [2.0, 1.5], [1.0, -0.5]);
     let mut step = Step::<4, 2>::new(4, 2);
     assert!(
@@ -255,6 +256,19 @@ fn filters(c: &mut Criterion) {
     );
     group.bench_function(BenchmarkId::new("fwd_bwd", "unicycle_m4"), |b| {
         b.iter(|| step.run(&f, black_box(&x), black_box(&u_nom), black_box(&u_bar)))
+    });
+    // The same with actuator limits |a| <= 1, |omega| <= 1 that bind at this command.
+    let boxed = SafetyFilter::new(car, bars, 2, &poles, FilterConfig::default())
+        .and_then(|f| f.with_limits([-1.0, -1.0], [1.0, 1.0]))
+        .expect("valid filter");
+    let mut step = Step::<4, 2>::new(4, 2);
+    step.run(&boxed, &x, &u_nom, &u_bar);
+    assert!(
+        !step.sol.active_bounds().is_empty(),
+        "the bench needs a binding limit"
+    );
+    group.bench_function(BenchmarkId::new("fwd_bwd", "unicycle_m4_box"), |b| {
+        b.iter(|| step.run(&boxed, black_box(&x), black_box(&u_nom), black_box(&u_bar)))
     });
     group.finish();
 }

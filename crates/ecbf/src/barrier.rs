@@ -4,7 +4,7 @@
 //!
 //! A [`Barrier`] is written once over a generic [`Scalar`] ([`Barrier::h_param`]); the Lie
 //! derivatives along any [`dynamics::System`] and all their derivatives (in the state and in
-//! `theta`) follow by forward-mode AD ([`crate::lie`]). Shapes that are quadratic in the
+//! `theta`) follow by forward-mode AD ([`crate::lie()`]). Shapes that are quadratic in the
 //! position also expose that form ([`Barrier::quadric`]), which gives closed-form fast paths
 //! on integrator chains (the same numbers, tested).
 //!

@@ -366,7 +366,7 @@ where
     ///
     /// # Errors
     /// [`Error::StartInsideObstacle`], [`Error::PoleBelowBound`], and those of
-    /// [`crate::lie`].
+    /// [`crate::lie()`].
     pub fn check_start(&self, x0: &[f64; N]) -> Result<()> {
         let r = self.r;
         for (j, b) in self.barriers.iter().enumerate() {
@@ -391,7 +391,7 @@ where
     /// Allocation-free.
     ///
     /// # Errors
-    /// [`Error::LengthMismatch`] for the buffers, and those of [`crate::lie`].
+    /// [`Error::LengthMismatch`] for the buffers, and those of [`crate::lie()`].
     #[inline]
     pub fn rows_into(
         &self,

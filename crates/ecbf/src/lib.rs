@@ -18,7 +18,7 @@
 //! * [`Barrier`] and the shapes ([`Ellipse`], [`Ellipsoid`], [`Circle`], [`Sphere`],
 //!   [`HalfPlane`], [`HalfSpace`], [`ConvexPolygon`], the enum [`Shape`]); user barriers
 //!   implement the trait.
-//! * [`lie`], [`lie_vjp_x`], [`lie_vjp_theta`]: Lie derivatives for any system (Taylor-mode
+//! * [`lie()`], [`lie_vjp_x`], [`lie_vjp_theta`]: Lie derivatives for any system (Taylor-mode
 //!   AD), with closed forms on integrator chains.
 //! * [`k_alpha`], [`k_alpha_jacobian`], [`k_alpha_vjp`]: gains from poles.
 //! * [`v`], [`validity_bound`], [`validity_bound_vjp`], [`sequential_poles`]: the `v_i`
@@ -37,7 +37,7 @@ mod error;
 pub mod filter;
 pub mod gains;
 pub mod intersample;
-mod lie;
+pub mod lie;
 pub mod row;
 pub mod sampled;
 pub mod shapes;

@@ -32,7 +32,7 @@
 //! `w_j = y^(j)`), Leibniz' rule gives
 //! `h^(k) = sum_{j=0..k} C(k, j) w_j^T Q w_{k-j} + g^T w_k` (plus `k` for `k = 0`),
 //! `L_g L_f^(r-1) h = 2 Q w_0 + g` and `L_f^r h = sum_{j=1..r-1} C(r, j) w_j^T Q w_{r-j}`;
-//! its state VJP uses `d h^(k) / d w_m = 2 C(k, m) Q w_{k-m}` (`+ g` for `m = k`). [`lie`]
+//! its state VJP uses `d h^(k) / d w_m = 2 C(k, m) Q w_{k-m}` (`+ g` for `m = k`). [`lie()`]
 //! and [`lie_vjp_x`] take this path automatically (the system reports its chain order and
 //! the barrier its quadric); it gives the generic path's numbers (tested) at a fraction of
 //! the cost.
@@ -583,7 +583,7 @@ where
 /// reference the fast path is tested against.
 ///
 /// # Errors
-/// As [`lie`], with `r <= MAX_GENERIC_ORDER`.
+/// As [`lie()`], with `r <= MAX_GENERIC_ORDER`.
 pub fn lie_generic<Sys, B, const N: usize, const M: usize>(
     sys: &Sys,
     bar: &B,
@@ -615,11 +615,11 @@ fn check_bar<const M: usize>(lie_bar: &Lie<M>, r: usize) -> Result<()> {
     crate::error::check_finite("lie_bar.lg", &lie_bar.lg)
 }
 
-/// Vector-Jacobian product of [`lie`] in the state: `d<lie_bar, lie(x)>/dx` (the margin
+/// Vector-Jacobian product of [`lie()`] in the state: `d<lie_bar, lie(x)>/dx` (the margin
 /// does not matter).
 ///
 /// # Errors
-/// Those of [`lie`], [`Error::LengthMismatch`] for a `lie_bar` of another order,
+/// Those of [`lie()`], [`Error::LengthMismatch`] for a `lie_bar` of another order,
 /// [`Error::NonFinite`] in `lie_bar`.
 pub fn lie_vjp_x<Sys, B, const N: usize, const M: usize>(
     sys: &Sys,
@@ -670,7 +670,7 @@ where
     dispatch_order!(r, generic_vjp_x::<Sys, B, N, M>(sys, bar, x, lie_bar))
 }
 
-/// Vector-Jacobian product of [`lie`] in the barrier's parameters: **adds**
+/// Vector-Jacobian product of [`lie()`] in the barrier's parameters: **adds**
 /// `d<lie_bar, lie(x; theta)>/dtheta` to `theta_bar` (length of [`Barrier::params`]).
 /// One generic pass per parameter.
 ///
