@@ -72,8 +72,8 @@
 //!
 //! | bench id | median |
 //! |---|---|
-//! | `ecbf_qp/fwd_bwd/m1` (one row, 2 inputs) | 58.7 ns |
-//! | `ecbf_qp/fwd_bwd/m1_box` (one row and box limits on both inputs) | 112.5 ns |
+//! | `ecbf_qp/fwd_bwd/m1` (one row, 2 inputs) | 56.6 ns |
+//! | `ecbf_qp/fwd_bwd/m1_box` (one row and box limits on both inputs) | 106.2 ns |
 //! | `ecbf_qp/fwd_bwd/m32` (32 rows) | 4.69 us |
 //! | `dense_qp/fwd_bwd/n3_m3` | 518 ns |
 
