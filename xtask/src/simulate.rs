@@ -120,6 +120,15 @@ fn poles(
             if let Some(v) = p.iter().find(|v| **v <= 0.0) {
                 return Err(format!("--p: poles must be positive, got {v} in `{text}`"));
             }
+            // The ECBF gains are the coefficients of prod (s + p_i): they must be numbers.
+            let k = ecbf::k_alpha(&p).map_err(|e| format!("--p: {e}"))?;
+            if let Some(i) = k[..r].iter().position(|k| !k.is_finite()) {
+                return Err(format!(
+                    "--p: the poles `{text}` give an ECBF gain k{} = {} beyond the range of f64",
+                    i + 1,
+                    k[i]
+                ));
+            }
             for (j, e) in episode.envs.iter().enumerate() {
                 let eta0 = problem.eta0(j, e, &episode.x0).map_err(|e| e.to_string())?;
                 for i in 1..=r {

@@ -306,7 +306,7 @@ fn simulate_rejects_bad_input_and_writes_nothing() {
     let out = tmp("simulate-bad.csv");
     let env = "--env=0,0,6,6,0";
     let x0 = "--x0=-1,0,0,0";
-    let cases: [(&Path, &[&str], &[&str]); 28] = [
+    let cases: [(&Path, &[&str], &[&str]); 29] = [
         // --env: parameter count for the shape, non-positive axes, numbers.
         (
             &di,
@@ -430,6 +430,11 @@ fn simulate_rejects_bad_input_and_writes_nothing() {
             &di,
             &["--p=0,3", env, x0],
             &["--p", "poles must be positive, got 0 in `0,3`"],
+        ),
+        (
+            &di,
+            &["--p=1e300,1e300", env, x0],
+            &["--p: the poles `1e300,1e300` give an ECBF gain k1 = inf beyond the range of f64"],
         ),
         (
             &di,
