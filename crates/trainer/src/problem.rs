@@ -327,12 +327,24 @@ where
     }
 }
 
-fn settings<const N: usize>(cfg: &Config) -> PlantSettings<N> {
+/// The plant settings of `cfg` (goal, loss weights, steps, QP and row options, pole cap,
+/// shapes, limits), as [`problem`] builds every plant; for driving a typed
+/// [`crate::rollout::Rollout`] directly.
+///
+/// # Errors
+/// [`Error::Shape`] unless `N` is the state dimension of `cfg`.
+pub fn plant_settings<const N: usize>(cfg: &Config) -> Result<PlantSettings<N>> {
+    if cfg.state_dim() != N {
+        return Err(Error::Shape(format!(
+            "plant settings of dimension {N} for a config with state dimension {}",
+            cfg.state_dim()
+        )));
+    }
     let mut x_goal = [0.0; N];
     x_goal.copy_from_slice(&cfg.x_goal());
     let mut weights = [0.0; N];
     weights.copy_from_slice(cfg.loss_weights());
-    PlantSettings {
+    Ok(PlantSettings {
         x_goal,
         weights,
         steps: cfg.steps(),
@@ -348,22 +360,22 @@ fn settings<const N: usize>(cfg: &Config) -> PlantSettings<N> {
         pole_cap: cfg.pole_cap(),
         shapes: cfg.shapes().to_vec(),
         limits: cfg.limits().map(|(lo, hi)| (lo.to_vec(), hi.to_vec())),
-    }
+    })
 }
 
 fn typed<Sys, Ctrl, const N: usize, const M: usize>(
     cfg: &Config,
     system: Sys,
     controller: Ctrl,
-) -> Arc<dyn Problem>
+) -> Result<Arc<dyn Problem>>
 where
     Sys: System<N, M> + Clone + 'static,
     Ctrl: Controller<N, M> + Clone + 'static,
 {
-    Arc::new(Typed {
+    Ok(Arc::new(Typed {
         cfg: cfg.clone(),
-        plant: Arc::new(Plant::new(system, controller, settings::<N>(cfg))),
-    })
+        plant: Arc::new(Plant::new(system, controller, plant_settings::<N>(cfg)?)),
+    }))
 }
 
 fn lqr<Sys, const N: usize, const M: usize>(cfg: &Config, sys: Sys) -> Result<Arc<dyn Problem>>
@@ -377,7 +389,7 @@ where
     let mut r = [0.0; M];
     r.copy_from_slice(cfg.r_lqr());
     let (k, _): (LinearFeedback<N, M>, _) = lqr_feedback(&sys, &x_goal, &[0.0; M], &q, &r)?;
-    Ok(typed(cfg, sys, k))
+    typed(cfg, sys, k)
 }
 
 macro_rules! chains {
@@ -425,11 +437,7 @@ pub fn problem(cfg: &Config) -> Result<Arc<dyn Problem>> {
             };
             let ctrl = UnicycleGoal::new(goal, gains)?;
             debug_assert_eq!(cfg.controller(), ControllerKind::Unicycle);
-            Ok(typed::<_, _, 4, 2>(
-                cfg,
-                Unicycle::new(cfg.dt(), substeps)?,
-                ctrl,
-            ))
+            typed::<_, _, 4, 2>(cfg, Unicycle::new(cfg.dt(), substeps)?, ctrl)
         }
         (SystemSpec::Drag { dim }, _) => {
             let d = cfg.raw().system.drag;

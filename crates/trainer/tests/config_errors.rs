@@ -1076,3 +1076,17 @@ fn overrides_are_validated() {
         "config field `task.goal` = [1.0, 0.0, 5.0]: needs exactly 2 entries, got 3"
     );
 }
+
+/// Plant settings of another state dimension than the config's are an error, not a panic.
+#[test]
+fn plant_settings_of_the_wrong_dimension_are_refused() {
+    let cfg = common::config("double_integrator.toml");
+    assert_eq!(
+        trainer::problem::plant_settings::<6>(&cfg)
+            .unwrap_err()
+            .to_string(),
+        "shape mismatch: plant settings of dimension 6 for a config with state dimension 4"
+    );
+    let ok = trainer::problem::plant_settings::<4>(&cfg).unwrap();
+    assert_eq!((ok.steps, ok.r, ok.limits), (400, 2, None));
+}

@@ -8,33 +8,14 @@ use dynamics::{
     Drag, IntegratorChain, LinearFeedback, PointMassDrag, System, Unicycle, UnicycleGains,
     UnicycleGoal, lqr_feedback,
 };
-use ecbf::RowOptions;
 use trainer::Config;
 use trainer::rollout::{Plant, PlantSettings};
 
-/// The settings `trainer::problem` derives from `cfg`.
+/// The settings `trainer::problem` derives from `cfg` (its own function, so they cannot
+/// drift apart).
 pub fn settings<const N: usize>(cfg: &Config) -> PlantSettings<N> {
-    let mut x_goal = [0.0; N];
-    x_goal.copy_from_slice(&cfg.x_goal());
-    let mut weights = [0.0; N];
-    weights.copy_from_slice(cfg.loss_weights());
-    PlantSettings {
-        x_goal,
-        weights,
-        steps: cfg.steps(),
-        state_weight: cfg.dt() / cfg.task().dt_ref,
-        lambda_delta: cfg.ecbf().lambda_delta,
-        zeta: cfg.ecbf().zeta,
-        eps: cfg.ecbf().eps,
-        r: cfg.order(),
-        rows: RowOptions {
-            margin: cfg.ecbf().h_margin,
-            sampled_data: cfg.ecbf().sampled_data,
-        },
-        pole_cap: cfg.pole_cap(),
-        shapes: cfg.shapes().to_vec(),
-        limits: cfg.limits().map(|(lo, hi)| (lo.to_vec(), hi.to_vec())),
-    }
+    trainer::problem::plant_settings::<N>(cfg)
+        .expect("the caller's N is the config's state dimension")
 }
 
 /// The continuous-time LQR of `sys` at the configured goal with the configured weights.
