@@ -5,13 +5,15 @@
 //! `T` as for `2 T` (its allocations are per episode, never per step). A counting global
 //! allocator (below: a pass-through to the system allocator that counts calls) measures it.
 //!
-//! This binary holds a single test: the counter is process-wide, and concurrently running
-//! tests would be counted too.
+//! The counter is per thread: a measurement counts the allocations of the thread that runs
+//! it, so a thread starting elsewhere in the process (the test harness, a rayon worker
+//! spawning) is never counted. A training batch is measured inside a one-thread pool, on its
+//! worker, where all of its work runs.
 
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System as SystemAlloc};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use dynamics::{Controller, System};
 use trainer::Config;
@@ -19,27 +21,36 @@ use trainer::problem::{net_poles, problem};
 use trainer::rollout::{Plant, QpKind, Rollout};
 use trainer::train::{TrainState, iteration_episodes};
 
-/// Counts allocations and reallocations, then forwards to the system allocator.
+/// Counts allocations and reallocations of the calling thread, then forwards to the system
+/// allocator.
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Const-initialised and without a destructor: reading it never allocates.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    // `try_with`: a thread being torn down may allocate after its locals are gone.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
 
 // SAFETY: every method forwards its arguments unchanged to `SystemAlloc`, which upholds the
-// `GlobalAlloc` contract; the only addition is a relaxed atomic increment.
+// `GlobalAlloc` contract; the only addition is a thread-local increment, which does not allocate.
 #[allow(unsafe_code)]
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded contract of `GlobalAlloc::alloc`.
         unsafe { SystemAlloc.alloc(layout) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded contract of `GlobalAlloc::alloc_zeroed`.
         unsafe { SystemAlloc.alloc_zeroed(layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded contract of `GlobalAlloc::realloc`.
         unsafe { SystemAlloc.realloc(ptr, layout, new_size) }
     }
@@ -52,11 +63,11 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// Allocations (including reallocations) of `f`.
+/// Allocations (including reallocations) of `f` on the calling thread.
 fn allocations(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = ALLOCATIONS.with(Cell::get);
     f();
-    ALLOCATIONS.load(Ordering::SeqCst) - before
+    ALLOCATIONS.with(Cell::get) - before
 }
 
 fn with_horizon(cfg: &Config, horizon: f64) -> Config {
@@ -188,6 +199,8 @@ fn check<Sys, Ctrl, const N: usize, const M: usize>(
         batch_allocations(&short, kind, pool),
         batch_allocations(&long, kind, pool),
     );
+    // Guard: the batch does allocate per episode, so the worker's counter sees it.
+    assert!(a > 0, "{name} {kind:?}: no allocation counted in a batch");
     assert_eq!(a, b, "{name} {kind:?}: a training batch allocates per step");
 }
 
