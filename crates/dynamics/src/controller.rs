@@ -76,13 +76,17 @@ impl<const N: usize, const M: usize> LinearFeedback<N, M> {
 impl<const N: usize, const M: usize> Controller<N, M> for LinearFeedback<N, M> {
     #[inline]
     fn control<S: Scalar>(&self, x: &[S; N]) -> [S; M] {
-        std::array::from_fn(|i| {
+        // Index loops over the const sizes: fully unrolled on f64 (a `from_fn` closure
+        // over zipped iterators was not inlined into the rollout's step).
+        let mut u = [S::zero(); M];
+        for (i, ui) in u.iter_mut().enumerate() {
             let mut acc = S::zero();
-            for ((xk, rk), gk) in x.iter().zip(&self.x_ref).zip(&self.gain[i]) {
-                acc += (*xk - *rk) * *gk;
+            for k in 0..N {
+                acc += (x[k] - self.x_ref[k]) * self.gain[i][k];
             }
-            -acc + self.u_ref[i]
-        })
+            *ui = -acc + self.u_ref[i];
+        }
+        u
     }
 
     /// `-K^T u_bar`.

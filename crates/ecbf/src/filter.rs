@@ -36,10 +36,12 @@
 use diffqp::{ActiveSet, EcbfGrads, EcbfQp, EcbfSolution, InputLimits, Mode, QpError};
 use dynamics::System;
 
-use crate::barrier::Barrier;
+use crate::barrier::{Barrier, Quadric};
 use crate::gains::{k_alpha, k_alpha_vjp};
-use crate::lie::check_dims;
-use crate::row::{ConstraintRow, RowOptions, RowTape, row_vjp_theta, row_vjp_x, row_with_gains};
+use crate::lie::{check_dims, closed_form};
+use crate::row::{
+    ConstraintRow, RowOptions, RowTape, row_vjp_theta, row_vjp_x_closed, row_with_gains_closed,
+};
 use crate::validity::validity_bound;
 use crate::{Error, Result};
 
@@ -130,6 +132,9 @@ pub struct FilterGradients<const N: usize, const M: usize> {
 pub struct SafetyFilter<Sys, B, const N: usize, const M: usize> {
     system: Sys,
     barriers: Vec<B>,
+    /// Each barrier's chain closed form ([`crate::lie::closed_form`]), checked when the
+    /// barrier is set, so that a step does not repeat the checks.
+    closed: Vec<Option<Quadric>>,
     r: usize,
     poles: Vec<f64>,
     gains: Vec<f64>,
@@ -221,9 +226,14 @@ where
         }
         let qp = EcbfQp::new(M, barriers.len())?;
         let m = barriers.len();
+        let closed = barriers
+            .iter()
+            .map(|b| closed_form(&system, b, r))
+            .collect::<Result<Vec<_>>>()?;
         let mut filter = Self {
             system,
             barriers,
+            closed,
             r,
             poles: vec![0.0; m * r],
             gains: vec![0.0; m * r],
@@ -319,12 +329,15 @@ where
     pub fn set_barrier(&mut self, j: usize, barrier: B) -> Result<()> {
         check_dims(&self.system, &barrier)?;
         let m = self.barriers.len();
-        let slot = self.barriers.get_mut(j).ok_or(Error::LengthMismatch {
-            name: "barrier index",
-            expected: m,
-            got: j,
-        })?;
-        *slot = barrier;
+        if j >= m {
+            return Err(Error::LengthMismatch {
+                name: "barrier index",
+                expected: m,
+                got: j,
+            });
+        }
+        self.closed[j] = closed_form(&self.system, &barrier, self.r)?;
+        self.barriers[j] = barrier;
         Ok(())
     }
 
@@ -414,10 +427,11 @@ where
                 });
             }
         }
-        for (j, bar) in self.barriers.iter().enumerate() {
-            let (row, tape) = row_with_gains(
+        for (j, (bar, closed)) in self.barriers.iter().zip(&self.closed).enumerate() {
+            let (row, tape) = row_with_gains_closed(
                 &self.system,
                 bar,
+                closed.as_ref(),
                 x,
                 &self.gains[j * r..(j + 1) * r],
                 &self.config.rows,
@@ -527,7 +541,15 @@ where
             };
             row_bar.a.copy_from_slice(&a_bar[j * M..(j + 1) * M]);
             let k = &self.gains[j * r..(j + 1) * r];
-            let (xb, kb) = row_vjp_x(&self.system, &self.barriers[j], x, k, &tapes[j], &row_bar)?;
+            let (xb, kb) = row_vjp_x_closed(
+                &self.system,
+                &self.barriers[j],
+                self.closed[j].as_ref(),
+                x,
+                k,
+                &tapes[j],
+                &row_bar,
+            )?;
             for (o, v) in x_bar.iter_mut().zip(xb) {
                 *o += v;
             }

@@ -560,23 +560,75 @@ where
     Sys: System<N, M> + ?Sized,
     B: Barrier<N> + ?Sized,
 {
-    crate::error::check_order(r)?;
-    check_dims(sys, bar)?;
-    check_chain_order(sys, bar, r)?;
-    if let Some(q) = chain_quadric(sys, bar, r)? {
-        let lie = chain_lie::<N, M>(&q, x, margin);
-        return if lie.eta.iter().all(|v| v.is_finite()) && lie.lf_r.is_finite() {
-            Ok(lie)
-        } else {
-            crate::error::check_finite("x", x).and(Err(Error::NonFinite {
-                name: "Lie derivatives",
-                index: 0,
-                value: f64::INFINITY,
-            }))
-        };
+    if let Some(q) = closed_form(sys, bar, r)? {
+        return closed_lie(&q, x, margin);
     }
     crate::error::check_finite("x", x)?;
     dispatch_order!(r, generic_lie::<Sys, B, N, M>(sys, bar, x, margin))?
+}
+
+/// The chain closed form of `bar` on `sys` at order `r`, after every check [`lie()`] makes
+/// that does not depend on the state: `Some(q)` iff [`lie()`] takes the closed form (an
+/// integrator chain of order `r` and a quadric barrier on its position), so that a caller
+/// holding the barrier fixed (the safety filter) validates once and then calls
+/// [`closed_lie`] and [`closed_lie_vjp_x`] per step.
+///
+/// # Errors
+/// Those of [`lie()`] that do not depend on `x`.
+pub(crate) fn closed_form<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    r: usize,
+) -> Result<Option<Quadric>>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    crate::error::check_order(r)?;
+    check_dims(sys, bar)?;
+    check_chain_order(sys, bar, r)?;
+    chain_quadric(sys, bar, r)
+}
+
+/// [`lie()`] on the closed form `q` of [`closed_form`]: the same numbers and errors.
+#[inline]
+pub(crate) fn closed_lie<const N: usize, const M: usize>(
+    q: &Quadric,
+    x: &[f64; N],
+    margin: f64,
+) -> Result<Lie<M>> {
+    let lie = chain_lie::<N, M>(q, x, margin);
+    if lie.eta.iter().all(|v| v.is_finite()) && lie.lf_r.is_finite() {
+        Ok(lie)
+    } else {
+        crate::error::check_finite("x", x).and(Err(Error::NonFinite {
+            name: "Lie derivatives",
+            index: 0,
+            value: f64::INFINITY,
+        }))
+    }
+}
+
+/// [`lie_vjp_x`] on the closed form `q` of [`closed_form`]: the same numbers, and the same
+/// errors (a non-finite result reruns the checked path, which names the bad input).
+#[inline]
+pub(crate) fn closed_lie_vjp_x<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    q: &Quadric,
+    x: &[f64; N],
+    lie_bar: &Lie<M>,
+) -> Result<[f64; N]>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    let out = chain_lie_vjp_x::<N, M>(q, x, lie_bar);
+    if out.iter().all(|v| v.is_finite()) {
+        Ok(out)
+    } else {
+        lie_vjp_x(sys, bar, x, lie_bar)
+    }
 }
 
 /// The generic (Taylor-mode) Lie derivatives even where the closed form applies: the

@@ -18,10 +18,10 @@
 use dynamics::System;
 use dynamics::ad::Dual;
 
-use crate::barrier::{Barrier, MAX_PARAMS};
+use crate::barrier::{Barrier, MAX_PARAMS, Quadric};
 use crate::error::{check_len, check_order};
 use crate::gains::{k_alpha, k_alpha_vjp};
-use crate::lie::{Lie, lie, lie_vjp_theta, lie_vjp_x};
+use crate::lie::{Lie, closed_lie, closed_lie_vjp_x, lie, lie_vjp_theta, lie_vjp_x};
 use crate::sampled::{SampledRow, applies, sampled_row, sampled_row_vjp_x};
 use crate::{Error, MAX_ORDER, Result};
 
@@ -97,8 +97,47 @@ where
     Sys: System<N, M> + ?Sized,
     B: Barrier<N> + ?Sized,
 {
+    let lie = lie(sys, bar, x, k.len(), opts.margin)?;
+    Ok(row_from_lie(sys, bar, lie, x, k, opts))
+}
+
+/// [`row_with_gains`] with the barrier's closed form `closed` from
+/// [`crate::lie::closed_form`] (checked once by the caller): the same row and tape.
+#[inline]
+pub(crate) fn row_with_gains_closed<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    closed: Option<&Quadric>,
+    x: &[f64; N],
+    k: &[f64],
+    opts: &RowOptions,
+) -> Result<(ConstraintRow<M>, RowTape<M>)>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    let lie = match closed {
+        Some(q) => closed_lie(q, x, opts.margin)?,
+        None => lie(sys, bar, x, k.len(), opts.margin)?,
+    };
+    Ok(row_from_lie(sys, bar, lie, x, k, opts))
+}
+
+/// The row and tape from the Lie derivatives at `x`.
+#[inline(always)]
+fn row_from_lie<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    lie: Lie<M>,
+    x: &[f64; N],
+    k: &[f64],
+    opts: &RowOptions,
+) -> (ConstraintRow<M>, RowTape<M>)
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
     let r = k.len();
-    let lie = lie(sys, bar, x, r, opts.margin)?;
     let mut kb = 0.0;
     for i in 0..r {
         kb += k[i] * lie.eta[i];
@@ -123,7 +162,7 @@ where
             }
         }
     }
-    Ok((row, tape))
+    (row, tape)
 }
 
 /// The ECBF row `(a, b)` of `bar` at the state `x` with the poles `p` (length `r`).
@@ -180,6 +219,25 @@ where
     Sys: System<N, M> + ?Sized,
     B: Barrier<N> + ?Sized,
 {
+    row_vjp_x_closed(sys, bar, None, x, k, tape, row_bar)
+}
+
+/// [`row_vjp_x`] with the barrier's closed form `closed` from
+/// [`crate::lie::closed_form`] (checked once by the caller): the same numbers.
+#[inline]
+pub(crate) fn row_vjp_x_closed<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    closed: Option<&Quadric>,
+    x: &[f64; N],
+    k: &[f64],
+    tape: &RowTape<M>,
+    row_bar: &ConstraintRow<M>,
+) -> Result<([f64; N], [f64; MAX_ORDER])>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
     let r = k.len();
     let mut lie_bar = Lie::zeros(r)?;
     lie_bar.lg = row_bar.a;
@@ -193,7 +251,10 @@ where
             *kb = row_bar.b * eta;
         }
     }
-    let mut x_bar = lie_vjp_x(sys, bar, x, &lie_bar)?;
+    let mut x_bar = match closed {
+        Some(q) => closed_lie_vjp_x(sys, bar, q, x, &lie_bar)?,
+        None => lie_vjp_x(sys, bar, x, &lie_bar)?,
+    };
     if let (true, Some(s)) = (tape.sampled_active, &tape.sampled) {
         let xs = sampled_row_vjp_x(sys, bar, x, s, row_bar.b)?;
         for (a, b) in x_bar.iter_mut().zip(xs) {
