@@ -76,13 +76,13 @@ impl<const N: usize, const M: usize> LinearFeedback<N, M> {
 impl<const N: usize, const M: usize> Controller<N, M> for LinearFeedback<N, M> {
     #[inline]
     fn control<S: Scalar>(&self, x: &[S; N]) -> [S; M] {
-        // Index loops over the const sizes: fully unrolled on f64 (a `from_fn` closure
-        // over zipped iterators was not inlined into the rollout's step).
+        // A plain loop over the outputs: a `from_fn` closure was not inlined into the
+        // rollout's step.
         let mut u = [S::zero(); M];
         for (i, ui) in u.iter_mut().enumerate() {
             let mut acc = S::zero();
-            for k in 0..N {
-                acc += (x[k] - self.x_ref[k]) * self.gain[i][k];
+            for ((xk, rk), gk) in x.iter().zip(&self.x_ref).zip(&self.gain[i]) {
+                acc += (*xk - *rk) * *gk;
             }
             *ui = -acc + self.u_ref[i];
         }

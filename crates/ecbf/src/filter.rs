@@ -36,11 +36,12 @@
 use diffqp::{ActiveSet, EcbfGrads, EcbfQp, EcbfSolution, InputLimits, Mode, QpError};
 use dynamics::System;
 
-use crate::barrier::{Barrier, Quadric};
+use crate::barrier::Barrier;
 use crate::gains::{k_alpha, k_alpha_vjp};
-use crate::lie::{check_dims, closed_form};
+use crate::lie::check_dims;
 use crate::row::{
-    ConstraintRow, RowOptions, RowTape, row_vjp_theta, row_vjp_x_closed, row_with_gains_closed,
+    ConstraintRow, Prepared, RowOptions, RowTape, row_prepared_into, row_vjp_theta,
+    row_vjp_x_prepared,
 };
 use crate::validity::validity_bound;
 use crate::{Error, Result};
@@ -132,9 +133,9 @@ pub struct FilterGradients<const N: usize, const M: usize> {
 pub struct SafetyFilter<Sys, B, const N: usize, const M: usize> {
     system: Sys,
     barriers: Vec<B>,
-    /// Each barrier's chain closed form ([`crate::lie::closed_form`]), checked when the
+    /// What each barrier's rows need that does not depend on the state, checked when the
     /// barrier is set, so that a step does not repeat the checks.
-    closed: Vec<Option<Quadric>>,
+    prepared: Vec<Prepared>,
     r: usize,
     poles: Vec<f64>,
     gains: Vec<f64>,
@@ -226,14 +227,14 @@ where
         }
         let qp = EcbfQp::new(M, barriers.len())?;
         let m = barriers.len();
-        let closed = barriers
+        let prepared = barriers
             .iter()
-            .map(|b| closed_form(&system, b, r))
+            .map(|b| Prepared::new(&system, b, r))
             .collect::<Result<Vec<_>>>()?;
         let mut filter = Self {
             system,
             barriers,
-            closed,
+            prepared,
             r,
             poles: vec![0.0; m * r],
             gains: vec![0.0; m * r],
@@ -336,7 +337,7 @@ where
                 got: j,
             });
         }
-        self.closed[j] = closed_form(&self.system, &barrier, self.r)?;
+        self.prepared[j] = Prepared::new(&self.system, &barrier, self.r)?;
         self.barriers[j] = barrier;
         Ok(())
     }
@@ -427,18 +428,16 @@ where
                 });
             }
         }
-        for (j, (bar, closed)) in self.barriers.iter().zip(&self.closed).enumerate() {
-            let (row, tape) = row_with_gains_closed(
+        for (j, (bar, prep)) in self.barriers.iter().zip(&self.prepared).enumerate() {
+            row_prepared_into(
                 &self.system,
                 bar,
-                closed.as_ref(),
+                prep,
                 x,
                 &self.gains[j * r..(j + 1) * r],
                 &self.config.rows,
+                (&mut a[j * M..(j + 1) * M], &mut b[j], &mut tapes[j]),
             )?;
-            a[j * M..(j + 1) * M].copy_from_slice(&row.a);
-            b[j] = row.b;
-            tapes[j] = tape;
         }
         Ok(())
     }
@@ -541,10 +540,10 @@ where
             };
             row_bar.a.copy_from_slice(&a_bar[j * M..(j + 1) * M]);
             let k = &self.gains[j * r..(j + 1) * r];
-            let (xb, kb) = row_vjp_x_closed(
+            let (xb, kb) = row_vjp_x_prepared(
                 &self.system,
                 &self.barriers[j],
-                self.closed[j].as_ref(),
+                &self.prepared[j],
                 x,
                 k,
                 &tapes[j],

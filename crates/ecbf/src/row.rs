@@ -97,72 +97,98 @@ where
     Sys: System<N, M> + ?Sized,
     B: Barrier<N> + ?Sized,
 {
-    let lie = lie(sys, bar, x, k.len(), opts.margin)?;
-    Ok(row_from_lie(sys, bar, lie, x, k, opts))
-}
-
-/// [`row_with_gains`] with the barrier's closed form `closed` from
-/// [`crate::lie::closed_form`] (checked once by the caller): the same row and tape.
-#[inline]
-pub(crate) fn row_with_gains_closed<Sys, B, const N: usize, const M: usize>(
-    sys: &Sys,
-    bar: &B,
-    closed: Option<&Quadric>,
-    x: &[f64; N],
-    k: &[f64],
-    opts: &RowOptions,
-) -> Result<(ConstraintRow<M>, RowTape<M>)>
-where
-    Sys: System<N, M> + ?Sized,
-    B: Barrier<N> + ?Sized,
-{
-    let lie = match closed {
-        Some(q) => closed_lie(q, x, opts.margin)?,
-        None => lie(sys, bar, x, k.len(), opts.margin)?,
-    };
-    Ok(row_from_lie(sys, bar, lie, x, k, opts))
-}
-
-/// The row and tape from the Lie derivatives at `x`.
-#[inline(always)]
-fn row_from_lie<Sys, B, const N: usize, const M: usize>(
-    sys: &Sys,
-    bar: &B,
-    lie: Lie<M>,
-    x: &[f64; N],
-    k: &[f64],
-    opts: &RowOptions,
-) -> (ConstraintRow<M>, RowTape<M>)
-where
-    Sys: System<N, M> + ?Sized,
-    B: Barrier<N> + ?Sized,
-{
-    let r = k.len();
-    let mut kb = 0.0;
-    for i in 0..r {
-        kb += k[i] * lie.eta[i];
-    }
+    let prep = Prepared::new(sys, bar, k.len())?;
     let mut row = ConstraintRow {
-        a: lie.lg,
-        b: lie.lf_r + kb,
+        a: [0.0; M],
+        b: 0.0,
     };
     let mut tape = RowTape {
-        lie,
+        lie: Lie::zeros(k.len())?,
         sampled: None,
         sampled_active: false,
     };
-    if opts.sampled_data && applies(sys, bar) {
+    row_prepared_into(
+        sys,
+        bar,
+        &prep,
+        x,
+        k,
+        opts,
+        (&mut row.a, &mut row.b, &mut tape),
+    )?;
+    Ok((row, tape))
+}
+
+/// What a caller holding a barrier fixed (the safety filter) checks once instead of per
+/// step: the chain closed form ([`crate::lie::closed_form`]) and whether the sampled-data
+/// row applies ([`applies`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Prepared {
+    pub(crate) closed: Option<Quadric>,
+    pub(crate) sampled: bool,
+}
+
+impl Prepared {
+    /// The checks of `bar` on `sys` at order `r`.
+    ///
+    /// # Errors
+    /// Those of [`crate::lie::closed_form`].
+    pub(crate) fn new<Sys, B, const N: usize, const M: usize>(
+        sys: &Sys,
+        bar: &B,
+        r: usize,
+    ) -> Result<Self>
+    where
+        Sys: System<N, M> + ?Sized,
+        B: Barrier<N> + ?Sized,
+    {
+        Ok(Self {
+            closed: crate::lie::closed_form(sys, bar, r)?,
+            sampled: applies(sys, bar),
+        })
+    }
+}
+
+/// [`row_with_gains`] for a barrier `prep`ared once: the same row (into `a`, `b`) and tape.
+#[inline]
+pub(crate) fn row_prepared_into<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    prep: &Prepared,
+    x: &[f64; N],
+    k: &[f64],
+    opts: &RowOptions,
+    (a, b, tape): (&mut [f64], &mut f64, &mut RowTape<M>),
+) -> Result<()>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    tape.lie = match &prep.closed {
+        Some(q) => closed_lie(q, x, opts.margin)?,
+        None => lie(sys, bar, x, k.len(), opts.margin)?,
+    };
+    let lie = &tape.lie;
+    let mut kb = 0.0;
+    for i in 0..k.len() {
+        kb += k[i] * lie.eta[i];
+    }
+    a.copy_from_slice(&lie.lg);
+    *b = lie.lf_r + kb;
+    tape.sampled = None;
+    tape.sampled_active = false;
+    if opts.sampled_data && prep.sampled {
         // The true h, not (h - margin) + margin, which loses h next to the boundary.
         let h0 = bar.h(x);
         if let Some(s) = sampled_row(sys, x, h0, &lie.lg) {
             tape.sampled = Some(s);
-            if s.b < row.b {
-                row.b = s.b;
+            if s.b < *b {
+                *b = s.b;
                 tape.sampled_active = true;
             }
         }
     }
-    (row, tape)
+    Ok(())
 }
 
 /// The ECBF row `(a, b)` of `bar` at the state `x` with the poles `p` (length `r`).
@@ -219,16 +245,23 @@ where
     Sys: System<N, M> + ?Sized,
     B: Barrier<N> + ?Sized,
 {
-    row_vjp_x_closed(sys, bar, None, x, k, tape, row_bar)
+    row_vjp_x_prepared(
+        sys,
+        bar,
+        &Prepared::new(sys, bar, k.len())?,
+        x,
+        k,
+        tape,
+        row_bar,
+    )
 }
 
-/// [`row_vjp_x`] with the barrier's closed form `closed` from
-/// [`crate::lie::closed_form`] (checked once by the caller): the same numbers.
+/// [`row_vjp_x`] for a barrier `prep`ared once: the same numbers.
 #[inline]
-pub(crate) fn row_vjp_x_closed<Sys, B, const N: usize, const M: usize>(
+pub(crate) fn row_vjp_x_prepared<Sys, B, const N: usize, const M: usize>(
     sys: &Sys,
     bar: &B,
-    closed: Option<&Quadric>,
+    prep: &Prepared,
     x: &[f64; N],
     k: &[f64],
     tape: &RowTape<M>,
@@ -251,7 +284,7 @@ where
             *kb = row_bar.b * eta;
         }
     }
-    let mut x_bar = match closed {
+    let mut x_bar = match &prep.closed {
         Some(q) => closed_lie_vjp_x(sys, bar, q, x, &lie_bar)?,
         None => lie_vjp_x(sys, bar, x, &lie_bar)?,
     };

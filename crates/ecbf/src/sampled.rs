@@ -140,8 +140,79 @@ where
         pc[j] = gj / FACT[j];
     }
     pc[1] -= KAPPA * h0 / dt;
-    let best = min_psi(&pc[..=deg], r, dt, critical_points);
+    let best = min_psi_fast(&pc[..=deg], r, dt);
     best.b.is_finite().then_some(best)
+}
+
+/// `b_s` by the fastest exact path: [`min_psi_2`] for `r = 2`; otherwise `psi(dt)` when
+/// [`no_interior_minimum`] proves that `psi` decreases over the whole step (most steps:
+/// far from the obstacle or slow), else [`min_psi`] with the closed forms of
+/// [`critical_points`].
+#[inline(always)]
+fn min_psi_fast(pc: &[f64], r: usize, dt: f64) -> SampledRow {
+    if r == 2 {
+        min_psi_2(pc[0], pc[1], dt)
+    } else if no_interior_minimum(pc, r, dt) {
+        SampledRow {
+            b: psi_at(pc, r, dt),
+            s_min: dt,
+            dt,
+        }
+    } else {
+        min_psi(pc, r, dt, critical_points)
+    }
+}
+
+/// `psi(s) = r! P(s) / s^r` (Horner; the one evaluation every path shares, so that they
+/// agree to the bit at `s = dt`).
+#[inline(always)]
+fn psi_at(pc: &[f64], r: usize, s: f64) -> f64 {
+    let mut acc = 0.0;
+    for c in pc.iter().rev() {
+        acc = acc * s + c;
+    }
+    FACT[r] * acc / s.powi(r as i32)
+}
+
+/// Whether `c(s) = s P'(s) - r P(s) = sum_j (j - r) p_j s^j` is negative on all of
+/// `(0, dt]`, so that `psi' = r! c / s^(r+1) < 0` and the minimum is `psi(dt)`: with
+/// `c_0 = -r h < 0`, it is when `c_0 + sum_{j>=1} dt^j max(0, c_j) < 0` (each term bounded
+/// by its largest positive value on the step), with a relative reserve of a few ulps of
+/// the terms so that rounding cannot turn a root into none.
+#[inline(always)]
+fn no_interior_minimum(pc: &[f64], r: usize, dt: f64) -> bool {
+    let c0 = -(r as f64) * pc[0];
+    let (mut bound, mut scale, mut s) = (c0, c0.abs(), 1.0);
+    for (j, p) in pc.iter().enumerate().skip(1) {
+        s *= dt;
+        let c = (j as f64 - r as f64) * p * s;
+        bound += c.max(0.0);
+        scale += c.abs();
+    }
+    bound < -8.0 * f64::EPSILON * scale
+}
+
+/// [`min_psi`] for `r = 2`, `P(s) = p0 + p1 s` (`p0 = h > 0`): `psi(s) = 2 P(s) / s^2`
+/// has its one critical point at `s* = -2 p0 / p1` (a minimum, inside the step iff
+/// `p1 < 0` and `s* < dt`), where `psi(s*) = -p1^2 / (2 p0)`. In this form one division
+/// is on the path from the state to the row, where the root search took two in sequence,
+/// and there is no cancellation in `P(s*) = -p0`.
+#[inline(always)]
+fn min_psi_2(p0: f64, p1: f64, dt: f64) -> SampledRow {
+    let mut best = SampledRow {
+        b: 2.0 * (p1 * dt + p0) / (dt * dt),
+        s_min: dt,
+        dt,
+    };
+    let root = -2.0 * p0 / p1;
+    if root > 0.0 && root < dt {
+        let v = -(p1 * p1) / (2.0 * p0);
+        if v < best.b {
+            best.b = v;
+            best.s_min = root;
+        }
+    }
+    best
 }
 
 /// `min_{0 < s <= dt} psi(s)` for `P = pc` (ascending) over `dt` and the critical points
@@ -154,13 +225,7 @@ fn min_psi<F>(pc: &[f64], r: usize, dt: f64, points: F) -> SampledRow
 where
     F: Fn(&[f64], f64, f64, &mut [f64; MAX_POLY_DEGREE]) -> usize,
 {
-    let psi = |s: f64| {
-        let mut acc = 0.0;
-        for c in pc.iter().rev() {
-            acc = acc * s + c;
-        }
-        FACT[r] * acc / s.powi(r as i32)
-    };
+    let psi = |s: f64| psi_at(pc, r, s);
     // s P'(s) - r P(s) = sum_j (j - r) pc_j s^j.
     let mut crit = [0.0; MAX_ORDER + 1];
     for (j, (c, p)) in crit.iter_mut().zip(pc).enumerate() {
@@ -329,7 +394,7 @@ mod tests {
         #[test]
         fn closed_forms_match_the_generic_search((r, pc, dt) in case()) {
             prop_assume!(pc[0] > 0.0);
-            let fast = min_psi(&pc, r, dt, critical_points);
+            let fast = min_psi_fast(&pc, r, dt);
             let generic = min_psi(&pc, r, dt, sign_changes);
             let tol = 1e-12 * psi_scale(&pc, r, fast.s_min).max(psi_scale(&pc, r, generic.s_min));
             prop_assert!(fast.s_min > 0.0 && fast.s_min <= dt);
