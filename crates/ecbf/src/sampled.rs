@@ -139,7 +139,8 @@ where
         }
         pc[j] = gj / FACT[j];
     }
-    pc[1] -= KAPPA * h0 / dt;
+    // `KAPPA / dt` does not depend on the state: no division on the path to the row.
+    pc[1] -= h0 * (KAPPA / dt);
     let best = min_psi_fast(&pc[..=deg], r, dt);
     best.b.is_finite().then_some(best)
 }
@@ -154,7 +155,7 @@ fn min_psi_fast(pc: &[f64], r: usize, dt: f64) -> SampledRow {
         min_psi_2(pc[0], pc[1], dt)
     } else if no_interior_minimum(pc, r, dt) {
         SampledRow {
-            b: psi_at(pc, r, dt),
+            b: psi_end(pc, r, dt),
             s_min: dt,
             dt,
         }
@@ -163,8 +164,7 @@ fn min_psi_fast(pc: &[f64], r: usize, dt: f64) -> SampledRow {
     }
 }
 
-/// `psi(s) = r! P(s) / s^r` (Horner; the one evaluation every path shares, so that they
-/// agree to the bit at `s = dt`).
+/// `psi(s) = r! P(s) / s^r` (Horner) inside the step.
 #[inline(always)]
 fn psi_at(pc: &[f64], r: usize, s: f64) -> f64 {
     let mut acc = 0.0;
@@ -172,6 +172,18 @@ fn psi_at(pc: &[f64], r: usize, s: f64) -> f64 {
         acc = acc * s + c;
     }
     FACT[r] * acc / s.powi(r as i32)
+}
+
+/// `psi(dt)`, with the state-independent factor `r! / dt^r` computed apart (the end of the
+/// step is a candidate on every path; this keeps the division off the path from the state
+/// to the row, and every path agrees to the bit there).
+#[inline(always)]
+fn psi_end(pc: &[f64], r: usize, dt: f64) -> f64 {
+    let mut acc = 0.0;
+    for c in pc.iter().rev() {
+        acc = acc * dt + c;
+    }
+    acc * (FACT[r] / dt.powi(r as i32))
 }
 
 /// Whether `c(s) = s P'(s) - r P(s) = sum_j (j - r) p_j s^j` is negative on all of
@@ -200,7 +212,7 @@ fn no_interior_minimum(pc: &[f64], r: usize, dt: f64) -> bool {
 #[inline(always)]
 fn min_psi_2(p0: f64, p1: f64, dt: f64) -> SampledRow {
     let mut best = SampledRow {
-        b: 2.0 * (p1 * dt + p0) / (dt * dt),
+        b: psi_end(&[p0, p1], 2, dt),
         s_min: dt,
         dt,
     };
@@ -232,7 +244,7 @@ where
         *c = (j as f64 - r as f64) * p;
     }
     let mut best = SampledRow {
-        b: psi(dt),
+        b: psi_end(pc, r, dt),
         s_min: dt,
         dt,
     };
