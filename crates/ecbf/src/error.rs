@@ -263,6 +263,7 @@ pub(crate) fn check_finite(name: &'static str, s: &[f64]) -> Result<()> {
     }
 }
 
+#[inline]
 pub(crate) fn check_order(r: usize) -> Result<()> {
     if (1..=crate::MAX_ORDER).contains(&r) {
         Ok(())

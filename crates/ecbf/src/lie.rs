@@ -231,7 +231,7 @@ fn dot<const M: usize>(a: &[f64; M], b: &[f64; M]) -> f64 {
 }
 
 /// `w_m` (with `w_0 = y - c`) and `Q w_m` for `m < r` on the chain.
-#[inline]
+#[inline(always)]
 fn chain_blocks<const N: usize, const M: usize>(
     q: &Quadric,
     x: &[f64; N],
@@ -253,7 +253,7 @@ fn chain_blocks<const N: usize, const M: usize>(
     (w, qw)
 }
 
-#[inline]
+#[inline(always)]
 fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: f64) -> Lie<M> {
     let r = N / M;
     let (w, qw) = chain_blocks::<N, M>(q, x);
@@ -265,14 +265,20 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
         lf_r: 0.0,
         lg: [0.0; M],
     };
+    // Plain loops, not iterator sums: the sums' folds were left out of line.
     for k in 0..r {
-        lie.eta[k] = (0..=k)
-            .map(|j| BINOM[k][j] * dot(&w[j], &qw[k - j]))
-            .sum::<f64>()
-            + dot(&g, &w[k]);
+        let mut acc = 0.0;
+        for j in 0..=k {
+            acc += BINOM[k][j] * dot(&w[j], &qw[k - j]);
+        }
+        lie.eta[k] = acc + dot(&g, &w[k]);
     }
     lie.eta[0] += q.k - margin;
-    lie.lf_r = (1..r).map(|j| BINOM[r][j] * dot(&w[j], &qw[r - j])).sum();
+    let mut lf = 0.0;
+    for j in 1..r {
+        lf += BINOM[r][j] * dot(&w[j], &qw[r - j]);
+    }
+    lie.lf_r = lf;
     for a in 0..M {
         lie.lg[a] = 2.0 * qw[0][a] + g[a];
     }
@@ -591,7 +597,7 @@ where
 }
 
 /// [`lie()`] on the closed form `q` of [`closed_form`]: the same numbers and errors.
-#[inline]
+#[inline(always)]
 pub(crate) fn closed_lie<const N: usize, const M: usize>(
     q: &Quadric,
     x: &[f64; N],

@@ -43,6 +43,15 @@ pub(super) fn all_finite(x: &[f64]) -> bool {
 }
 
 impl EcbfQp {
+    /// The limits if some limit is finite (limits that are all infinite are no rows).
+    #[inline(always)]
+    fn finite_limits(&self) -> Option<&InputLimits> {
+        match &self.limits {
+            Some(l) if l.any_finite() => Some(l),
+            _ => None,
+        }
+    }
+
     /// Validate the inputs and solve into `sol` (the body of `solve` and
     /// `solve_in_place`). Always inlined into them: called, the slices would be passed
     /// through the stack and reloaded with wider loads than they were stored with, which
@@ -98,7 +107,7 @@ impl EcbfQp {
         }
         let warm = warm_start.unwrap_or_default().restrict(m);
         // Limits that are all infinite are no rows: the paths without limits solve it.
-        match self.limits.as_ref().filter(|l| l.any_finite()) {
+        match self.finite_limits() {
             None => {
                 sol.bounds = self.limits.map(|_| Bounds::ZERO);
                 match m {
@@ -144,7 +153,7 @@ impl EcbfQp {
             ));
         }
         self.classify_rows(sol, u_perf, a, b, inv2z)?;
-        if let Some(limits) = self.limits.as_ref().filter(|l| l.any_finite()) {
+        if let Some(limits) = self.finite_limits() {
             self.classify_bounds(sol, u_perf, limits)?;
         }
         Ok(())
