@@ -4,7 +4,8 @@
 //! `configs/table1.toml` or `--protocol FILE`), with Ours' poles as an extra start when
 //! `--model` is given.
 //!
-//! Writes `{"loss", "poles": [[...] per obstacle], "evaluations", "source", "min_h"}`.
+//! Writes `{"loss", "poles": [[...] per obstacle], "evaluations", "source", "min_h",
+//! "final_distance"}`; an `--out` file that exists is replaced only with `--force`.
 //! Exit status 0, 2 for bad input (nothing written), 3 if the best poles' continuous-time
 //! audit finds `h < 0` (the file is written).
 
@@ -19,7 +20,7 @@ use trainer::Config;
 use trainer::problem::problem;
 use trainer::sampler::Episode;
 
-use crate::util::{EXIT_VIOLATION, check_out, fail, parse_list};
+use crate::util::{EXIT_VIOLATION, check_new_file, check_out, fail, parse_list};
 
 /// Flags of `cargo xtask optimize-poles`.
 #[derive(clap::Args, Debug)]
@@ -40,9 +41,12 @@ pub struct OptimizeArgs {
     /// configs/table1.toml).
     #[arg(long)]
     protocol: Option<PathBuf>,
-    /// Output JSON file.
+    /// Output JSON file (one that exists needs `--force`).
     #[arg(long)]
     out: PathBuf,
+    /// Replace an existing `--out` file.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Serialize)]
@@ -82,6 +86,7 @@ fn optimize(args: &OptimizeArgs) -> Result<(String, bool), String> {
         inputs.push(("--protocol", p.as_path()));
     }
     check_out("--out", &args.out, false, &inputs)?;
+    check_new_file("--out", &args.out, args.force)?;
     let base = Config::load(&args.config).map_err(|e| e.to_string())?;
     let m = args.envs.len();
     let cfg = if m == base.env().obstacles.len() {

@@ -11,6 +11,8 @@
 //! obstacle `j` has the config's shape `j`; otherwise every obstacle has the shape of the
 //! config's first obstacle.
 //!
+//! An `--out` file that exists is replaced only with `--force`.
+//!
 //! Exit status: 0 on success, 2 for a bad flag, file or value (nothing is written), 3 when
 //! the continuous-time safety audit finds `h < 0` (the CSV is written, stderr says where).
 
@@ -24,7 +26,7 @@ use trainer::problem::{Problem, net_poles, problem};
 use trainer::rollout::QpKind;
 use trainer::sampler::Episode;
 
-use crate::util::{EXIT_VIOLATION, check_out, fail, parse_list};
+use crate::util::{EXIT_VIOLATION, check_new_file, check_out, fail, parse_list};
 
 /// Flags of `cargo xtask simulate`.
 #[derive(clap::Args, Debug)]
@@ -49,9 +51,12 @@ pub struct SimulateArgs {
     /// Use the training QP with slack instead of the hard test-time QP.
     #[arg(long)]
     slack: bool,
-    /// Output CSV file.
+    /// Output CSV file (one that exists needs `--force`).
     #[arg(long)]
     out: PathBuf,
+    /// Replace an existing `--out` file.
+    #[arg(long)]
+    force: bool,
 }
 
 enum Failure {
@@ -155,6 +160,7 @@ fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
         inputs.push(("--model", m.as_path()));
     }
     check_out("--out", &args.out, false, &inputs)?;
+    check_new_file("--out", &args.out, args.force)?;
     let cfg = Config::load(&args.config).map_err(|e| e.to_string())?;
     let cfg = with_obstacles(&cfg, args.envs.len())?;
     let (n, r) = (cfg.state_dim(), cfg.order());

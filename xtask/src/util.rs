@@ -100,6 +100,24 @@ pub fn check_out(
     Ok(())
 }
 
+/// Refuses an output file (`flag` names it) that already exists unless `force` (a second
+/// run, or a mistyped path, would silently replace what is there), and a directory.
+pub fn check_new_file(flag: &str, out: &std::path::Path, force: bool) -> Result<(), String> {
+    if out.is_dir() {
+        return Err(format!(
+            "{flag} {} is a directory, not a file",
+            out.display()
+        ));
+    }
+    if out.exists() && !force {
+        return Err(format!(
+            "{flag} {} already exists: choose another file, or give --force to replace it",
+            out.display()
+        ));
+    }
+    Ok(())
+}
+
 /// Refuses an output directory (`flag` names it) that already holds files unless `force`:
 /// a second run would silently replace results (or another command's run) there.
 pub fn check_fresh(flag: &str, out: &std::path::Path, force: bool) -> Result<(), String> {

@@ -667,3 +667,56 @@ fn simulate_exits_3_on_a_continuous_time_violation() {
         "audit {h} above the sampled minimum {sampled}"
     );
 }
+
+#[test]
+fn simulate_refuses_an_existing_out_file_unless_forced() {
+    let dir = tmp("simulate-existing");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("mine.csv");
+    let di = config("double_integrator.toml");
+    std::fs::write(&out, "a user's own file\n").unwrap();
+    let args = |force: bool| {
+        let mut a = vec![
+            "simulate",
+            "--config",
+            s(&di),
+            "--p=2,3",
+            "--env=0,0,6,6,0",
+            "--x0=-1,0,0,0",
+            "--out",
+            s(&out),
+        ];
+        if force {
+            a.push("--force");
+        }
+        xtask(&a)
+    };
+    let o = args(false);
+    assert_bad(&o, &[]);
+    assert_eq!(
+        stderr(&o),
+        format!(
+            "error: --out {} already exists: choose another file, or give --force to replace it\n",
+            out.display()
+        )
+    );
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        "a user's own file\n"
+    );
+    assert_ok(&args(true));
+    assert!(std::fs::read_to_string(&out).unwrap().starts_with("t,x0,"));
+    // A directory is never an output file, forced or not.
+    let o = xtask(&[
+        "simulate",
+        "--config",
+        s(&di),
+        "--p=2,3",
+        "--env=0,0,6,6,0",
+        "--x0=-1,0,0,0",
+        "--out",
+        s(&dir),
+        "--force",
+    ]);
+    assert_bad(&o, &["is a directory, not a file"]);
+}
