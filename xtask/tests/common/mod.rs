@@ -2,6 +2,8 @@
 //! edited copies of the shipped configs, snapshots of directories, and the exit-status
 //! convention (0 success, 1 runtime failure, 2 bad flag, file or value with the message on
 //! stderr and nothing on stdout, 3 a continuous-time safety violation).
+// Each test binary uses a subset of the helpers.
+#![allow(dead_code)]
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
