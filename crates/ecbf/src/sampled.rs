@@ -45,6 +45,13 @@
 //! `r = 2` with an approach `g_1 < 0` that would reach the tangent plane inside the step it
 //! is about `-g_1^2 / (2 h)`: brake at least `v^2 / (2 d)`.
 //!
+//! Per step this costs little: for `r = 2` the minimum is the closed form
+//! `min(psi(dt), -p_1^2 / (2 h))` (the second only when `s* = -2 h / p_1` lies in the
+//! step, `p_1 = g_1 - KAPPA h / dt`), and for `r > 2` a sign bound
+//! (`c_0 + sum_j dt^j max(0, c_j) < 0` for the coefficients `c_j` of `s P' - r P`) proves
+//! on most steps that `psi` decreases over the whole step, so that `b_s = psi(dt)` without
+//! a root search.
+//!
 //! On a chain `L_g L_f^(r-1) h = grad h(y_0)`, the ECBF row's own `a`, so the two rows
 //! merge into `a . u + min(b, b_s) >= 0`: the QP keeps one row per obstacle. The row uses
 //! the true barrier `h` (not the filter's `h - margin`): the margin band then absorbs the
