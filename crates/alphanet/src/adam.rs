@@ -175,17 +175,30 @@ impl Adam {
             .checked_add(1)
             .ok_or(AlphaNetError::StepCounterOverflow(self.t))?;
         let rule = StepRule::new(&self.config, t);
-        for (index, (((&theta, &g), &m), &v)) in params
+        // Nothing is written unless every new value is finite: a branch-free pass that
+        // vectorises, and only on failure a second one that names the first bad entry.
+        let finite = params
             .iter()
             .zip(grad)
             .zip(&self.m)
             .zip(&self.v)
-            .enumerate()
-        {
-            let next = rule.apply(theta, g, m, v);
-            for (what, value) in [("m", next.0), ("v", next.1), ("params", next.2)] {
-                if !value.is_finite() {
-                    return Err(AlphaNetError::DivergingStep { what, index, value });
+            .fold(true, |ok, (((&theta, &g), &m), &v)| {
+                let (m, v, theta) = rule.apply(theta, g, m, v);
+                ok & (m.is_finite() & v.is_finite() & theta.is_finite())
+            });
+        if !finite {
+            for (index, (((&theta, &g), &m), &v)) in params
+                .iter()
+                .zip(grad)
+                .zip(&self.m)
+                .zip(&self.v)
+                .enumerate()
+            {
+                let next = rule.apply(theta, g, m, v);
+                for (what, value) in [("m", next.0), ("v", next.1), ("params", next.2)] {
+                    if !value.is_finite() {
+                        return Err(AlphaNetError::DivergingStep { what, index, value });
+                    }
                 }
             }
         }
