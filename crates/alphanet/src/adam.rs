@@ -177,15 +177,13 @@ impl Adam {
         let rule = StepRule::new(&self.config, t);
         // Nothing is written unless every new value is finite: a branch-free pass that
         // vectorises, and only on failure a second one that names the first bad entry.
-        let finite = params
-            .iter()
-            .zip(grad)
-            .zip(&self.m)
-            .zip(&self.v)
-            .fold(true, |ok, (((&theta, &g), &m), &v)| {
+        let finite = params.iter().zip(grad).zip(&self.m).zip(&self.v).fold(
+            true,
+            |ok, (((&theta, &g), &m), &v)| {
                 let (m, v, theta) = rule.apply(theta, g, m, v);
                 ok & (m.is_finite() & v.is_finite() & theta.is_finite())
-            });
+            },
+        );
         if !finite {
             for (index, (((&theta, &g), &m), &v)) in params
                 .iter()

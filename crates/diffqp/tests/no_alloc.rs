@@ -1,60 +1,19 @@
 //! Hot paths allocate nothing: `EcbfQp::solve`, `solve_in_place`, `backward` and
 //! `backward_full` for every row count bucket (`m` up to 32), both modes, with and without
 //! input limits, feasible and infeasible; `DenseSolver::solve` and `backward` once its
-//! buffers have grown to the problem's size. A counting global allocator (below: a
-//! pass-through to the system allocator that counts calls) measures it.
-//!
-//! This binary holds a single test: the counter is process-wide, and concurrently running
-//! tests would be counted too.
+//! buffers have grown to the problem's size. The counting global allocator of `alloc_count`
+//! (a pass-through to the system allocator, counting per thread) measures it.
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
+use alloc_count::allocations;
 use diffqp::{
     DenseGrads, DenseQp, DenseSolution, DenseSolver, EcbfGrads, EcbfQp, InputLimits, Mode, QpError,
     Settings,
 };
 
-/// Counts allocations and reallocations, then forwards to [`System`].
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: every method forwards its arguments unchanged to `System`, which upholds the
-// `GlobalAlloc` contract; the only addition is a relaxed atomic increment.
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded contract of `GlobalAlloc::alloc`.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded contract of `GlobalAlloc::alloc_zeroed`.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded contract of `GlobalAlloc::realloc`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded contract of `GlobalAlloc::dealloc`.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations (including reallocations) of `f`.
-fn allocations(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    f();
-    ALLOCATIONS.load(Ordering::SeqCst) - before
-}
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 /// Deterministic numbers in `[-1, 1)` (a linear congruential generator).
 fn data(seed: u64, len: usize) -> Vec<f64> {

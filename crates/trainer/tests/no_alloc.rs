@@ -2,8 +2,8 @@
 //! backward pass allocates nothing, whatever the horizon, for every system and shape,
 //! through the typed `Rollout` and through the dyn layer; the alpha-net's poles and their
 //! backward allocate nothing either; and a training batch allocates the same for a horizon
-//! `T` as for `2 T` (its allocations are per episode, never per step). A counting global
-//! allocator (below: a pass-through to the system allocator that counts calls) measures it.
+//! `T` as for `2 T` (its allocations are per episode, never per step). The counting global
+//! allocator of `alloc_count` (a pass-through to the system allocator) measures it.
 //!
 //! The counter is per thread: a measurement counts the allocations of the thread that runs
 //! it, so a thread starting elsewhere in the process (the test harness, a rayon worker
@@ -12,63 +12,15 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System as SystemAlloc};
-use std::cell::Cell;
-
+use alloc_count::allocations;
 use dynamics::{Controller, System};
 use trainer::Config;
 use trainer::problem::{net_poles, problem};
 use trainer::rollout::{Plant, QpKind, Rollout};
 use trainer::train::{TrainState, iteration_episodes};
 
-/// Counts allocations and reallocations of the calling thread, then forwards to the system
-/// allocator.
-struct Counting;
-
-thread_local! {
-    // Const-initialised and without a destructor: reading it never allocates.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    // `try_with`: a thread being torn down may allocate after its locals are gone.
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: every method forwards its arguments unchanged to `SystemAlloc`, which upholds the
-// `GlobalAlloc` contract; the only addition is a thread-local increment, which does not allocate.
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded contract of `GlobalAlloc::alloc`.
-        unsafe { SystemAlloc.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded contract of `GlobalAlloc::alloc_zeroed`.
-        unsafe { SystemAlloc.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: forwarded contract of `GlobalAlloc::realloc`.
-        unsafe { SystemAlloc.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded contract of `GlobalAlloc::dealloc`.
-        unsafe { SystemAlloc.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations (including reallocations) of `f` on the calling thread.
-fn allocations(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.with(Cell::get);
-    f();
-    ALLOCATIONS.with(Cell::get) - before
-}
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 fn with_horizon(cfg: &Config, horizon: f64) -> Config {
     cfg.with(|r| {
