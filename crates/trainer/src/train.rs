@@ -18,6 +18,7 @@ use alphanet::{
     Adam, AdamConfig, AlphaNet, AlphaNetWorkspace, InputLayout, MlpConfig, cleanup_stale_temps,
     load_checked_json, save_checked_json, write_atomic,
 };
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
@@ -301,17 +302,22 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
     let mut adam = state.adam.clone();
     adam.step(net.params_mut(), &batch.grad)?;
     let r = cfg.order();
-    let mut ws: Vec<AlphaNetWorkspace> = Vec::new();
-    for e in &episodes {
-        ws.resize_with(e.envs.len().max(ws.len()), || net.workspace());
-        let mut p = vec![0.0; e.envs.len() * r];
-        if let Err(err) = net_poles(problem, &net, e, &mut ws, &mut p) {
-            return Err(Error::NonFinite(format!(
-                "iteration {k}: the Adam step (learning rate {:e}) ruins the net ({err}); \
-                 parameters and moments are unchanged",
-                state.adam.config().lr
-            )));
-        }
+    // On the batch's threads, like the batch; the first failing episode (in order) is
+    // reported, whatever the thread count.
+    let checked: Vec<Result<()>> = episodes
+        .par_iter()
+        .map_init(Vec::<AlphaNetWorkspace>::new, |ws, e| {
+            ws.resize_with(e.envs.len().max(ws.len()), || net.workspace());
+            let mut p = vec![0.0; e.envs.len() * r];
+            net_poles(problem, &net, e, ws, &mut p)
+        })
+        .collect();
+    if let Some(Err(err)) = checked.into_iter().find(Result::is_err) {
+        return Err(Error::NonFinite(format!(
+            "iteration {k}: the Adam step (learning rate {:e}) ruins the net ({err}); \
+             parameters and moments are unchanged",
+            state.adam.config().lr
+        )));
     }
     state.net = net;
     state.adam = adam;

@@ -546,8 +546,31 @@ fn a_diverging_learning_rate_is_refused_and_nothing_is_overwritten() {
     let dir = TempDir::new("diverging");
     let (mut state, cfg, bytes) = good_run(&dir);
     state.adam.set_lr(1e300).unwrap();
-    let longer = cfg.with(|r| r.train.iterations = 4).unwrap();
+    // The config says so too: `train` refuses a state whose settings differ from it.
+    let longer = cfg
+        .with(|r| {
+            r.train.iterations = 4;
+            r.train.learning_rate = 1e300;
+        })
+        .unwrap();
+    // One iteration by hand: refused, and the state is exactly what it was.
+    let problem = trainer::problem::problem(&longer).unwrap();
+    let mut stepped = state.clone();
+    let err = trainer::train::train_iteration(&*problem, &mut stepped).unwrap_err();
+    assert!(
+        err.to_string().starts_with(
+            "non-finite value: iteration 2: the Adam step (learning rate 1e300) ruins the net ("
+        ) && err
+            .to_string()
+            .ends_with("); parameters and moments are unchanged"),
+        "{err}"
+    );
+    assert_eq!(stepped.iteration, state.iteration);
+    assert_eq!(stepped.net.params(), state.net.params());
+    assert_eq!(stepped.adam.first_moment(), state.adam.first_moment());
+    assert_eq!(stepped.adam.second_moment(), state.adam.second_moment());
+    assert_eq!(stepped.adam.steps(), state.adam.steps());
     let err = train(&longer, state, Some(dir.path()), |_| {}).unwrap_err();
-    eprintln!("{err}");
+    assert!(err.to_string().contains("ruins the net"), "{err}");
     assert_files_unchanged(&bytes, "learning rate 1e300");
 }
