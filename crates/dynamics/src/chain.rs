@@ -16,7 +16,7 @@
 //! (`O(r^2 d)` flops, no allocation, loops unrolled for the compile-time `N` and `D`).
 
 use crate::ad::Scalar;
-use crate::system::System;
+use crate::system::{MAX_POSITION_DIM, PositionKinematics, System};
 use crate::{Error, MAX_ORDER, Result};
 
 /// A chain of integrators with `N = r d` states and `D = d` inputs, discretised with a
@@ -197,6 +197,22 @@ impl<const N: usize, const D: usize> System<N, D> for IntegratorChain<N, D> {
     #[inline]
     fn chain_order(&self) -> Option<usize> {
         Some(N / D)
+    }
+
+    /// Order 2 only (`x = [y, y']`): `p' = y'`, `p'' = u` (`a_0 = 0`, `B = I`).
+    #[inline]
+    fn position_kinematics<S: Scalar>(&self, x: &[S; N]) -> Option<PositionKinematics<S, D>> {
+        if D > MAX_POSITION_DIM || N != 2 * D {
+            return None;
+        }
+        let o = S::zero();
+        Some(PositionKinematics {
+            velocity: std::array::from_fn(|i| if i < D { x[D + i] } else { o }),
+            drift: [o; MAX_POSITION_DIM],
+            input: std::array::from_fn(|i| {
+                std::array::from_fn(|j| if i == j { S::one() } else { o })
+            }),
+        })
     }
 
     /// The exact step `Phi x + Gamma u`.

@@ -9,11 +9,12 @@
 //! for the speed `|v|`: `|v| - sigma < |v|_s <= |v|`, both vanish at rest, the gap
 //! `|v| - |v|_s` grows to `sigma` and the ratio `|v|_s / |v|` tends to 1 as `|v| -> infinity`,
 //! and it is smooth at rest (`|v|_s ~ |v|^2 / (2 sigma)`), so the Lie derivatives of every
-//! order exist. The position is `p`; a barrier on it has relative degree 2. The held input
+//! order exist. The position is `p`; a barrier on it has relative degree 2
+//! ([`System::position_kinematics`]: `p' = v`, `p'' = -(c_lin + c_quad |v|_s) v + u`). The held input
 //! is integrated with RK4 ([`System::step`]'s default).
 
 use crate::ad::Scalar;
-use crate::system::{MAX_SUBSTEPS, System};
+use crate::system::{MAX_POSITION_DIM, MAX_SUBSTEPS, PositionKinematics, System};
 use crate::{Error, Result};
 
 /// Drag coefficients of a [`PointMassDrag`].
@@ -102,18 +103,24 @@ impl<const N: usize, const D: usize> PointMassDrag<N, D> {
     pub fn drag(&self) -> Drag {
         self.drag
     }
-}
 
-impl<const N: usize, const D: usize> System<N, D> for PointMassDrag<N, D> {
+    /// `c_lin + c_quad |v|_s`, the factor of `-v` in `v'`.
     #[inline]
-    fn drift<S: Scalar>(&self, x: &[S; N]) -> [S; N] {
+    fn drag_factor<S: Scalar>(&self, x: &[S; N]) -> S {
         let mut v2 = S::zero();
         for xi in &x[D..] {
             v2 += *xi * *xi;
         }
         let sigma = self.drag.sigma;
         let speed = (v2 + sigma * sigma).sqrt() - sigma;
-        let k = speed * self.drag.c_quad + self.drag.c_lin;
+        speed * self.drag.c_quad + self.drag.c_lin
+    }
+}
+
+impl<const N: usize, const D: usize> System<N, D> for PointMassDrag<N, D> {
+    #[inline]
+    fn drift<S: Scalar>(&self, x: &[S; N]) -> [S; N] {
+        let k = self.drag_factor(x);
         std::array::from_fn(|i| if i < D { x[i + D] } else { -(k * x[i]) })
     }
 
@@ -143,5 +150,23 @@ impl<const N: usize, const D: usize> System<N, D> for PointMassDrag<N, D> {
     #[inline]
     fn substeps(&self) -> usize {
         self.substeps
+    }
+
+    /// `p' = v`, `p'' = -(c_lin + c_quad |v|_s) v + u` (`D <= MAX_POSITION_DIM`).
+    #[inline]
+    fn position_kinematics<S: Scalar>(&self, x: &[S; N]) -> Option<PositionKinematics<S, D>> {
+        if D > MAX_POSITION_DIM || N != 2 * D {
+            return None;
+        }
+        let k = self.drag_factor(x);
+        let o = S::zero();
+        let v = |i: usize| if i < D { x[D + i] } else { o };
+        Some(PositionKinematics {
+            velocity: std::array::from_fn(v),
+            drift: std::array::from_fn(|i| if i < D { -(k * x[D + i]) } else { o }),
+            input: std::array::from_fn(|i| {
+                std::array::from_fn(|j| if i == j { S::one() } else { o })
+            }),
+        })
     }
 }

@@ -49,7 +49,7 @@ pub use drag::{Drag, PointMassDrag};
 pub use error::{Error, Result};
 #[cfg(feature = "lqr")]
 pub use lqr::{Lqr, RICCATI_TOLERANCE, lqr, lqr_feedback};
-pub use system::{MAX_SUBSTEPS, System, check_state};
+pub use system::{MAX_POSITION_DIM, MAX_SUBSTEPS, PositionKinematics, System, check_state};
 pub use unicycle::Unicycle;
 
 /// Largest order of an [`IntegratorChain`].

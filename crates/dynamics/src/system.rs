@@ -22,13 +22,40 @@
 //! Conventions: the *position* is the first [`System::position_dim`] entries of the state
 //! (barriers on positions read them there); [`System::chain_order`] is `Some(r)` exactly for
 //! chains of integrators in block order `x = [y, y', ..., y^(r-1)]`, `u = y^(r)`, which lets
-//! barrier code use closed-form fast paths.
+//! barrier code use closed-form fast paths. [`System::position_kinematics`] is `Some`
+//! exactly for systems whose position has relative degree 2 (the input first enters `p''`):
+//! `p' = v(x)` without the input and `p'' = a_0(x) + B(x) u`, which gives closed forms of
+//! the Lie derivatives of barriers on the position.
 
 use crate::ad::{Scalar, seed};
 
 /// Most RK4 substeps per sampling period that [`rk4_step_vjp`] (and every default
 /// [`System::step_vjp`]) supports; constructors of systems refuse more.
 pub const MAX_SUBSTEPS: usize = 64;
+
+/// Largest position dimension of [`PositionKinematics`].
+pub const MAX_POSITION_DIM: usize = 3;
+
+/// The second-order kinematics of the position `p` (the first `d =`
+/// [`System::position_dim`] state entries) at a state `x`, for a system on which `p` has
+/// relative degree 2:
+///
+/// ```text
+/// p' = v(x)                  (no input),
+/// p'' = a_0(x) + B(x) u      (a_0 = (dv/dx) f(x),  B = (dv/dx) g(x)).
+/// ```
+///
+/// Entries past `d` are zero. Evaluated on any [`Scalar`], so its derivatives in `x` come by
+/// forward-mode AD like every other model function.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionKinematics<S, const M: usize> {
+    /// The velocity `v(x) = p'`.
+    pub velocity: [S; MAX_POSITION_DIM],
+    /// The input-free acceleration `a_0(x)`.
+    pub drift: [S; MAX_POSITION_DIM],
+    /// The input matrix of the acceleration `B(x)`, row `i` = `[dp_i''/du_1, ...]`.
+    pub input: [[S; M]; MAX_POSITION_DIM],
+}
 
 /// A sampled control-affine system `x' = f(x) + g(x) u` with `N` states and `M` inputs
 /// (module docs for the conventions).
@@ -74,6 +101,16 @@ pub trait System<const N: usize, const M: usize>: Send + Sync {
     /// `Some(r)` iff the system is the chain of integrators of order `r` in block order
     /// (`x = [y, ..., y^(r-1)]`, `u = y^(r)`, blocks of `M` entries); enables closed forms.
     fn chain_order(&self) -> Option<usize> {
+        None
+    }
+
+    /// `Some` iff the position has relative degree 2, with its kinematics at `x`
+    /// ([`PositionKinematics`]; `position_dim() <= MAX_POSITION_DIM`). It must agree with
+    /// [`drift`](Self::drift) and [`input_matrix`](Self::input_matrix) (test it against
+    /// them); barrier code then computes the Lie derivatives of barriers on the position in
+    /// closed form. Default `None`.
+    #[inline]
+    fn position_kinematics<S: Scalar>(&self, _x: &[S; N]) -> Option<PositionKinematics<S, M>> {
         None
     }
 

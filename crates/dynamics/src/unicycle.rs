@@ -7,16 +7,18 @@
 //! i.e. `f(x) = [v cos theta, v sin theta, 0, 0]`, `g = [[0, 0], [0, 0], [0, 1], [1, 0]]`.
 //! `theta` is the heading measured counter-clockwise from the `+x` axis (a positive `omega`
 //! turns left), `v` the signed forward speed (negative drives backwards). The position is
-//! `(px, py)`. A barrier on the position has relative degree 2 (`a` and `omega` enter
-//! `h''`), except where `L_g L_f h = grad h . [cos theta, -v sin theta; sin theta,
-//! v cos theta]` vanishes (at rest with the heading tangent to the level set of `h`).
+//! `(px, py)`, with `p' = v e`, `p'' = a e + v omega e_perp` (`e = (cos theta, sin theta)`,
+//! `e_perp = (-sin theta, cos theta)`; [`System::position_kinematics`]). A barrier on the
+//! position has relative degree 2 (`a` and `omega` enter `h''`), except where
+//! `L_g L_f h = grad h . [e, v e_perp]` vanishes (at rest with the heading tangent to the
+//! level set of `h`).
 //!
 //! The held input is integrated with RK4 ([`System::step`]'s default) with a configurable
 //! number of substeps; [`System::vector_field_vjp`] is the hand-written Jacobian (tested
 //! against the generic AD one; the `vector_field_vjp` benches of this crate measure both).
 
 use crate::ad::Scalar;
-use crate::system::{MAX_SUBSTEPS, System};
+use crate::system::{MAX_SUBSTEPS, PositionKinematics, System};
 use crate::{Error, Result};
 
 /// The dynamically extended unicycle (module docs).
@@ -81,6 +83,20 @@ impl System<4, 2> for Unicycle {
     #[inline]
     fn substeps(&self) -> usize {
         self.substeps
+    }
+
+    /// `p' = v e`, `p'' = a e + v omega e_perp` with `e = (cos theta, sin theta)`,
+    /// `e_perp = (-sin theta, cos theta)`: `a_0 = 0`, `B = [e, v e_perp]`.
+    #[inline]
+    fn position_kinematics<S: Scalar>(&self, x: &[S; 4]) -> Option<PositionKinematics<S, 2>> {
+        let (s, c) = x[2].sin_cos();
+        let v = x[3];
+        let o = S::zero();
+        Some(PositionKinematics {
+            velocity: [v * c, v * s, o],
+            drift: [o; 3],
+            input: [[c, -(v * s)], [s, v * c], [o, o]],
+        })
     }
 
     /// `J_x^T w` with the only non-zero Jacobian entries `d(v cos)/d theta = -v sin`,

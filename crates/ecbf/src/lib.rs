@@ -19,7 +19,8 @@
 //!   [`HalfPlane`], [`HalfSpace`], [`ConvexPolygon`], the enum [`Shape`]); user barriers
 //!   implement the trait.
 //! * [`lie()`], [`lie_vjp_x`], [`lie_vjp_theta`]: Lie derivatives for any system (Taylor-mode
-//!   AD), with closed forms on integrator chains.
+//!   AD), with closed forms on integrator chains and, for barriers on the position, on
+//!   systems whose position has relative degree 2 (the unicycle).
 //! * [`k_alpha`], [`k_alpha_jacobian`], [`k_alpha_vjp`]: gains from poles.
 //! * [`v`], [`validity_bound`], [`validity_bound_vjp`], [`sequential_poles`]: the `v_i`
 //!   family and the sequential bounds with the margin `eps`.
@@ -37,6 +38,7 @@ mod error;
 pub mod filter;
 pub mod gains;
 pub mod intersample;
+mod kinematic;
 pub mod lie;
 pub mod row;
 pub mod sampled;

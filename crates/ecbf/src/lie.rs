@@ -37,6 +37,15 @@
 //! the barrier its quadric); it gives the generic path's numbers (tested) at a fraction of
 //! the cost.
 //!
+//! **Closed form on position kinematics.** For a barrier on the position `p` of a system
+//! whose position has relative degree 2 (`p' = v(x)`, `p'' = a_0(x) + B(x) u`,
+//! [`System::position_kinematics`], e.g. the unicycle) and `r = 2`:
+//! `L_f h = grad h . v`, `L_f^2 h = v^T H v + grad h . a_0`, `L_g L_f h = B^T grad h`, taken
+//! as the Taylor coefficients of `h` along `p + t v + t^2/2 (a_0 + B u)` (one barrier
+//! evaluation on series, no vector field on series); the state VJP as for the generic path.
+//! [`lie()`] and [`lie_vjp_x`] take it automatically; same numbers as the generic path up
+//! to rounding (tested).
+//!
 //! Degenerate states: where `L_g L_f^(r-1) h = 0` the row does not depend on `u`; it is
 //! returned as is (never a NaN), and the QP either satisfies it or reports infeasibility.
 
@@ -390,7 +399,13 @@ where
         }
     }
     lie.eta[0] -= margin;
-    if !(lie.eta[..r].iter().all(|v| v.is_finite())
+    finite_lie(lie)
+}
+
+/// `lie` if every entry is finite, else [`Error::NonFinite`].
+#[inline]
+pub(crate) fn finite_lie<const M: usize>(lie: Lie<M>) -> Result<Lie<M>> {
+    if !(lie.eta[..lie.order].iter().all(|v| v.is_finite())
         && lie.lf_r.is_finite()
         && lie.lg.iter().all(|v| v.is_finite()))
     {
@@ -407,12 +422,12 @@ where
 /// two when `lf_bar` is (nearly) zero: `r! c_r(lg_bar)` with weight 1 and `r! c_r(0)` with
 /// weight `lf_bar - 1` (`lf_bar c_r(0) + D_u c_r[lg_bar]` by the affinity of `c_r`).
 #[derive(Clone, Copy)]
-enum UPasses<const M: usize> {
+pub(crate) enum UPasses<const M: usize> {
     One([f64; M], f64),
     Two([f64; M]),
 }
 
-fn u_passes<const M: usize>(bar: &Lie<M>) -> UPasses<M> {
+pub(crate) fn u_passes<const M: usize>(bar: &Lie<M>) -> UPasses<M> {
     let lg_max = bar.lg.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
     if lg_max == 0.0 || bar.lf_r.abs() >= 1e-6 * lg_max {
         let u = if lg_max == 0.0 {
@@ -428,7 +443,7 @@ fn u_passes<const M: usize>(bar: &Lie<M>) -> UPasses<M> {
 
 /// `sum_k eta_bar_k k! dc_k + ...` for the gradient parts `G` (`N` or 1 directions) of one
 /// or two passes.
-fn vjp_combine<const D: usize, const K: usize>(
+pub(crate) fn vjp_combine<const D: usize, const K: usize>(
     bar: &[f64; MAX_ORDER],
     r: usize,
     passes: &[([Dual<f64, D>; K], f64)],
@@ -576,6 +591,9 @@ where
         };
     }
     crate::error::check_finite("x", x)?;
+    if let Some(lie) = crate::kinematic::lie(sys, bar, x, r, margin) {
+        return lie;
+    }
     dispatch_order!(r, generic_lie::<Sys, B, N, M>(sys, bar, x, margin))?
 }
 
@@ -645,6 +663,9 @@ where
         return Ok(out);
     }
     crate::error::check_finite("x", x)?;
+    if let Some(out) = crate::kinematic::lie_vjp_x(sys, bar, x, lie_bar) {
+        return Ok(out);
+    }
     dispatch_order!(r, generic_vjp_x::<Sys, B, N, M>(sys, bar, x, lie_bar))
 }
 

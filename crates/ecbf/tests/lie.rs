@@ -639,7 +639,7 @@ fn generic_vjp_keeps_a_tiny_lf_bar() {
             generic[i]
         );
     }
-    // The same on the unicycle (no closed form): linearity in the cotangent.
+    // The same on the unicycle (position-kinematics closed form): linearity in the cotangent.
     let car = Unicycle::new(0.02, 1).unwrap();
     let xu = [-0.8, 0.3, 0.5, 0.7];
     let whole = lie_vjp_x(&car, &obs, &xu, &cot).unwrap();
