@@ -307,6 +307,23 @@ proptest! {
         assert_all_close(&ub, &fd_gradient(|us| obj(&x, us), &u, 1e-6), 1e-7, "u_bar vs fd");
     }
 
+    /// The unicycle's hand-written RK4 step and adjoint give the generic `rk4` and
+    /// `rk4_step_vjp`'s numbers exactly (the same arithmetic with `k3 = k2`), also above the
+    /// stack tape's 8 substeps, and the adjoint matches central differences there too.
+    #[test]
+    fn unicycle_hand_rk4_equals_the_generic_one(
+        x in unicycle_state(),
+        u in prop_oneof![3 => prop::array::uniform2(-3.0f64..3.0), 1 => Just([0.0, 0.0])],
+        w in prop::array::uniform4(-1.0f64..1.0),
+        dt in 0.01f64..0.3,
+        substeps in prop_oneof![1usize..=10, Just(MAX_SUBSTEPS)],
+    ) {
+        let car = Unicycle::new(dt, substeps).unwrap();
+        prop_assert_eq!(car.step(&x, &u), rk4(&car, &x, &u, dt, substeps));
+        prop_assert_eq!(car.step_vjp(&x, &u, &w), rk4_step_vjp(&car, &x, &u, dt, substeps, &w));
+        check_step_vjp(&car, &x, &u, &w, "unicycle")?;
+    }
+
     /// The default `state_at`: `s = dt` is the step itself (bit for bit, whatever the
     /// rounding of `substeps * dt`), `s <= 0` the start, and inside the step it is as
     /// accurate as the step.
