@@ -42,7 +42,9 @@
 //! [`System::position_kinematics`], e.g. the unicycle) and `r = 2`:
 //! `L_f h = grad h . v`, `L_f^2 h = v^T H v + grad h . a_0`, `L_g L_f h = B^T grad h`, taken
 //! as the Taylor coefficients of `h` along `p + t v + t^2/2 (a_0 + B u)` (one barrier
-//! evaluation on series, no vector field on series); the state VJP as for the generic path.
+//! evaluation on series, no vector field on series), or for a [`Quadric`] in plain
+//! arithmetic from `grad h = 2 Q (p - c) + g` and `H = 2 Q`, with the state VJP by hand
+//! through `grad h`, `H` and the kinematics' Jacobian.
 //! [`lie()`] and [`lie_vjp_x`] take it automatically; same numbers as the generic path up
 //! to rounding (tested).
 //!

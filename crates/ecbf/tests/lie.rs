@@ -216,7 +216,7 @@ impl<const N: usize> Barrier<N> for ShiftedQuadric {
 }
 
 #[test]
-fn lie_takes_the_closed_form_exactly_on_chains_with_quadrics() {
+fn lie_takes_the_closed_forms_exactly_with_quadrics() {
     let di = DoubleIntegrator2D::new(0.02).unwrap();
     let car = Unicycle::new(0.02, 1).unwrap();
     let b = ShiftedQuadric(Circle::new(&[0.0, 0.0, 1.0]).unwrap());
@@ -233,10 +233,16 @@ fn lie_takes_the_closed_form_exactly_on_chains_with_quadrics() {
         3.0,
         "generic reads h"
     );
+    // The unicycle's position-kinematics closed form reads quadric() too.
     assert_eq!(
         lie(&car, &b, &x, 2, 0.0).unwrap().eta[0],
+        4.0,
+        "position kinematics: closed form"
+    );
+    assert_eq!(
+        lie_generic(&car, &b, &x, 2, 0.0).unwrap().eta[0],
         3.0,
-        "no chain: generic"
+        "generic reads h"
     );
 }
 
