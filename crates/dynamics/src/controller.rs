@@ -199,4 +199,31 @@ impl Controller<4, 2> for UnicycleGoal {
         let omega = cross / dist * g.k_omega;
         [a, omega]
     }
+
+    /// The reverse sweep through the law by hand (module docs of [`UnicycleGoal`] for the
+    /// formula; tested against the AD default and central differences). The derivative of
+    /// `tanh` is `sech^2 z = 4 q / (1 + q)^2` with `q = exp(-2 |z|)`: one `exp` rather than a
+    /// second `tanh`, and no cancellation where `tanh z` is near `+-1`.
+    #[inline]
+    fn control_vjp(&self, x: &[f64; 4], u_bar: &[f64; 2]) -> [f64; 4] {
+        let g = &self.gains;
+        let ex = -x[0] + self.goal[0];
+        let ey = -x[1] + self.goal[1];
+        let (s, c) = x[2].sin_cos();
+        let along = ex * c + ey * s;
+        let cross = ey * c - ex * s;
+        let z = along * (g.k_v / g.v_max);
+        let q = (-2.0 * z.abs()).exp();
+        let sech2 = 4.0 * q / ((1.0 + q) * (1.0 + q));
+        let dist = (ex * ex + ey * ey + g.rho * g.rho).sqrt();
+        // a = k_a (v_max tanh z - v), omega = k_omega cross / dist.
+        let along_bar = u_bar[0] * g.k_a * g.v_max * sech2 * (g.k_v / g.v_max);
+        let cross_bar = u_bar[1] * g.k_omega / dist;
+        let dist_bar = -cross_bar * cross / dist;
+        let ex_bar = along_bar * c - cross_bar * s + dist_bar * ex / dist;
+        let ey_bar = along_bar * s + cross_bar * c + dist_bar * ey / dist;
+        let c_bar = along_bar * ex + cross_bar * ey;
+        let s_bar = along_bar * ey - cross_bar * ex;
+        [-ex_bar, -ey_bar, s_bar * c - c_bar * s, -u_bar[0] * g.k_a]
+    }
 }

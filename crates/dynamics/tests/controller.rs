@@ -99,6 +99,37 @@ proptest! {
         if let Some(msg) = common::mismatch(&got, &fd_vjp(&k, &x, &u_bar), 1e-6) {
             return Err(TestCaseError::fail(format!("control_vjp vs fd {msg}")));
         }
+        // The hand-written adjoint against the AD default, to rounding.
+        let ad = AdOnly(k).control_vjp(&x, &u_bar);
+        let scale = ad.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+        for i in 0..4 {
+            prop_assert!(
+                (got[i] - ad[i]).abs() <= 1e-13 * scale,
+                "x_bar[{}]: hand {} vs AD {}", i, got[i], ad[i]
+            );
+        }
+    }
+
+    /// Far from the goal along the heading (`tanh` saturated) and at it (`z = 0`) the hand
+    /// adjoint still agrees with the AD default.
+    #[test]
+    fn unicycle_goal_vjp_at_saturation_and_at_the_goal(
+        dist in prop_oneof![Just(0.0), 1e-9f64..1e-3, 10.0f64..60.0],
+        th in -7.0f64..7.0,
+        v in -2.0f64..2.0,
+        u_bar in prop::array::uniform2(-2.0f64..2.0),
+    ) {
+        let k = UnicycleGoal::new([1.0, -0.5], UnicycleGains::default()).unwrap();
+        let x = [1.0 - dist * th.cos(), -0.5 - dist * th.sin(), th, v];
+        let got = k.control_vjp(&x, &u_bar);
+        let ad = AdOnly(k).control_vjp(&x, &u_bar);
+        let scale = ad.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+        for i in 0..4 {
+            prop_assert!(
+                (got[i] - ad[i]).abs() <= 1e-13 * scale,
+                "x_bar[{}]: hand {} vs AD {}", i, got[i], ad[i]
+            );
+        }
     }
 }
 
