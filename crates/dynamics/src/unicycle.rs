@@ -14,13 +14,16 @@
 //! level set of `h`).
 //!
 //! The held input is integrated with RK4 with a configurable number of substeps, by hand:
-//! `theta' = omega` and `v' = a` are constant over a substep, so the stages `k2` and `k3`
-//! are evaluated at the same heading and speed and are equal (`k3 = k2` bit for bit in the
-//! generic [`crate::system::rk4`] too), and a substep needs three `sin_cos`, not four.
-//! [`System::step`] repeats the generic RK4's arithmetic (the same numbers);
-//! [`System::step_vjp`] records the stage headings' sines, cosines and speeds in one forward
-//! sweep and reuses them in the reverse one (the generic adjoint evaluates them three times
-//! per stage), with the same numbers as [`crate::system::rk4_step_vjp`] (tested).
+//! `theta' = omega` and `v' = a` are constant over a substep of length `h`, so the stages
+//! `k2` and `k3` are evaluated at the same heading `theta + delta` (`delta = h omega / 2`)
+//! and speed and are equal (`k3 = k2` bit for bit in the generic [`crate::system::rk4`]
+//! too), `k4` at `theta + 2 delta`, and the next substep starts at that heading. The sines
+//! and cosines of these headings are rotations of those at the step's start by `delta` and
+//! `2 delta` (`sin(a + b) = sin a cos b + cos a sin b`, `cos(a + b) = cos a cos b -
+//! sin a sin b`), so a step needs two `sin_cos` (of `theta` and of `delta`) instead of four
+//! per substep; the result is the generic RK4's up to rounding (tested).
+//! [`System::step_vjp`] records the stage data in one forward sweep and reuses it in the
+//! reverse one (the generic adjoint evaluates them three times per stage).
 //! [`System::vector_field_vjp`] is the hand-written Jacobian (tested against the generic AD
 //! one; the `vector_field_vjp` benches of this crate measure both).
 
@@ -106,22 +109,16 @@ impl System<4, 2> for Unicycle {
         })
     }
 
-    /// RK4 as [`crate::system::rk4`], with the same arithmetic (module docs), three
-    /// `sin_cos` per substep instead of four.
+    /// RK4 by hand (module docs): two `sin_cos` per step whatever the substeps.
     #[inline]
     fn step(&self, x: &[f64; 4], u: &[f64; 2]) -> [f64; 4] {
-        let h = self.dt / self.substeps as f64;
-        let mut x = *x;
-        for _ in 0..self.substeps {
-            x = substep(&x, u, h).0;
-        }
-        x
+        rk4_hand(x, u, self.dt, self.substeps)
     }
 
-    /// The adjoint of [`step`](System::step) (the same numbers as
-    /// [`crate::system::rk4_step_vjp`]): one forward sweep records the stage headings' sines
-    /// and cosines and speeds, the reverse sweep applies the stage Jacobians from them.
-    /// Above 8 substeps (the stack tape) it is [`crate::system::rk4_step_vjp`] itself.
+    /// The adjoint of [`step`](System::step): one forward sweep records the stage headings'
+    /// sines and cosines and speeds, the reverse sweep applies the stage Jacobians from them.
+    /// Above 8 substeps (the stack tape) it is [`crate::system::rk4_step_vjp`] (the adjoint
+    /// of the generic RK4, the same map up to rounding).
     #[inline]
     fn step_vjp(&self, x: &[f64; 4], u: &[f64; 2], x_next_bar: &[f64; 4]) -> ([f64; 4], [f64; 2]) {
         let n = self.substeps;
@@ -129,10 +126,13 @@ impl System<4, 2> for Unicycle {
             return crate::system::rk4_step_vjp(self, x, u, self.dt, n, x_next_bar);
         }
         let h = self.dt / n as f64;
+        let turn = Turn::new(h, u[1]);
         let mut tape = [[Stage::default(); 3]; TAPE_SUBSTEPS];
         let mut xs = *x;
+        let mut sc = x[2].sin_cos();
         for t in tape.iter_mut().take(n) {
-            (xs, *t) = substep(&xs, u, h);
+            (xs, *t) = substep(&xs, u, h, sc, &turn);
+            sc = (t[2].s, t[2].c);
         }
         let mut x_bar = *x_next_bar;
         let mut u_bar = [0.0; 2];
@@ -159,6 +159,16 @@ impl System<4, 2> for Unicycle {
             x_bar = xb;
         }
         (x_bar, u_bar)
+    }
+
+    /// RK4 by hand as [`step`](System::step) with `ceil(substeps * s / dt)` substeps over
+    /// `s` (so `s = dt` is the step itself, bit for bit).
+    fn state_at(&self, x: &[f64; 4], u: &[f64; 2], s: f64) -> [f64; 4] {
+        if s <= 0.0 {
+            return *x;
+        }
+        let k = ((self.substeps as f64) * (s / self.dt)).ceil().max(1.0) as usize;
+        rk4_hand(x, u, s, k)
     }
 
     /// `J_x^T w` with the only non-zero Jacobian entries `d(v cos)/d theta = -v sin`,
@@ -188,12 +198,6 @@ struct Stage {
 }
 
 impl Stage {
-    #[inline]
-    fn at(theta: f64, v: f64) -> Self {
-        let (s, c) = theta.sin_cos();
-        Self { s, c, v }
-    }
-
     /// `phi` at the stage point (the field does not depend on the position).
     #[inline]
     fn field(&self, u: &[f64; 2]) -> [f64; 4] {
@@ -210,7 +214,32 @@ impl Stage {
     }
 }
 
-/// `xb += J^T kb`, `kb_prev += a J^T kb` (theta and v entries), `u_bar += g^T kb`.
+/// The rotations by the heading increments of a substep: `delta = h omega / 2` to the
+/// points of `k2` and `k3`, `2 delta` to that of `k4` (and the end of the substep).
+#[derive(Debug, Clone, Copy)]
+struct Turn {
+    half: (f64, f64),
+    full: (f64, f64),
+}
+
+impl Turn {
+    #[inline]
+    fn new(h: f64, omega: f64) -> Self {
+        let (s, c) = (0.5 * h * omega).sin_cos();
+        Self {
+            half: (s, c),
+            full: (2.0 * s * c, 1.0 - 2.0 * s * s),
+        }
+    }
+}
+
+/// `(sin, cos)` of `theta + phi` from those of `theta` and `phi`.
+#[inline]
+fn rotate((s, c): (f64, f64), (sp, cp): (f64, f64)) -> (f64, f64) {
+    (s * cp + c * sp, c * cp - s * sp)
+}
+
+/// `(xb, kb_prev) += (1, a) J^T kb` (theta and v entries), `u_bar += g^T kb`.
 #[inline]
 fn add_stage(
     xb: &mut [f64; 4],
@@ -228,20 +257,41 @@ fn add_stage(
     u_bar[1] += kb[2];
 }
 
-/// One RK4 substep of length `h` and the stage data of its three distinct stage points:
-/// `theta' = omega` and `v' = a` are constant, so `k3`'s point has `k2`'s heading and
-/// speed and `k3 = k2` (bit for bit in the generic [`crate::system::rk4`], whose arithmetic
-/// this repeats).
+/// One RK4 substep of length `h` from `x` whose heading has the sine and cosine `sc`, and
+/// the data of its three distinct stage points (module docs; the last is at the heading the
+/// substep ends with).
 #[inline]
-fn substep(x: &[f64; 4], u: &[f64; 2], h: f64) -> ([f64; 4], [Stage; 3]) {
-    let (omega, a) = (u[1], u[0]);
-    let s1 = Stage::at(x[2], x[3]);
-    let s2 = Stage::at(x[2] + 0.5 * h * omega, x[3] + 0.5 * h * a);
-    let s4 = Stage::at(x[2] + h * omega, x[3] + h * a);
+fn substep(
+    x: &[f64; 4],
+    u: &[f64; 2],
+    h: f64,
+    sc: (f64, f64),
+    turn: &Turn,
+) -> ([f64; 4], [Stage; 3]) {
+    let a = u[0];
+    let at = |(s, c): (f64, f64), v: f64| Stage { s, c, v };
+    let s1 = at(sc, x[3]);
+    let s2 = at(rotate(sc, turn.half), x[3] + 0.5 * h * a);
+    let s4 = at(rotate(sc, turn.full), x[3] + h * a);
     let (k1, k2, k4) = (s1.field(u), s2.field(u), s4.field(u));
     let mut out = *x;
     for i in 0..4 {
         out[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k2[i] + k4[i]);
     }
     (out, [s1, s2, s4])
+}
+
+/// `n` substeps of RK4 over `t` from `x` (module docs).
+#[inline]
+fn rk4_hand(x: &[f64; 4], u: &[f64; 2], t: f64, n: usize) -> [f64; 4] {
+    let h = t / n as f64;
+    let turn = Turn::new(h, u[1]);
+    let mut x = *x;
+    let mut sc = x[2].sin_cos();
+    for _ in 0..n {
+        let (next, [_, _, s4]) = substep(&x, u, h, sc, &turn);
+        x = next;
+        sc = (s4.s, s4.c);
+    }
+    x
 }

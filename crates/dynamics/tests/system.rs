@@ -58,8 +58,8 @@ impl System<2, 1> for Spiral {
     }
 }
 
-/// The unicycle without its hand-written `vector_field_vjp`: every derivative through the
-/// AD defaults.
+/// The unicycle without its hand-written `vector_field_vjp`, RK4 step, adjoint and
+/// `state_at`: every one of them the generic default.
 struct AdUnicycle(Unicycle);
 
 impl System<4, 2> for AdUnicycle {
@@ -308,8 +308,9 @@ proptest! {
     }
 
     /// The unicycle's hand-written RK4 step and adjoint give the generic `rk4` and
-    /// `rk4_step_vjp`'s numbers exactly (the same arithmetic with `k3 = k2`), also above the
-    /// stack tape's 8 substeps, and the adjoint matches central differences there too.
+    /// `rk4_step_vjp`'s numbers up to rounding (the same arithmetic with `k3 = k2`, the
+    /// stage headings' sines and cosines by rotation), also above the stack tape's 8
+    /// substeps, and the adjoint matches central differences there too.
     #[test]
     fn unicycle_hand_rk4_equals_the_generic_one(
         x in unicycle_state(),
@@ -319,8 +320,11 @@ proptest! {
         substeps in prop_oneof![1usize..=10, Just(MAX_SUBSTEPS)],
     ) {
         let car = Unicycle::new(dt, substeps).unwrap();
-        prop_assert_eq!(car.step(&x, &u), rk4(&car, &x, &u, dt, substeps));
-        prop_assert_eq!(car.step_vjp(&x, &u, &w), rk4_step_vjp(&car, &x, &u, dt, substeps, &w));
+        assert_all_close(&car.step(&x, &u), &rk4(&car, &x, &u, dt, substeps), 1e-14, "step");
+        let (xb, ub) = car.step_vjp(&x, &u, &w);
+        let (xg, ug) = rk4_step_vjp(&car, &x, &u, dt, substeps, &w);
+        assert_all_close(&xb, &xg, 1e-14, "step_vjp x_bar");
+        assert_all_close(&ub, &ug, 1e-14, "step_vjp u_bar");
         check_step_vjp(&car, &x, &u, &w, "unicycle")?;
     }
 
@@ -335,10 +339,17 @@ proptest! {
         substeps in prop_oneof![1usize..=8, Just(MAX_SUBSTEPS)],
         frac in 0.0f64..=1.0,
     ) {
-        let car = Unicycle::new(dt, substeps).unwrap();
+        let car = AdUnicycle(Unicycle::new(dt, substeps).unwrap());
         prop_assert_eq!(car.state_at(&x, &u, dt), car.step(&x, &u));
         prop_assert_eq!(car.state_at(&x, &u, 0.0), x);
         prop_assert_eq!(car.state_at(&x, &u, -dt), x);
+        // The unicycle's own (hand RK4): the same properties, and the default's numbers.
+        let hand = &car.0;
+        prop_assert_eq!(hand.state_at(&x, &u, dt), hand.step(&x, &u));
+        prop_assert_eq!(hand.state_at(&x, &u, 0.0), x);
+        prop_assert_eq!(hand.state_at(&x, &u, -dt), x);
+        let s = frac * dt;
+        assert_all_close(&hand.state_at(&x, &u, s), &car.state_at(&x, &u, s), 1e-14, "hand vs default");
         let s = frac * dt;
         let phi = |y: &[f64]| car.vector_field(&[y[0], y[1], y[2], y[3]], &u).to_vec();
         let reference = common::rk4_reference(phi, &x, s, 1000);
@@ -353,12 +364,22 @@ proptest! {
 #[test]
 fn default_state_at_reuses_the_substeps_of_the_step() {
     // 3 * 0.1 / 0.1 rounds to 3.0000000000000004: the step must still take 3 substeps.
-    let car = Unicycle::new(0.1, 3).unwrap();
+    let car = AdUnicycle(Unicycle::new(0.1, 3).unwrap());
     let (x, u) = ([0.0, 0.0, 0.3, 2.0], [1.0, 2.0]);
     assert_eq!(car.state_at(&x, &u, 0.1), car.step(&x, &u));
     assert_eq!(car.state_at(&x, &u, 0.1), rk4(&car, &x, &u, 0.1, 3));
     // Half-way: ceil(3 / 2) = 2 substeps of length 0.025.
     assert_eq!(car.state_at(&x, &u, 0.05), rk4(&car, &x, &u, 0.05, 2));
+    // The unicycle's own `state_at` counts its substeps the same way.
+    let hand = &car.0;
+    assert_eq!(hand.state_at(&x, &u, 0.1), hand.step(&x, &u));
+    let want = rk4(hand, &x, &u, 0.05, 2);
+    assert_all_close(&hand.state_at(&x, &u, 0.05), &want, 1e-15, "2 substeps");
+    let three = rk4(hand, &x, &u, 0.05, 3);
+    assert!(
+        (hand.state_at(&x, &u, 0.05)[0] - three[0]).abs() > 1e-12,
+        "not 3 substeps"
+    );
 }
 
 #[test]
