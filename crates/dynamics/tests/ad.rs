@@ -677,3 +677,34 @@ fn powi_exact_cases() {
         Dual::new(-8.0, [12.0])
     );
 }
+
+/// Ulps between two finite values of the same sign (or both zero).
+fn ulps(a: f64, b: f64) -> u64 {
+    (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(4096))]
+
+    /// `Scalar::tanh` on `f64` (`exp`-based from `|x| = 0.35` on) within 4 ulp of
+    /// `f64::tanh`, on both sides of the switch, and exactly `+-1` where it saturates.
+    #[test]
+    fn f64_tanh_is_within_a_few_ulp_of_std(
+        x in prop_oneof![-0.36f64..0.36, -3.0f64..3.0, -40.0f64..40.0, 0.3499f64..0.3501],
+    ) {
+        let (got, want) = (Scalar::tanh(x), x.tanh());
+        prop_assert!(ulps(got, want) <= 4, "tanh({x}): {got} vs std {want}");
+    }
+}
+
+#[test]
+fn f64_tanh_special_values() {
+    for x in [0.0, -0.0, 0.35, -0.35, 1.0, 20.0, 400.0, f64::INFINITY] {
+        let (got, want) = (Scalar::tanh(x), x.tanh());
+        assert!(ulps(got, want) <= 4, "tanh({x}): {got} vs std {want}");
+        assert_eq!(Scalar::tanh(-x), -got, "odd at {x}");
+    }
+    assert_eq!(Scalar::tanh(400.0), 1.0);
+    assert_eq!(Scalar::tanh(f64::NEG_INFINITY), -1.0);
+    assert!(Scalar::tanh(f64::NAN).is_nan());
+}

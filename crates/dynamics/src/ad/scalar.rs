@@ -133,9 +133,18 @@ impl Scalar for f64 {
     fn sin_cos(self) -> (Self, Self) {
         f64::sin_cos(self)
     }
+    /// `f64::tanh` for `|x| < 0.35`; above, `sign(x) (1 - q) / (1 + q)` with
+    /// `q = exp(-2 |x|) <= 0.5`: no cancellation in `1 - q`, so it is within a few ulp of
+    /// `f64::tanh` (tested), and one `exp` costs a fraction of the `expm1` inside `f64::tanh`.
     #[inline]
     fn tanh(self) -> Self {
-        f64::tanh(self)
+        let a = self.abs();
+        if a >= 0.35 {
+            let q = (-2.0 * a).exp();
+            ((1.0 - q) / (1.0 + q)).copysign(self)
+        } else {
+            f64::tanh(self)
+        }
     }
     #[inline]
     fn atan(self) -> Self {
