@@ -215,13 +215,14 @@ impl Controller<4, 2> for UnicycleGoal {
         let z = along * (g.k_v / g.v_max);
         let q = (-2.0 * z.abs()).exp();
         let sech2 = 4.0 * q / ((1.0 + q) * (1.0 + q));
-        let dist = (ex * ex + ey * ey + g.rho * g.rho).sqrt();
+        // One division, off the chain of products below.
+        let inv_dist = 1.0 / (ex * ex + ey * ey + g.rho * g.rho).sqrt();
         // a = k_a (v_max tanh z - v), omega = k_omega cross / dist.
         let along_bar = u_bar[0] * g.k_a * g.v_max * sech2 * (g.k_v / g.v_max);
-        let cross_bar = u_bar[1] * g.k_omega / dist;
-        let dist_bar = -cross_bar * cross / dist;
-        let ex_bar = along_bar * c - cross_bar * s + dist_bar * ex / dist;
-        let ey_bar = along_bar * s + cross_bar * c + dist_bar * ey / dist;
+        let cross_bar = u_bar[1] * g.k_omega * inv_dist;
+        let dist_bar = -cross_bar * cross * inv_dist;
+        let ex_bar = along_bar * c - cross_bar * s + dist_bar * ex * inv_dist;
+        let ey_bar = along_bar * s + cross_bar * c + dist_bar * ey * inv_dist;
         let c_bar = along_bar * ex + cross_bar * ey;
         let s_bar = along_bar * ey - cross_bar * ex;
         [-ex_bar, -ey_bar, s_bar * c - c_bar * s, -u_bar[0] * g.k_a]

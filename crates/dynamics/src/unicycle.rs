@@ -20,8 +20,8 @@
 //! too), `k4` at `theta + 2 delta`, and the next substep starts at that heading. The sines
 //! and cosines of these headings are rotations of those at the step's start by `delta` and
 //! `2 delta` (`sin(a + b) = sin a cos b + cos a sin b`, `cos(a + b) = cos a cos b -
-//! sin a sin b`), so a step needs two `sin_cos` (of `theta` and of `delta`) instead of four
-//! per substep; the result is the generic RK4's up to rounding (tested).
+//! sin a sin b`), so a step needs the sines and cosines of `theta` and of `delta` (the latter
+//! by its Taylor polynomials when `|delta| <= 1/32`) instead of four `sin_cos` per substep; the result is the generic RK4's up to rounding (tested).
 //! [`System::step_vjp`] records the stage data in one forward sweep and reuses it in the
 //! reverse one (the generic adjoint evaluates them three times per stage).
 //! [`System::vector_field_vjp`] is the hand-written Jacobian (tested against the generic AD
@@ -109,7 +109,7 @@ impl System<4, 2> for Unicycle {
         })
     }
 
-    /// RK4 by hand (module docs): two `sin_cos` per step whatever the substeps.
+    /// RK4 by hand (module docs): one `sin_cos` per step whatever the substeps.
     #[inline]
     fn step(&self, x: &[f64; 4], u: &[f64; 2]) -> [f64; 4] {
         rk4_hand(x, u, self.dt, self.substeps)
@@ -225,12 +225,27 @@ struct Turn {
 impl Turn {
     #[inline]
     fn new(h: f64, omega: f64) -> Self {
-        let (s, c) = (0.5 * h * omega).sin_cos();
+        let (s, c) = small_sin_cos(0.5 * h * omega);
         Self {
             half: (s, c),
             full: (2.0 * s * c, 1.0 - 2.0 * s * s),
         }
     }
+}
+
+/// `(sin d, cos d)`: for `|d| <= 1/32` (the heading increment of a substep at any sensible
+/// turn rate) by their Taylor polynomials to `d^9` and `d^8`, whose truncation errors
+/// (`< 1e-22`) are far below an ulp, so they are within an ulp or two of `f64::sin_cos`
+/// (tested) at a fraction of its cost; `f64::sin_cos` otherwise.
+#[inline]
+pub(crate) fn small_sin_cos(d: f64) -> (f64, f64) {
+    if d.abs() > 1.0 / 32.0 {
+        return d.sin_cos();
+    }
+    let d2 = d * d;
+    let s = d - d * d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0)));
+    let c = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    (s, c)
 }
 
 /// `(sin, cos)` of `theta + phi` from those of `theta` and `phi`.
@@ -294,4 +309,39 @@ fn rk4_hand(x: &[f64; 4], u: &[f64; 2], t: f64, n: usize) -> [f64; 4] {
         sc = (s4.s, s4.c);
     }
     x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::small_sin_cos;
+
+    fn ulps(a: f64, b: f64) -> u64 {
+        (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs()
+    }
+
+    /// Within 2 ulp of `f64::sin_cos` on a fine grid of `[-1/32, 1/32]` and its ends, and
+    /// `f64::sin_cos` itself outside.
+    #[test]
+    fn small_sin_cos_is_within_two_ulp() {
+        let n = 200_000;
+        for k in -n..=n {
+            let d = k as f64 / n as f64 / 32.0;
+            let ((s, c), (ws, wc)) = (small_sin_cos(d), d.sin_cos());
+            assert!(
+                ulps(s, ws) <= 2 || (s - ws).abs() < 1e-300,
+                "sin({d}): {s} vs {ws}"
+            );
+            assert!(ulps(c, wc) <= 2, "cos({d}): {c} vs {wc}");
+        }
+        for d in [1e-300, 1e-10, -3e-5, 1.0 / 32.0, -1.0 / 32.0] {
+            let ((s, c), (ws, wc)) = (small_sin_cos(d), d.sin_cos());
+            assert!(
+                ulps(s, ws) <= 2 && ulps(c, wc) <= 2,
+                "{d}: ({s}, {c}) vs ({ws}, {wc})"
+            );
+        }
+        for d in [0.04, -0.5, 3.0, 100.0] {
+            assert_eq!(small_sin_cos(d), d.sin_cos());
+        }
+    }
 }

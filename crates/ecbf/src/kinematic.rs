@@ -206,8 +206,9 @@ fn gradient<const N: usize>(
     (w, qw, g)
 }
 
-/// The state VJP on a quadric (module docs).
-#[inline]
+/// The state VJP on a quadric (module docs). Inlined so that the quadric is read where
+/// the barrier holds it (a call takes a fresh copy and stalls on reading it back).
+#[inline(always)]
 fn quadric_vjp_x<const N: usize, const M: usize>(
     q: &Quadric,
     x: &[f64; N],
