@@ -107,7 +107,7 @@ where
             for j in 0..M {
                 lie.lg[j] = (0..d).map(|i| g[i] * kin.input[i][j]).sum();
             }
-            finite_lie(lie)
+            finite_lie(lie, 2)
         }));
     }
     let xd: [Dual<f64, M>; N] = std::array::from_fn(|i| Dual::constant(x[i]));
@@ -120,7 +120,7 @@ where
         lie.eta[1] = c[1].re;
         lie.lf_r = 2.0 * c[2].re;
         lie.lg = c[2].eps.map(|e| 2.0 * e);
-        finite_lie(lie)
+        finite_lie(lie, 2)
     }))
 }
 

@@ -341,8 +341,9 @@ where
     B: Barrier<N> + ?Sized,
     S: Scalar,
 {
-    let mut xs: [Taylor<S, K>; N] = x.map(Taylor::constant);
-    let ut: [Taylor<S, K>; M] = u.map(Taylor::constant);
+    // `from_fn`, not `map`: the closures of `map` on arrays of series do not inline.
+    let mut xs: [Taylor<S, K>; N] = std::array::from_fn(|i| Taylor::constant(x[i]));
+    let ut: [Taylor<S, K>; M] = std::array::from_fn(|j| Taylor::constant(u[j]));
     // x_1 = f(x) + g(x) u needs the field at the point only: plain arithmetic, not series.
     if K > 1 {
         let f0 = sys.vector_field(x, u);
@@ -379,7 +380,7 @@ where
     B: Barrier<N> + ?Sized,
 {
     let r = K - 1;
-    let xd: [Dual<f64, M>; N] = x.map(Dual::constant);
+    let xd: [Dual<f64, M>; N] = std::array::from_fn(|i| Dual::constant(x[i]));
     let ud: [Dual<f64, M>; M] = std::array::from_fn(|j| Dual::variable(0.0, j));
     let c = flow_coeffs::<Sys, B, Dual<f64, M>, N, M, K>(sys, bar, &xd, &ud, None);
     let mut lie = Lie {
@@ -401,13 +402,14 @@ where
         }
     }
     lie.eta[0] -= margin;
-    finite_lie(lie)
+    finite_lie(lie, r)
 }
 
-/// `lie` if every entry is finite, else [`Error::NonFinite`].
+/// `lie` (of order `r`, passed for loops of a length known at compile time) if every entry
+/// is finite, else [`Error::NonFinite`].
 #[inline]
-pub(crate) fn finite_lie<const M: usize>(lie: Lie<M>) -> Result<Lie<M>> {
-    if !(lie.eta[..lie.order].iter().all(|v| v.is_finite())
+pub(crate) fn finite_lie<const M: usize>(lie: Lie<M>, r: usize) -> Result<Lie<M>> {
+    if !(lie.eta[..r].iter().all(|v| v.is_finite())
         && lie.lf_r.is_finite()
         && lie.lg.iter().all(|v| v.is_finite()))
     {

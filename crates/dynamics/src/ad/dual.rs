@@ -124,11 +124,12 @@ impl<S: Scalar, const N: usize> Div for Dual<S, N> {
 impl<S: Scalar, const N: usize> Neg for Dual<S, N> {
     type Output = Self;
     #[inline]
-    fn neg(self) -> Self {
-        Self {
-            re: -self.re,
-            eps: self.eps.map(|e| -e),
+    fn neg(mut self) -> Self {
+        self.re = -self.re;
+        for e in &mut self.eps {
+            *e = -*e;
         }
+        self
     }
 }
 
@@ -153,22 +154,24 @@ impl<S: Scalar, const N: usize> Sub<f64> for Dual<S, N> {
 impl<S: Scalar, const N: usize> Mul<f64> for Dual<S, N> {
     type Output = Self;
     #[inline]
-    fn mul(self, rhs: f64) -> Self {
-        Self {
-            re: self.re * rhs,
-            eps: self.eps.map(|e| e * rhs),
+    fn mul(mut self, rhs: f64) -> Self {
+        self.re = self.re * rhs;
+        for e in &mut self.eps {
+            *e = *e * rhs;
         }
+        self
     }
 }
 
 impl<S: Scalar, const N: usize> Div<f64> for Dual<S, N> {
     type Output = Self;
     #[inline]
-    fn div(self, rhs: f64) -> Self {
-        Self {
-            re: self.re / rhs,
-            eps: self.eps.map(|e| e / rhs),
+    fn div(mut self, rhs: f64) -> Self {
+        self.re = self.re / rhs;
+        for e in &mut self.eps {
+            *e = *e / rhs;
         }
+        self
     }
 }
 

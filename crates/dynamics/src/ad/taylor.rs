@@ -138,10 +138,11 @@ impl<S: Scalar, const K: usize> Div for Taylor<S, K> {
 impl<S: Scalar, const K: usize> Neg for Taylor<S, K> {
     type Output = Self;
     #[inline]
-    fn neg(self) -> Self {
-        Self {
-            c: self.c.map(|v| -v),
+    fn neg(mut self) -> Self {
+        for v in &mut self.c {
+            *v = -*v;
         }
+        self
     }
 }
 
@@ -166,20 +167,22 @@ impl<S: Scalar, const K: usize> Sub<f64> for Taylor<S, K> {
 impl<S: Scalar, const K: usize> Mul<f64> for Taylor<S, K> {
     type Output = Self;
     #[inline]
-    fn mul(self, rhs: f64) -> Self {
-        Self {
-            c: self.c.map(|v| v * rhs),
+    fn mul(mut self, rhs: f64) -> Self {
+        for v in &mut self.c {
+            *v = *v * rhs;
         }
+        self
     }
 }
 
 impl<S: Scalar, const K: usize> Div<f64> for Taylor<S, K> {
     type Output = Self;
     #[inline]
-    fn div(self, rhs: f64) -> Self {
-        Self {
-            c: self.c.map(|v| v / rhs),
+    fn div(mut self, rhs: f64) -> Self {
+        for v in &mut self.c {
+            *v = *v / rhs;
         }
+        self
     }
 }
 
