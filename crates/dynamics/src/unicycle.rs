@@ -21,7 +21,8 @@
 //! and cosines of these headings are rotations of those at the step's start by `delta` and
 //! `2 delta` (`sin(a + b) = sin a cos b + cos a sin b`, `cos(a + b) = cos a cos b -
 //! sin a sin b`), so a step needs the sines and cosines of `theta` and of `delta` (the latter
-//! by its Taylor polynomials when `|delta| <= 1/32`) instead of four `sin_cos` per substep; the result is the generic RK4's up to rounding (tested).
+//! by its Taylor polynomials when `|delta| <= 1/32`) instead of four `sin_cos` per substep;
+//! the result is the generic RK4's up to rounding (tested).
 //! [`System::step_vjp`] records the stage data in one forward sweep and reuses it in the
 //! reverse one (the generic adjoint evaluates them three times per stage).
 //! [`System::vector_field_vjp`] is the hand-written Jacobian (tested against the generic AD
