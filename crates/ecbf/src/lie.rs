@@ -37,6 +37,17 @@
 //! the barrier its quadric); it gives the generic path's numbers (tested) at a fraction of
 //! the cost.
 //!
+//! **Closed form on position kinematics.** For a barrier on the position `p` of a system
+//! whose position has relative degree 2 (`p' = v(x)`, `p'' = a_0(x) + B(x) u`,
+//! [`System::position_kinematics`], e.g. the unicycle) and `r = 2`:
+//! `L_f h = grad h . v`, `L_f^2 h = v^T H v + grad h . a_0`, `L_g L_f h = B^T grad h`, taken
+//! as the Taylor coefficients of `h` along `p + t v + t^2/2 (a_0 + B u)` (one barrier
+//! evaluation on series, no vector field on series), or for a [`Quadric`] in plain
+//! arithmetic from `grad h = 2 Q (p - c) + g` and `H = 2 Q`, with the state VJP by hand
+//! through `grad h`, `H` and the kinematics' Jacobian.
+//! [`lie()`] and [`lie_vjp_x`] take it automatically; same numbers as the generic path up
+//! to rounding (tested).
+//!
 //! Degenerate states: where `L_g L_f^(r-1) h = 0` the row does not depend on `u`; it is
 //! returned as is (never a NaN), and the QP either satisfies it or reports infeasibility.
 
@@ -336,8 +347,9 @@ where
     B: Barrier<N> + ?Sized,
     S: Scalar,
 {
-    let mut xs: [Taylor<S, K>; N] = x.map(Taylor::constant);
-    let ut: [Taylor<S, K>; M] = u.map(Taylor::constant);
+    // `from_fn`, not `map`: the closures of `map` on arrays of series do not inline.
+    let mut xs: [Taylor<S, K>; N] = std::array::from_fn(|i| Taylor::constant(x[i]));
+    let ut: [Taylor<S, K>; M] = std::array::from_fn(|j| Taylor::constant(u[j]));
     // x_1 = f(x) + g(x) u needs the field at the point only: plain arithmetic, not series.
     if K > 1 {
         let f0 = sys.vector_field(x, u);
@@ -374,7 +386,7 @@ where
     B: Barrier<N> + ?Sized,
 {
     let r = K - 1;
-    let xd: [Dual<f64, M>; N] = x.map(Dual::constant);
+    let xd: [Dual<f64, M>; N] = std::array::from_fn(|i| Dual::constant(x[i]));
     let ud: [Dual<f64, M>; M] = std::array::from_fn(|j| Dual::variable(0.0, j));
     let c = flow_coeffs::<Sys, B, Dual<f64, M>, N, M, K>(sys, bar, &xd, &ud, None);
     let mut lie = Lie {
@@ -396,6 +408,13 @@ where
         }
     }
     lie.eta[0] -= margin;
+    finite_lie(lie, r)
+}
+
+/// `lie` (of order `r`, passed for loops of a length known at compile time) if every entry
+/// is finite, else [`Error::NonFinite`].
+#[inline]
+pub(crate) fn finite_lie<const M: usize>(lie: Lie<M>, r: usize) -> Result<Lie<M>> {
     if !(lie.eta[..r].iter().all(|v| v.is_finite())
         && lie.lf_r.is_finite()
         && lie.lg.iter().all(|v| v.is_finite()))
@@ -413,12 +432,12 @@ where
 /// two when `lf_bar` is (nearly) zero: `r! c_r(lg_bar)` with weight 1 and `r! c_r(0)` with
 /// weight `lf_bar - 1` (`lf_bar c_r(0) + D_u c_r[lg_bar]` by the affinity of `c_r`).
 #[derive(Clone, Copy)]
-enum UPasses<const M: usize> {
+pub(crate) enum UPasses<const M: usize> {
     One([f64; M], f64),
     Two([f64; M]),
 }
 
-fn u_passes<const M: usize>(bar: &Lie<M>) -> UPasses<M> {
+pub(crate) fn u_passes<const M: usize>(bar: &Lie<M>) -> UPasses<M> {
     let lg_max = bar.lg.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
     if lg_max == 0.0 || bar.lf_r.abs() >= 1e-6 * lg_max {
         let u = if lg_max == 0.0 {
@@ -434,7 +453,7 @@ fn u_passes<const M: usize>(bar: &Lie<M>) -> UPasses<M> {
 
 /// `sum_k eta_bar_k k! dc_k + ...` for the gradient parts `G` (`N` or 1 directions) of one
 /// or two passes.
-fn vjp_combine<const D: usize, const K: usize>(
+pub(crate) fn vjp_combine<const D: usize, const K: usize>(
     bar: &[f64; MAX_ORDER],
     r: usize,
     passes: &[([Dual<f64, D>; K], f64)],
@@ -570,6 +589,9 @@ where
         return closed_lie(&q, x, margin);
     }
     crate::error::check_finite("x", x)?;
+    if let Some(lie) = crate::kinematic::lie(sys, bar, x, r, margin) {
+        return lie;
+    }
     dispatch_order!(r, generic_lie::<Sys, B, N, M>(sys, bar, x, margin))?
 }
 
@@ -703,6 +725,9 @@ where
         return Ok(out);
     }
     crate::error::check_finite("x", x)?;
+    if let Some(out) = crate::kinematic::lie_vjp_x(sys, bar, x, lie_bar) {
+        return Ok(out);
+    }
     dispatch_order!(r, generic_vjp_x::<Sys, B, N, M>(sys, bar, x, lie_bar))
 }
 
