@@ -243,9 +243,13 @@ pub(crate) fn small_sin_cos(d: f64) -> (f64, f64) {
     if d.abs() > 1.0 / 32.0 {
         return d.sin_cos();
     }
+    // Reciprocals of the factorial ratios as constants: multiplications, not seven
+    // divisions per call.
+    const S: [f64; 4] = [1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 72.0];
+    const C: [f64; 4] = [1.0 / 2.0, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0];
     let d2 = d * d;
-    let s = d - d * d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0)));
-    let c = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    let s = d - d * d2 * S[0] * (1.0 - d2 * S[1] * (1.0 - d2 * S[2] * (1.0 - d2 * S[3])));
+    let c = 1.0 - d2 * C[0] * (1.0 - d2 * C[1] * (1.0 - d2 * C[2] * (1.0 - d2 * C[3])));
     (s, c)
 }
 

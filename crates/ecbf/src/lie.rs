@@ -659,6 +659,55 @@ where
     }
 }
 
+/// [`lie()`] for a barrier without a chain closed form whose state-independent checks
+/// ([`closed_form`]) passed once: the position-kinematics closed form straight away where
+/// it applies to finite `x` and gives finite numbers, [`lie()`] itself otherwise (the
+/// generic path, or the checked path that names a bad input). The same numbers and errors.
+#[inline]
+pub(crate) fn prepared_lie<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    x: &[f64; N],
+    r: usize,
+    margin: f64,
+) -> Result<Lie<M>>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    if x.iter().all(|v| v.is_finite())
+        && let Some(Ok(lie)) = crate::kinematic::lie(sys, bar, x, r, margin)
+    {
+        return Ok(lie);
+    }
+    lie(sys, bar, x, r, margin)
+}
+
+/// [`lie_vjp_x`] for a barrier prepared as in [`prepared_lie`]: the same numbers and errors.
+#[inline]
+pub(crate) fn prepared_lie_vjp_x<Sys, B, const N: usize, const M: usize>(
+    sys: &Sys,
+    bar: &B,
+    x: &[f64; N],
+    lie_bar: &Lie<M>,
+) -> Result<[f64; N]>
+where
+    Sys: System<N, M> + ?Sized,
+    B: Barrier<N> + ?Sized,
+{
+    let finite = x.iter().all(|v| v.is_finite())
+        && lie_bar.eta[..lie_bar.order].iter().all(|v| v.is_finite())
+        && lie_bar.lf_r.is_finite()
+        && lie_bar.lg.iter().all(|v| v.is_finite());
+    if finite
+        && let Some(out) = crate::kinematic::lie_vjp_x(sys, bar, x, lie_bar)
+        && out.iter().all(|v| v.is_finite())
+    {
+        return Ok(out);
+    }
+    lie_vjp_x(sys, bar, x, lie_bar)
+}
+
 /// The generic (Taylor-mode) Lie derivatives even where the closed form applies: the
 /// reference the fast path is tested against.
 ///

@@ -21,7 +21,9 @@ use dynamics::ad::Dual;
 use crate::barrier::{Barrier, MAX_PARAMS, Quadric};
 use crate::error::{check_len, check_order};
 use crate::gains::{k_alpha, k_alpha_vjp};
-use crate::lie::{Lie, closed_lie, closed_lie_vjp_x, lie, lie_vjp_theta, lie_vjp_x};
+use crate::lie::{
+    Lie, closed_lie, closed_lie_vjp_x, lie_vjp_theta, prepared_lie, prepared_lie_vjp_x,
+};
 use crate::sampled::{SampledRow, applies, sampled_row, sampled_row_vjp_x};
 use crate::{Error, MAX_ORDER, Result};
 
@@ -166,7 +168,7 @@ where
 {
     tape.lie = match &prep.closed {
         Some(q) => closed_lie(q, x, opts.margin)?,
-        None => lie(sys, bar, x, k.len(), opts.margin)?,
+        None => prepared_lie(sys, bar, x, k.len(), opts.margin)?,
     };
     let lie = &tape.lie;
     let mut kb = 0.0;
@@ -286,7 +288,7 @@ where
     }
     let mut x_bar = match &prep.closed {
         Some(q) => closed_lie_vjp_x(sys, bar, q, x, &lie_bar)?,
-        None => lie_vjp_x(sys, bar, x, &lie_bar)?,
+        None => prepared_lie_vjp_x(sys, bar, x, &lie_bar)?,
     };
     if let (true, Some(s)) = (tape.sampled_active, &tape.sampled) {
         let xs = sampled_row_vjp_x(sys, bar, x, s, row_bar.b)?;
