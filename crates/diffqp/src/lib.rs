@@ -67,15 +67,15 @@
 //! the range of f64. Nothing panics on user data.
 //!
 //! # Performance
-//! Criterion medians (`cargo bench -p diffqp`) on a 2-core x86-64 machine shared with other
-//! jobs (so pessimistic), forward + backward:
+//! Criterion medians (`cargo bench -p diffqp`) on an idle 2-core x86-64 machine, forward +
+//! backward:
 //!
 //! | bench id | median |
 //! |---|---|
-//! | `ecbf_qp/fwd_bwd/m1` (one row, 2 inputs) | 56.6 ns |
-//! | `ecbf_qp/fwd_bwd/m1_box` (one row and box limits on both inputs) | 106.2 ns |
-//! | `ecbf_qp/fwd_bwd/m32` (32 rows) | 4.69 us |
-//! | `dense_qp/fwd_bwd/n3_m3` | 518 ns |
+//! | `ecbf_qp/fwd_bwd/m1` (one row, 2 inputs) | 55.3 ns |
+//! | `ecbf_qp/fwd_bwd/m1_box` (one row and box limits on both inputs) | 104.9 ns |
+//! | `ecbf_qp/fwd_bwd/m32` (32 rows) | 4.46 us |
+//! | `dense_qp/fwd_bwd/n3_m3` | 504 ns |
 
 mod adjoint;
 pub mod dense;

@@ -48,6 +48,12 @@
 //! [`lie()`] and [`lie_vjp_x`] take it automatically; same numbers as the generic path up
 //! to rounding (tested).
 //!
+//! **Cost** (criterion medians, `cargo bench -p ecbf -- lie/`, 2-core x86-64, idle): on the
+//! planar double integrator with an ellipse the generic path takes 206 ns forward and
+//! 355 ns for the VJP against 11.0 ns and 14.2 ns for the chain closed form (19x and 25x);
+//! on the unicycle with an ellipse the position-kinematics closed form takes 19.3 ns and
+//! 28.1 ns (the generic path: about 250 ns and 406 ns).
+//!
 //! Degenerate states: where `L_g L_f^(r-1) h = 0` the row does not depend on `u`; it is
 //! returned as is (never a NaN), and the QP either satisfies it or reports infeasibility.
 
