@@ -86,7 +86,7 @@ pub struct RowTape<const M: usize> {
 /// tape of its backward. Allocation-free.
 ///
 /// # Errors
-/// Those of [`lie()`].
+/// Those of [`lie()`](crate::lie()).
 #[inline]
 pub fn row_with_gains<Sys, B, const N: usize, const M: usize>(
     sys: &Sys,
@@ -196,7 +196,7 @@ where
 /// The ECBF row `(a, b)` of `bar` at the state `x` with the poles `p` (length `r`).
 ///
 /// # Errors
-/// [`Error::InvalidOrder`], [`Error::InvalidMargin`], and those of [`lie()`]
+/// [`Error::InvalidOrder`], [`Error::InvalidMargin`], and those of [`lie()`](crate::lie())
 /// ([`Error::NonFinite`] in `x` or `p` among them).
 ///
 /// # Example
