@@ -233,7 +233,7 @@ where
 /// from the tape of [`row_with_gains`] (`k` the gains it was built with). Allocation-free.
 ///
 /// # Errors
-/// Those of [`lie_vjp_x`].
+/// Those of [`lie_vjp_x`](crate::lie_vjp_x).
 #[inline]
 pub fn row_vjp_x<Sys, B, const N: usize, const M: usize>(
     sys: &Sys,
