@@ -675,7 +675,7 @@ fn simulate_refuses_an_existing_out_file_unless_forced() {
     let out = dir.join("mine.csv");
     let di = config("double_integrator.toml");
     std::fs::write(&out, "a user's own file\n").unwrap();
-    let args = |force: bool| {
+    let args = |out: &Path, force: bool| {
         let mut a = vec![
             "simulate",
             "--config",
@@ -684,14 +684,14 @@ fn simulate_refuses_an_existing_out_file_unless_forced() {
             "--env=0,0,6,6,0",
             "--x0=-1,0,0,0",
             "--out",
-            s(&out),
+            s(out),
         ];
         if force {
             a.push("--force");
         }
         xtask(&a)
     };
-    let o = args(false);
+    let o = args(&out, false);
     assert_bad(&o, &[]);
     assert_eq!(
         stderr(&o),
@@ -704,19 +704,9 @@ fn simulate_refuses_an_existing_out_file_unless_forced() {
         std::fs::read_to_string(&out).unwrap(),
         "a user's own file\n"
     );
-    assert_ok(&args(true));
+    assert_ok(&args(&out, true));
     assert!(std::fs::read_to_string(&out).unwrap().starts_with("t,x0,"));
     // A directory is never an output file, forced or not.
-    let o = xtask(&[
-        "simulate",
-        "--config",
-        s(&di),
-        "--p=2,3",
-        "--env=0,0,6,6,0",
-        "--x0=-1,0,0,0",
-        "--out",
-        s(&dir),
-        "--force",
-    ]);
+    let o = args(&dir, true);
     assert_bad(&o, &["is a directory, not a file"]);
 }
