@@ -185,20 +185,7 @@ impl Adam {
             },
         );
         if !finite {
-            for (index, (((&theta, &g), &m), &v)) in params
-                .iter()
-                .zip(grad)
-                .zip(&self.m)
-                .zip(&self.v)
-                .enumerate()
-            {
-                let next = rule.apply(theta, g, m, v);
-                for (what, value) in [("m", next.0), ("v", next.1), ("params", next.2)] {
-                    if !value.is_finite() {
-                        return Err(AlphaNetError::DivergingStep { what, index, value });
-                    }
-                }
-            }
+            return Err(self.first_diverging(&rule, params, grad));
         }
         for (((theta, &g), m), v) in params
             .iter_mut()
@@ -210,6 +197,82 @@ impl Adam {
         }
         self.t = t;
         Ok(())
+    }
+
+    /// The step of [`Adam::step`] taken on copies: writes the stepped parameters into
+    /// `params_out` and returns the stepped state, leaving `self` and `params` as they
+    /// are. One pass over the parameters, so a caller that keeps the old state until the
+    /// step is accepted (a trainer that validates the stepped net first) pays no second
+    /// pass and no copy. The result is bit for bit the one of [`Adam::step`].
+    ///
+    /// # Errors
+    /// Those of [`Adam::step`], and [`AlphaNetError::LengthMismatch`] for `params_out`.
+    ///
+    /// # Example
+    /// ```
+    /// use alphanet::{Adam, AdamConfig};
+    /// let adam = Adam::new(1, AdamConfig { lr: 0.1, ..AdamConfig::default() })?;
+    /// let mut theta = [0.0];
+    /// let next = adam.stepped(&[1.0], &[2.0], &mut theta)?;
+    /// assert!((theta[0] - 0.9).abs() < 1e-8);
+    /// assert_eq!((adam.steps(), next.steps()), (0, 1));
+    /// # Ok::<(), alphanet::AlphaNetError>(())
+    /// ```
+    pub fn stepped(&self, params: &[f64], grad: &[f64], params_out: &mut [f64]) -> Result<Self> {
+        check_len("params", self.m.len(), params.len())?;
+        check_len("grad", self.m.len(), grad.len())?;
+        check_len("params_out", self.m.len(), params_out.len())?;
+        check_finite("grad", grad)?;
+        let t = self
+            .t
+            .checked_add(1)
+            .ok_or(AlphaNetError::StepCounterOverflow(self.t))?;
+        let rule = StepRule::new(&self.config, t);
+        let n = self.m.len();
+        let (mut m_out, mut v_out) = (vec![0.0; n], vec![0.0; n]);
+        // Re-sliced to `n` so that the loop has no bounds checks and vectorises.
+        let (params, grad, params_out) = (&params[..n], &grad[..n], &mut params_out[..n]);
+        let (m_in, v_in) = (&self.m[..n], &self.v[..n]);
+        let mut finite = true;
+        for i in 0..n {
+            let (m, v, theta) = rule.apply(params[i], grad[i], m_in[i], v_in[i]);
+            (m_out[i], v_out[i], params_out[i]) = (m, v, theta);
+            finite &= m.is_finite() & v.is_finite() & theta.is_finite();
+        }
+        if !finite {
+            return Err(self.first_diverging(&rule, params, grad));
+        }
+        Ok(Self {
+            config: self.config,
+            t,
+            m: m_out,
+            v: v_out,
+        })
+    }
+
+    /// The error naming the first entry whose step under `rule` is not finite.
+    #[cold]
+    fn first_diverging(&self, rule: &StepRule, params: &[f64], grad: &[f64]) -> AlphaNetError {
+        for (index, (((&theta, &g), &m), &v)) in params
+            .iter()
+            .zip(grad)
+            .zip(&self.m)
+            .zip(&self.v)
+            .enumerate()
+        {
+            let next = rule.apply(theta, g, m, v);
+            for (what, value) in [("m", next.0), ("v", next.1), ("params", next.2)] {
+                if !value.is_finite() {
+                    return AlphaNetError::DivergingStep { what, index, value };
+                }
+            }
+        }
+        // Not reached: the caller saw a non-finite entry, and the rule is deterministic.
+        AlphaNetError::DivergingStep {
+            what: "params",
+            index: 0,
+            value: f64::NAN,
+        }
     }
 
     /// Number of steps taken so far (`t`).

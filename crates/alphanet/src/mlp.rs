@@ -285,9 +285,23 @@ impl Mlp {
             let a_in = &before[ws.act_offsets[l]..];
             let a_out = &mut after[..n_out];
             let hidden = l + 1 < n_layers;
-            for ((row, &b_j), a_j) in w.chunks_exact(n_in).zip(b).zip(a_out.iter_mut()) {
-                let z = b_j + dot(row, a_in);
-                *a_j = if hidden { relu(z) } else { z };
+            let act = |z: f64| if hidden { relu(z) } else { z };
+            // Four rows at a time: four independent sets of accumulators keep the adder
+            // busy where one row's chain would wait on each addition. Each row's sum is
+            // still exactly `dot(row, a_in)` (same terms, same order).
+            let blocks = w.chunks_exact(4 * n_in);
+            let tail = blocks.remainder();
+            let mut j = 0;
+            for block in blocks {
+                let z = dot4(block, a_in);
+                for k in 0..4 {
+                    a_out[j + k] = act(b[j + k] + z[k]);
+                }
+                j += 4;
+            }
+            for row in tail.chunks_exact(n_in) {
+                a_out[j] = act(b[j] + dot(row, a_in));
+                j += 1;
             }
         }
         check_finite("output", ws.output())?;
@@ -342,10 +356,26 @@ impl Mlp {
             }
             let prev = &mut ws.delta_prev[..n_in];
             prev.fill(0.0);
-            for (row, &d) in w.chunks_exact(n_in).zip(delta) {
-                if d != 0.0 {
-                    axpy(prev, d, row);
+            // The rows with a non-zero sensitivity, four at a time: `prev` is read and
+            // written once per four rows, and every entry still adds the rows' terms one
+            // by one in row order (the same sums as one `axpy` per row).
+            let mut group = [0usize; 4];
+            let mut filled = 0;
+            for (j, &d) in delta.iter().enumerate() {
+                if d == 0.0 {
+                    continue;
                 }
+                group[filled] = j;
+                filled += 1;
+                if filled == 4 {
+                    let row = |k: usize| &w[group[k] * n_in..(group[k] + 1) * n_in];
+                    let ds = group.map(|j| delta[j]);
+                    axpy4(prev, ds, [row(0), row(1), row(2), row(3)]);
+                    filled = 0;
+                }
+            }
+            for &j in &group[..filled] {
+                axpy(prev, delta[j], &w[j * n_in..(j + 1) * n_in]);
             }
             if l > 0 {
                 for (p, &a) in prev.iter_mut().zip(a_in) {
@@ -554,6 +584,52 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
         s += x * y;
     }
     s
+}
+
+/// `dot(row_k, x)` of the four consecutive rows `rows = [row_0, .., row_3]` (each of
+/// length `x.len()`), every one summed in exactly the order [`dot`] uses.
+#[inline]
+fn dot4(rows: &[f64], x: &[f64]) -> [f64; 4] {
+    let n = x.len();
+    let (r0, rest) = rows.split_at(n);
+    let (r1, rest) = rest.split_at(n);
+    let (r2, r3) = rest.split_at(n);
+    let chunks = n / 4;
+    let mut acc = [[0.0; 4]; 4];
+    for c in 0..chunks {
+        let xs = &x[4 * c..4 * c + 4];
+        for (k, row) in [r0, r1, r2, r3].into_iter().enumerate() {
+            let ys = &row[4 * c..4 * c + 4];
+            for i in 0..4 {
+                acc[k][i] += ys[i] * xs[i];
+            }
+        }
+    }
+    let mut out = [0.0; 4];
+    for (k, row) in [r0, r1, r2, r3].into_iter().enumerate() {
+        let a = &acc[k];
+        let mut s = (a[0] + a[1]) + (a[2] + a[3]);
+        for i in 4 * chunks..n {
+            s += row[i] * x[i];
+        }
+        out[k] = s;
+    }
+    out
+}
+
+/// `y += alpha_0 x_0; y += alpha_1 x_1; ...` entry by entry, in that order.
+#[inline]
+fn axpy4(y: &mut [f64], alpha: [f64; 4], x: [&[f64]; 4]) {
+    let n = y.len();
+    let [x0, x1, x2, x3] = x.map(|r| &r[..n]);
+    for i in 0..n {
+        let mut v = y[i];
+        v += alpha[0] * x0[i];
+        v += alpha[1] * x1[i];
+        v += alpha[2] * x2[i];
+        v += alpha[3] * x3[i];
+        y[i] = v;
+    }
 }
 
 /// `y += alpha x`.

@@ -426,3 +426,68 @@ fn every_invalid_setting_is_named() {
         "v[0] is not finite: inf"
     );
 }
+
+/// `stepped` is `step` on copies: the same bits over many steps (moments, parameters and
+/// step count), the same errors, and the original state and parameters untouched.
+#[test]
+fn stepped_is_step_on_copies() {
+    let cfg = AdamConfig {
+        lr: 0.05,
+        ..AdamConfig::default()
+    };
+    let mut in_place = Adam::new(5, cfg).unwrap();
+    let mut copy = in_place.clone();
+    let mut theta = vec![0.3, -1.2, 0.0, 4.5, -0.25];
+    let mut theta_copy = theta.clone();
+    for k in 0..20 {
+        let g = grad_at(k, &theta);
+        let before = copy.clone();
+        let theta_before = theta_copy.clone();
+        let mut out = vec![0.0; 5];
+        let next = copy.stepped(&theta_copy, &g, &mut out).unwrap();
+        unchanged(&copy, &before, &theta_copy, &theta_before);
+        in_place.step(&mut theta, &g).unwrap();
+        assert_eq!(next, in_place, "step {k}");
+        assert_eq!(
+            out.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            theta.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            "step {k}"
+        );
+        (copy, theta_copy) = (next, out);
+    }
+    assert_eq!(copy.steps(), 20);
+
+    // The same refusals as `step`, naming the same entry.
+    let big = Adam::new(
+        2,
+        AdamConfig {
+            lr: 1e308,
+            ..AdamConfig::default()
+        },
+    )
+    .unwrap();
+    let mut out = [7.0, 7.0];
+    let err = big
+        .stepped(&[0.0, -1e308], &[1.0, 1.0], &mut out)
+        .unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "Adam step refused: params[1] would become -inf; parameters and moments are unchanged"
+    );
+    assert_eq!(big.steps(), 0);
+    let err = copy
+        .stepped(&theta_copy, &[1.0; 4], &mut [0.0; 5])
+        .unwrap_err();
+    assert!(matches!(err, AlphaNetError::LengthMismatch { .. }), "{err}");
+    let err = copy
+        .stepped(&theta_copy, &[1.0; 5], &mut [0.0; 4])
+        .unwrap_err();
+    assert!(err.to_string().contains("params_out"), "{err}");
+    let err = copy
+        .stepped(&theta_copy, &[1.0, f64::NAN, 1.0, 1.0, 1.0], &mut [0.0; 5])
+        .unwrap_err();
+    assert!(matches!(err, AlphaNetError::NonFinite { .. }), "{err}");
+    let last = Adam::from_state(cfg, u64::MAX, vec![0.0], vec![0.0]).unwrap();
+    let err = last.stepped(&[1.0], &[1.0], &mut [0.0]).unwrap_err();
+    assert!(matches!(err, AlphaNetError::StepCounterOverflow(u64::MAX)));
+}

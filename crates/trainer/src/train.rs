@@ -299,8 +299,9 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
     // valid poles on this iteration's episodes (a finite but ruinous step, from a huge
     // learning rate, is refused like a non-finite one and changes nothing).
     let mut net = state.net.clone();
-    let mut adam = state.adam.clone();
-    adam.step(net.params_mut(), &batch.grad)?;
+    let adam = state
+        .adam
+        .stepped(state.net.params(), &batch.grad, net.params_mut())?;
     let r = cfg.order();
     // On the batch's threads, like the batch; the first failing episode (in order) is
     // reported, whatever the thread count.
