@@ -357,7 +357,7 @@ fn train_refuses_a_diverging_step_and_writes_no_null() {
     assert_eq!(logged_iterations(&run), Vec::<u64>::new());
     no_null(&run);
 
-    // learning_rate = 1e300: the first step is finite, but the stepped net's poles are not;
+    // learning_rate = 1e300: the first step is finite, but the stepped net's outputs are not;
     // the step is refused before anything but the config and the empty log is written.
     let ruinous = dir.join("lr1e300.toml");
     edited_config(

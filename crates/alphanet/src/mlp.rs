@@ -309,6 +309,56 @@ impl Mlp {
         Ok(ws.output())
     }
 
+    /// A bound on every output for every input in the box `|input_k| <= input_bound`:
+    /// with `B_0 = input_bound` and, layer by layer,
+    /// `B_l = max_j (sum_k |W_l[j][k]| B_{l-1} + |b_l[j]|)` (ReLU never increases a
+    /// magnitude), `|o_j| <= B_L`. Every partial sum of the forward is bounded by the same
+    /// terms, so a bound far below `f64::MAX` proves that the forward cannot overflow (the
+    /// bound itself is computed in floating point, to within a relative `n 2^-53` for
+    /// rows of length `n`). One pass over the parameters, no allocation; non-finite
+    /// parameters or `input_bound` give a non-finite bound.
+    ///
+    /// # Example
+    /// ```
+    /// use alphanet::mlp::{Mlp, MlpConfig};
+    /// let config = MlpConfig { hidden: vec![3], ..MlpConfig::default() };
+    /// let net = Mlp::new(2, 1, &config, 0)?;
+    /// let bound = net.output_bound(10.0);
+    /// let mut ws = net.workspace();
+    /// let o = net.forward(&[10.0, -10.0], &mut ws)?[0];
+    /// assert!(o.abs() <= bound && bound < 1.0);
+    /// # Ok::<(), alphanet::AlphaNetError>(())
+    /// ```
+    #[must_use]
+    pub fn output_bound(&self, input_bound: f64) -> f64 {
+        let mut bound = input_bound.abs();
+        for l in 0..self.num_layers() {
+            let n_in = self.sizes[l];
+            let (w, b) = self.layer_params(l);
+            let mut next = 0.0_f64;
+            for (row, &b_j) in w.chunks_exact(n_in).zip(b) {
+                let mut sum = [0.0; 4];
+                let chunks = row.chunks_exact(4);
+                let tail: f64 = chunks.remainder().iter().map(|v| v.abs()).sum();
+                for c in chunks {
+                    for i in 0..4 {
+                        sum[i] += c[i].abs();
+                    }
+                }
+                let row_sum = (sum[0] + sum[1]) + (sum[2] + sum[3]) + tail;
+                // `max` would drop a NaN; a non-finite row must make the bound non-finite.
+                let candidate = row_sum * bound + b_j.abs();
+                next = if candidate > next || candidate.is_nan() {
+                    candidate
+                } else {
+                    next
+                };
+            }
+            bound = next;
+        }
+        bound
+    }
+
     /// Backward pass of the last [`Mlp::forward`] held in `ws`: given `o_bar = dL/do`,
     /// **adds** `dL/dparams` to `grad` (flat layout, length [`Mlp::num_params`]) and, if
     /// given, **adds** `dL/dinput` to `input_bar`. Allocation-free; `ws` keeps its forward

@@ -284,6 +284,41 @@ impl AlphaNet {
         }
     }
 
+    /// The MLP's input `u = (l_0 - offset) .* scale`, `l_0 = [e, x0, context]`, into `out`
+    /// (length [`AlphaNet::input_dim`]), as [`AlphaNet::poles`] computes it.
+    ///
+    /// # Errors
+    /// [`AlphaNetError::LengthMismatch`] for `e`, `x0`, `context` or `out`,
+    /// [`AlphaNetError::NonFinite`] for a non-finite `e`, `x0`, `context` or
+    /// `normalized input` (an overflow of the normalisation).
+    pub fn normalized_input(
+        &self,
+        e: &[f64],
+        x0: &[f64],
+        context: &[f64],
+        out: &mut [f64],
+    ) -> Result<()> {
+        let l = self.layout;
+        check_len("e", l.env_dim, e.len())?;
+        check_len("x0", l.state_dim, x0.len())?;
+        check_len("context", l.context_dim, context.len())?;
+        check_len("out", self.input_dim(), out.len())?;
+        check_finite("e", e)?;
+        check_finite("x0", x0)?;
+        check_finite("context", context)?;
+        for (range, raw) in [
+            (l.env_range(), e),
+            (l.state_range(), x0),
+            (l.context_range(), context),
+        ] {
+            let (offset, scale) = (&self.offset[range.clone()], &self.scale[range.clone()]);
+            for (((u, &x), &a), &s) in out[range].iter_mut().zip(raw).zip(offset).zip(scale) {
+                *u = (x - a) * s;
+            }
+        }
+        check_finite("normalized input", out)
+    }
+
     /// Poles `p = head(MLP((l_0 - offset) .* scale), eta0)`, `l_0 = [e, x0, context]`, for
     /// one obstacle, written to `p_out` (length `r`); `eps` is the head's margin.
     /// Allocation-free. On any error the workspace holds no forward pass and a backward
@@ -307,24 +342,7 @@ impl AlphaNet {
     ) -> Result<()> {
         self.check_workspace(ws)?;
         ws.filled = false;
-        let l = self.layout;
-        check_len("e", l.env_dim, e.len())?;
-        check_len("x0", l.state_dim, x0.len())?;
-        check_len("context", l.context_dim, context.len())?;
-        check_finite("e", e)?;
-        check_finite("x0", x0)?;
-        check_finite("context", context)?;
-        for (range, raw) in [
-            (l.env_range(), e),
-            (l.state_range(), x0),
-            (l.context_range(), context),
-        ] {
-            let (offset, scale) = (&self.offset[range.clone()], &self.scale[range.clone()]);
-            for (((u, &x), &a), &s) in ws.input[range].iter_mut().zip(raw).zip(offset).zip(scale) {
-                *u = (x - a) * s;
-            }
-        }
-        check_finite("normalized input", &ws.input)?;
+        self.normalized_input(e, x0, context, &mut ws.input)?;
         let o = self.mlp.forward(&ws.input, &mut ws.mlp)?;
         head_forward(o, eta0, eps, p_out, &mut ws.tape)?;
         ws.filled = true;

@@ -455,3 +455,59 @@ proptest! {
         prop_assert_eq!(g1, g2);
     }
 }
+
+/// `output_bound` by hand: `tiny(0.5)` has row sums `|W1| = [2, 3]`, `|b1| = [0.5, 3]`,
+/// `|W2| = 5`, `|b2| = 1`.
+#[test]
+fn output_bound_by_hand() {
+    let net = tiny(0.5);
+    // B1 = max(2 * 1 + 0.5, 3 * 1 + 3) = 6, B2 = 5 * 6 + 1.
+    assert_eq!(net.output_bound(1.0), 31.0);
+    // B1 = max(4.5, 9) = 9, B2 = 46; the sign of the input bound does not matter.
+    assert_eq!(net.output_bound(2.0), 46.0);
+    assert_eq!(net.output_bound(-2.0), 46.0);
+    assert_eq!(net.output_bound(0.0), 5.0 * 3.0 + 1.0);
+    // Attained when every layer has one unit and every weight is positive:
+    // x = [2, 2]: z1 = 0.5 * 2 + 0.25 * 2 + 1 = 2.5, o = 2 * 2.5 + 0.25.
+    let line = Mlp::from_params(2, &[1], 1, vec![0.5, 0.25, 1.0, 2.0, 0.25]).unwrap();
+    let mut ws = line.workspace();
+    assert_eq!(line.forward(&[2.0, 2.0], &mut ws).unwrap(), &[5.25]);
+    assert_eq!(line.output_bound(2.0), 5.25);
+    // Not finite in, not finite out: a NaN parameter is not hidden by the maximum.
+    assert_eq!(line.output_bound(f64::INFINITY), f64::INFINITY);
+    let mut broken = tiny(0.5);
+    broken.params_mut()[6] = f64::NAN;
+    assert!(broken.output_bound(1.0).is_nan());
+    let mut broken = tiny(0.5);
+    broken.params_mut()[0] = f64::NAN;
+    assert!(broken.output_bound(1.0).is_nan());
+    // Overflowing weights give an infinite bound, never a finite one.
+    let mut huge = tiny(0.5);
+    huge.params_mut()[6] = 1e308;
+    assert_eq!(huge.output_bound(1e10), f64::INFINITY);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    /// Every output of every input in the box is within the bound (inputs at the corners
+    /// of the box and inside it; scales from 1e-3 to 1e3).
+    #[test]
+    fn output_bound_holds_on_the_box(case in case(), scale_exp in -3i32..=3, corner in any::<bool>()) {
+        let net = Mlp::from_params(case.input_dim, &case.hidden, case.output_dim, case.params.clone())
+            .unwrap();
+        let x_max = 10f64.powi(scale_exp);
+        // `case.input` is in [-2, 2]: scaled into the box, or pushed to its corners.
+        let input: Vec<f64> = case
+            .input
+            .iter()
+            .map(|&v| if corner { x_max.copysign(v) } else { 0.5 * v * x_max })
+            .collect();
+        let bound = net.output_bound(x_max);
+        let mut ws = net.workspace();
+        let out = net.forward(&input, &mut ws).unwrap();
+        for &o in out {
+            prop_assert!(o.abs() <= bound * (1.0 + 1e-12), "|{o}| > {bound}");
+        }
+    }
+}

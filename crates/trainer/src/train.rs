@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
-use crate::problem::{Problem, net_poles, problem};
+use crate::problem::{Problem, context_into, net_poles, problem};
 use crate::rollout::{Outcome, QpKind};
 use crate::sampler::{Episode, Stream, sample_episodes};
 use crate::{Error, Result};
@@ -295,25 +295,14 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
             report.grad_norm
         )));
     }
-    // The step lands on a copy; it is kept only if the stepped net still gives finite,
-    // valid poles on this iteration's episodes (a finite but ruinous step, from a huge
-    // learning rate, is refused like a non-finite one and changes nothing).
+    // The step lands on copies; it is kept only if the stepped net's outputs stay
+    // finite on this iteration's inputs (a finite but ruinous step, from a huge learning
+    // rate, overflows the next forward and is refused like a non-finite one).
     let mut net = state.net.clone();
     let adam = state
         .adam
         .stepped(state.net.params(), &batch.grad, net.params_mut())?;
-    let r = cfg.order();
-    // On the batch's threads, like the batch; the first failing episode (in order) is
-    // reported, whatever the thread count.
-    let checked: Vec<Result<()>> = episodes
-        .par_iter()
-        .map_init(Vec::<AlphaNetWorkspace>::new, |ws, e| {
-            ws.resize_with(e.envs.len().max(ws.len()), || net.workspace());
-            let mut p = vec![0.0; e.envs.len() * r];
-            net_poles(problem, &net, e, ws, &mut p)
-        })
-        .collect();
-    if let Some(Err(err)) = checked.into_iter().find(Result::is_err) {
+    if let Err(err) = check_outputs_finite(problem, &net, &episodes) {
         return Err(Error::NonFinite(format!(
             "iteration {k}: the Adam step (learning rate {:e}) ruins the net ({err}); \
              parameters and moments are unchanged",
@@ -324,6 +313,49 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
     state.adam = adam;
     state.iteration += 1;
     Ok(report)
+}
+
+/// Output bound below which [`check_outputs_finite`] needs no forward pass: far enough
+/// below `f64::MAX` (1.8e308) that no rounding of the bound can hide an overflow.
+const PROVEN_FINITE: f64 = 1e300;
+
+/// Whether `net` gives finite outputs on the inputs of every obstacle of `episodes`.
+/// Usually proved without a forward pass: [`alphanet::mlp::Mlp::output_bound`] over the
+/// box of these inputs (one pass over the parameters). Only when that bound is not below
+/// [`PROVEN_FINITE`] are the forwards evaluated, on the batch's threads, reporting the
+/// first failing episode in order (whatever the thread count).
+fn check_outputs_finite(problem: &dyn Problem, net: &AlphaNet, episodes: &[Episode]) -> Result<()> {
+    let kind = problem.config().net().context;
+    let (n_ctx, n_in) = (net.layout().context_dim, net.input_dim());
+    let input_into = |e: &Episode, j: usize, ctx: &mut [f64], input: &mut [f64]| {
+        context_into(kind, &e.envs, j, ctx);
+        net.normalized_input(&e.envs[j], &e.x0, ctx, input)
+    };
+    let (mut ctx, mut input) = (vec![0.0; n_ctx], vec![0.0; n_in]);
+    let mut largest = 0.0_f64;
+    for e in episodes {
+        for j in 0..e.envs.len() {
+            input_into(e, j, &mut ctx, &mut input)?;
+            largest = input.iter().fold(largest, |b, v| b.max(v.abs()));
+        }
+    }
+    if net.mlp().output_bound(largest) < PROVEN_FINITE {
+        return Ok(());
+    }
+    let checked: Vec<Result<()>> = episodes
+        .par_iter()
+        .map_init(
+            || (net.mlp().workspace(), vec![0.0; n_ctx], vec![0.0; n_in]),
+            |(ws, ctx, input), e| {
+                for j in 0..e.envs.len() {
+                    input_into(e, j, ctx, input)?;
+                    net.mlp().forward(input, ws)?;
+                }
+                Ok(())
+            },
+        )
+        .collect();
+    checked.into_iter().find(Result::is_err).unwrap_or(Ok(()))
 }
 
 /// Format tag of [`Checkpoint`] files.

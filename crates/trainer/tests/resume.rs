@@ -574,3 +574,34 @@ fn a_diverging_learning_rate_is_refused_and_nothing_is_overwritten() {
     assert!(err.to_string().contains("ruins the net"), "{err}");
     assert_files_unchanged(&bytes, "learning rate 1e300");
 }
+
+/// A net whose output bound is not finite but whose outputs are: the last hidden layer's
+/// unit 0 is switched off for every input (zero weights, bias -1e6) and carries an output
+/// weight of 1e305. The cheap proof of finite outputs fails, the forwards then show them
+/// finite, and the step is taken (refusing on the bound alone would stop a sound net).
+#[test]
+fn an_inconclusive_output_bound_falls_back_to_the_forwards() {
+    let cfg = small(1);
+    let mut state = TrainState::new(&cfg).unwrap();
+    let mlp = state.net.mlp();
+    let last = mlp.num_layers() - 1;
+    let (w_in, b_in) = (
+        mlp.weight_range(last - 1).unwrap(),
+        mlp.bias_range(last - 1).unwrap(),
+    );
+    let n_hidden = mlp.layer_sizes()[last - 1];
+    let w_out = mlp.weight_range(last).unwrap().start;
+    let params = state.net.params_mut();
+    params[w_in.start..w_in.start + n_hidden].fill(0.0);
+    params[b_in.start] = -1e6;
+    params[w_out] = 1e305;
+    assert!(state.net.mlp().output_bound(0.0) > 1e300);
+    let problem = trainer::problem::problem(&cfg).unwrap();
+    let before = state.net.params().to_vec();
+    train_iteration(&*problem, &mut state).unwrap();
+    assert_eq!(state.iteration, 1);
+    assert_ne!(state.net.params(), &before[..]);
+    // Unit 0 never fires, so its weights have zero gradient and stay as they were.
+    assert_eq!(state.net.params()[w_out], 1e305);
+    assert_eq!(state.net.params()[b_in.start], -1e6);
+}
