@@ -1,6 +1,8 @@
 //! Criterion benchmarks of the QP layer:
 //! `ecbf_qp/fwd_bwd/{m1,m2,m8,m32}` (slack ECBF-QP, `d = 2`, warm-started from the
-//! previous step's active set as along a rollout), `ecbf_qp/fwd_bwd/{m1,m2,m8}_box` (the
+//! previous step's active set as along a rollout; `solve` returning the solution),
+//! `ecbf_qp/fwd_bwd_in_place/{m1,..}` (the same with `solve_in_place` into one reused
+//! solution, as a rollout's tape solves), `ecbf_qp/fwd_bwd/{m1,m2,m8}_box` (the
 //! same with input limits on both inputs, backward including the limit gradients; `m1_box`
 //! has the row and one limit active), `dense_qp/fwd_bwd/{n3_m3,n9_m11}` (generic path,
 //! cold start) and `clarabel/fwd/{n3_m3,n9_m11}` (clarabel forward only, including its
@@ -60,6 +62,39 @@ fn bench_ecbf(c: &mut Criterion) {
         let mut a_bar = vec![0.0; 2 * m];
         let mut b_bar = vec![0.0; m];
         let delta_bar = vec![0.1; m];
+        // The same into one reused solution, as a rollout's tape solves (no copy of the
+        // returned solution, whose row storage holds M_MAX rows).
+        let mut sol = qp
+            .solve(&u_perf, &a, &b, Mode::Slack(1e3), None)
+            .expect("slack QPs are always feasible");
+        group.bench_with_input(
+            BenchmarkId::new("fwd_bwd_in_place", format!("m{m}")),
+            &m,
+            |bch, _| {
+                bch.iter(|| {
+                    qp.solve_in_place(
+                        black_box(&u_perf),
+                        black_box(&a),
+                        black_box(&b),
+                        Mode::Slack(1e3),
+                        Some(warm),
+                        &mut sol,
+                    )
+                    .expect("feasible");
+                    qp.backward(
+                        &sol,
+                        &a,
+                        black_box(&[1.0, -0.5]),
+                        &delta_bar,
+                        &mut up_bar,
+                        &mut a_bar,
+                        &mut b_bar,
+                    )
+                    .expect("valid lengths");
+                    black_box(&b_bar);
+                });
+            },
+        );
         group.bench_with_input(
             BenchmarkId::new("fwd_bwd", format!("m{m}")),
             &m,
