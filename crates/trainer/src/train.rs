@@ -7,8 +7,13 @@
 //! are collected and summed in episode order, so the model is bit-identical whatever the
 //! thread count. A checkpoint holds the network, Adam's state, the iteration and the
 //! resolved configuration, in a checksummed file; resuming from it continues bit-identically
-//! to an uninterrupted run. A step that would make any parameter non-finite is refused
-//! before anything is changed or written.
+//! to an uninterrupted run. A step that would make any parameter non-finite, or the net's
+//! output on one of the iteration's inputs overflow, is refused before anything is changed
+//! or written. The output check is usually a proof, not a computation: with
+//! `B_0 = max |input|` over the iteration's (normalised) inputs and
+//! `B_l = max_j (sum_k |W_l[j][k]| B_(l-1) + |b_l[j]|)`, every output is at most `B_L` in
+//! magnitude, so `B_L < 1e300` shows the forward finite in one pass over the parameters;
+//! only a larger bound runs the forwards.
 
 use std::fs::OpenOptions;
 use std::io::Write;
