@@ -89,6 +89,16 @@ fn prepare(args: &TrainArgs) -> Result<(Config, TrainState, PathBuf), String> {
     if !args.force
         && let Some(existing) = files.all().into_iter().find(|p| p.exists())
     {
+        if !files.checkpoint.exists() {
+            // A run that stopped before its first checkpoint (a refused step, a kill):
+            // there is nothing to resume.
+            return Err(format!(
+                "{} holds a training run that stopped before its first checkpoint ({} exists, {} does not): nothing to resume; replace it with --force",
+                out.display(),
+                existing.display(),
+                files.checkpoint.display()
+            ));
+        }
         return Err(format!(
             "{} already holds a training run ({} exists): continue it with --resume {}, or replace it with --force",
             out.display(),
@@ -122,6 +132,7 @@ pub fn run(args: &TrainArgs) -> ExitCode {
         Err(e) => return fail(e),
     };
     let total = cfg.train().iterations;
+    let had_model = RunFiles::in_dir(&out).model.exists();
     let bar = progress_bar(total as u64, "train");
     bar.set_position(state.iteration as u64);
     let start = std::time::Instant::now();
@@ -142,13 +153,19 @@ pub fn run(args: &TrainArgs) -> ExitCode {
                     first.loss,
                     last.loss
                 );
-            } else {
+                println!("wrote {}", RunFiles::in_dir(&out).model.display());
+            } else if had_model {
                 println!(
-                    "nothing to do: {} of {total} iterations already done",
+                    "nothing to do: {} of {total} iterations already done; the run's files are unchanged",
                     state.iteration
                 );
+            } else {
+                println!(
+                    "nothing to do: {} of {total} iterations already done\nwrote {}",
+                    state.iteration,
+                    RunFiles::in_dir(&out).model.display()
+                );
             }
-            println!("wrote {}", RunFiles::in_dir(&out).model.display());
             ExitCode::SUCCESS
         }
         Err(e) => {

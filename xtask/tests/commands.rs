@@ -162,16 +162,44 @@ fn train_resume_continues_bit_identically() {
     assert_ok(&o);
     assert_eq!(
         stdout(&o),
-        format!(
-            "nothing to do: 4 of 4 iterations already done\nwrote {}\n",
-            full.join("model.json").display()
-        )
+        "nothing to do: 4 of 4 iterations already done; the run's files are unchanged\n"
     );
     for f in RUN_FILES {
         assert!(
             std::fs::read(full.join(f)).ok() == std::fs::read(half.join(f)).ok(),
             "{f}"
         );
+    }
+    // Fewer iterations than the run has done: nothing to do, and nothing rewritten (the
+    // config used to be rewritten to claim 2 iterations while the log held 4).
+    let before = snapshot(&full);
+    let o = xtask(&["train", "--resume", s(&full), "--iterations", "2"]);
+    assert_ok(&o);
+    assert_eq!(
+        stdout(&o),
+        "nothing to do: 4 of 2 iterations already done; the run's files are unchanged\n"
+    );
+    assert!(
+        before == snapshot(&full),
+        "a run with nothing to do was rewritten"
+    );
+    // A run killed between its last checkpoint and its model gets the model, nothing else.
+    std::fs::remove_file(full.join("model.json")).expect("model exists");
+    let o = xtask(&["train", "--resume", s(&full)]);
+    assert_ok(&o);
+    assert_eq!(
+        stdout(&o),
+        format!(
+            "nothing to do: 4 of 4 iterations already done\nwrote {}\n",
+            full.join("model.json").display()
+        )
+    );
+    assert!(
+        before["model.json"].0 == std::fs::read(full.join("model.json")).expect("written"),
+        "the model differs from the run's"
+    );
+    for f in ["checkpoint.json", "log.jsonl", "config.toml"] {
+        assert!(before[f] == snapshot(&full)[f], "{f} was rewritten");
     }
 }
 
@@ -206,7 +234,11 @@ fn train_refuses_an_existing_run_and_force_replaces_it() {
     std::fs::write(partial.join("log.jsonl"), "").expect("writable");
     assert_bad(
         &train(&di, 1, &partial, &[]),
-        &[&format!("({} exists)", partial.join("log.jsonl").display())],
+        &[&format!(
+            "({} exists, {} does not): nothing to resume; replace it with --force",
+            partial.join("log.jsonl").display(),
+            partial.join("checkpoint.json").display()
+        )],
     );
     assert_eq!(names(&partial), ["log.jsonl"]);
 
@@ -380,6 +412,23 @@ fn train_refuses_a_diverging_step_and_writes_no_null() {
     assert_eq!(names(&run), ["config.toml", "log.jsonl"]);
     assert_eq!(logged_iterations(&run), Vec::<u64>::new());
     no_null(&run);
+    // That run has no checkpoint: a rerun says there is nothing to resume (not "continue
+    // it with --resume", which would fail), and --force replaces it.
+    let before = snapshot(&run);
+    let o = train(&ruinous, 5, &run, &[]);
+    assert_bad(
+        &o,
+        &[&format!(
+            "{} holds a training run that stopped before its first checkpoint ({} exists, {} does not): nothing to resume; replace it with --force",
+            run.display(),
+            run.join("log.jsonl").display(),
+            run.join("checkpoint.json").display()
+        )],
+    );
+    assert!(
+        before == snapshot(&run),
+        "a refused command wrote into the run"
+    );
 
     // learning_rate = 1e100: the first step gives finite but huge parameters (checkpointed),
     // the second iteration's forward pass overflows.

@@ -473,7 +473,9 @@ impl RunFiles {
 /// after every iteration. With `out`, removes stale temporary files of an interrupted
 /// write, writes the resolved config, appends to the log, checkpoints every
 /// `train.checkpoint_every` iterations and at the end, and writes the model (all
-/// atomically but the append-only log, which is trimmed to the state's iteration).
+/// atomically but the append-only log, which is trimmed to the state's iteration). A
+/// resumed state with nothing left to train (`state.iteration >= train.iterations`)
+/// changes no file: only a missing `model.json` is written.
 ///
 /// # Errors
 /// Those of [`train_iteration`] and of the files; what was written before an error stays
@@ -487,6 +489,17 @@ pub fn train(
     state.check_fits(cfg)?;
     let problem = problem(cfg)?;
     let files = out.map(RunFiles::in_dir);
+    if state.iteration > 0 && state.iteration >= cfg.train().iterations {
+        // Nothing to train (a finished run resumed, or resumed with fewer iterations than
+        // it has done): the run's files stay exactly as they are. Only a missing model (a
+        // kill between the last checkpoint and the model) is written.
+        if let Some(f) = &files
+            && !f.model.exists()
+        {
+            state.net.save_json(&f.model)?;
+        }
+        return Ok((state, Vec::new()));
+    }
     let mut log = None;
     if let (Some(dir), Some(f)) = (out, &files) {
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
