@@ -98,6 +98,14 @@ fn episode_poles(
                     "poles: poles must be finite and positive, got {v} in {p:?}"
                 )));
             }
+            let cap = cfg.pole_cap();
+            if let Some(i) = p.iter().position(|v| *v > cap) {
+                return Err(bad(format!(
+                    "poles: p{} = {} exceeds the pole cap {cap} of this system (ecbf.pole_cap_dt / task.dt: faster poles are unsafe between samples)",
+                    i + 1,
+                    p[i]
+                )));
+            }
             for (j, e) in episode.envs.iter().enumerate() {
                 let eta0 = problem.eta0(j, e, &episode.x0).map_err(bad)?;
                 for i in 1..=r {

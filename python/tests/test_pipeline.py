@@ -109,6 +109,13 @@ def test_bad_simulate_arguments_are_value_errors_naming_them(kwargs, message):
         diffcbf.simulate(SMALL, **args)
 
 
+def test_poles_above_the_cap_are_a_value_error_naming_them():
+    # The unicycle caps its poles at pole_cap_dt / dt = 0.5 / 0.02 = 25.
+    uni = ROOT / "configs" / "unicycle.toml"
+    with pytest.raises(ValueError, match=re.escape("poles: p1 = 25.1 exceeds the pole cap 25 of this system")):
+        diffcbf.simulate(str(uni), [[0.0, 0.0, 6.0, 6.0, 0.0]], [-1.0, 0.0, 0.0, 0.0], poles=[25.1, 25.0])
+
+
 def test_a_bad_config_names_the_field():
     with pytest.raises(ValueError, match=re.escape("task.dt")):
         diffcbf.simulate(SMALL.replace("horizon = 2.0", "horizon = 2.0\ndt = -1.0"), ENV, X0, poles=[6, 6])

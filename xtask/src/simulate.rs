@@ -134,6 +134,14 @@ fn poles(
                     k[i]
                 ));
             }
+            let cap = cfg.pole_cap();
+            if let Some(i) = p.iter().position(|v| *v > cap) {
+                return Err(format!(
+                    "--p: p{} = {} exceeds the pole cap {cap} of this system (ecbf.pole_cap_dt / task.dt: faster poles are unsafe between samples)",
+                    i + 1,
+                    p[i]
+                ));
+            }
             for (j, e) in episode.envs.iter().enumerate() {
                 let eta0 = problem.eta0(j, e, &episode.x0).map_err(|e| e.to_string())?;
                 for i in 1..=r {

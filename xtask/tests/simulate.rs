@@ -611,8 +611,8 @@ fn simulate_exits_3_on_a_continuous_time_violation() {
     assert_bad(&shipped, &[]);
     assert_eq!(
         stderr(&shipped),
-        "error: pole 0 = 1000 exceeds the filter's pole cap 25 (fast poles are unsafe between \
-         samples on this system)\n"
+        "error: --p: p1 = 1000 exceeds the pole cap 25 of this system (ecbf.pole_cap_dt / \
+         task.dt: faster poles are unsafe between samples)\n"
     );
     assert!(!out.exists());
     let cfg = tmp("simulate-violation.toml");
