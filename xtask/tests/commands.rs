@@ -446,7 +446,11 @@ fn train_refuses_a_diverging_step_and_writes_no_null() {
     assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
     assert!(o.stdout.is_empty(), "{}", stdout(&o));
     let message = stderr(&o);
-    assert_eq!(message, "error: b[0] is not finite: -inf\n");
+    assert_eq!(
+        message,
+        "error: iteration 1: b[0] is not finite: -inf (in the rollouts of the net after 1 Adam \
+         steps at learning rate 1e100)\n"
+    );
     assert_eq!(names(&run), ["checkpoint.json", "config.toml", "log.jsonl"]);
     assert_eq!(logged_iterations(&run), [0]);
     no_null(&run);

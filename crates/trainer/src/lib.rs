@@ -50,6 +50,22 @@ pub enum Error {
     /// The alpha-net failed.
     #[error(transparent)]
     Net(#[from] alphanet::AlphaNetError),
+    /// A training iteration failed in its episodes (for example a rollout that overflowed
+    /// after steps at a huge learning rate); says which iteration and after how many Adam
+    /// steps at which learning rate.
+    #[error(
+        "iteration {iteration}: {source} (in the rollouts of the net after {steps} Adam steps at learning rate {learning_rate:e})"
+    )]
+    Iteration {
+        /// The failed iteration.
+        iteration: usize,
+        /// Adam steps the net had taken.
+        steps: u64,
+        /// Adam's learning rate.
+        learning_rate: f64,
+        /// What failed.
+        source: Box<Error>,
+    },
     /// A file could not be read or written.
     #[error("{path}: {message}")]
     Io {

@@ -278,7 +278,14 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
     let cfg = problem.config();
     let k = state.iteration;
     let episodes = iteration_episodes(cfg, k)?;
-    let batch = problem.batch_loss_grad(&state.net, &episodes, QpKind::Slack)?;
+    let batch = problem
+        .batch_loss_grad(&state.net, &episodes, QpKind::Slack)
+        .map_err(|source| Error::Iteration {
+            iteration: k,
+            steps: state.adam.steps(),
+            learning_rate: state.adam.config().lr,
+            source: Box::new(source),
+        })?;
     let eps = &batch.episodes;
     let n = eps.len() as f64;
     let mean = |f: &dyn Fn(&Outcome) -> f64| eps.iter().map(|e| f(&e.outcome)).sum::<f64>() / n;
