@@ -153,7 +153,33 @@ macro_rules! chains {
     };
 }
 
-/// `diffcbf.SafetyFilter`: see the Python docstring in `diffcbf/_diffcbf.pyi`.
+/// SafetyFilter(shapes, params, poles, *, system="integrator", order=2, dim=2, dt=0.02,
+/// substeps=1, u_min=None, u_max=None, zeta=None, fallback_zeta=1000.0, h_margin=0.0,
+/// sampled_data=True, eps=0.1, pole_cap=inf)
+///
+/// The ECBF safety filter of one system and a set of barriers. For `x' = f(x) + g(x) u`
+/// and barriers `h_j` of relative degree `r`, barrier `j`'s row at a state `x` is
+/// `a_j = L_g L_f^(r-1) h_j`, `b_j = L_f^r h_j + K_alpha(p_j) eta_j` (`eta_j` the
+/// derivatives of `h_j - h_margin`, `K_alpha(p_j)` placing the poles `-p_j1..-p_jr`), with
+/// the sampled-data condition merged in on integrator chains (`sampled_data=True`).
+/// `filter(x, u_perf)` solves the hard ECBF-QP `min |u - u_perf|^2` s.t. `a_j u + b_j >= 0`
+/// within the limits (the slack QP for a positive `zeta`).
+///
+/// - `system`: `"integrator"` (a chain of order `order` in `dim` dimensions, states
+///   `[position, velocity, ...]`, `dim` inputs; the default is the planar double
+///   integrator, `x = (px, py, vx, vy)`) or `"unicycle"` (`x = (px, py, heading, speed)`,
+///   inputs (acceleration, turn rate), `r = 2`, `substeps` RK4 steps per `dt`).
+/// - `shapes`: one name per barrier or one for all: `"ellipse"` (`[cx, cy, l1, l2, theta]`,
+///   `l = 1 / semi-axis^2`), `"circle"` (`[cx, cy, R]`), `"ellipsoid"`, `"sphere"`,
+///   `"half_plane"`, `"half_space"`, `"polygon"`; `params`: one vector per barrier.
+/// - `poles`: one row of `r` poles per barrier or one row for all (finite, positive, at
+///   most `pole_cap`).
+/// - `.filter(x, u_perf) -> (u, info)`, `.backward(x, u_perf, u_bar) -> dict` (gradients
+///   of `u_bar . u` in `u_perf`, `x`, `poles`, `params`, `u_min`, `u_max`),
+///   `.check_start(x)` (`ValueError` unless `x` is strictly safe and every pole is at or
+///   above its validity bound), and `.n`, `.inputs`, `.barriers`, `.order`.
+///
+/// Bad arguments raise `ValueError` naming them.
 #[pyclass(name = "SafetyFilter", module = "diffcbf", frozen)]
 struct PySafetyFilter {
     inner: Box<dyn DynFilter>,

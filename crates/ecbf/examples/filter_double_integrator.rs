@@ -6,6 +6,10 @@
 use ecbf::dynamics::{Controller, DoubleIntegrator2D, System, lqr_feedback};
 use ecbf::{Ellipse, FilterConfig, SafetyFilter, step_min};
 
+/// Closed-loop steps of 0.02 s: the start is almost on the obstacle's axis, so the robot
+/// slides slowly around it before it reaches the goal (about 20 s).
+const STEPS: usize = 1000;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let di = DoubleIntegrator2D::new(0.02)?;
     let goal = [1.0, 0.0, 0.0, 0.0];
@@ -23,7 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     filter.check_start(&x)?;
     let mut min_h = f64::INFINITY;
     let mut active_steps = 0;
-    for _ in 0..400 {
+    for _ in 0..STEPS {
         let u_nom = lqr.control(&x);
         let out = filter.filter(&x, &u_nom)?;
         active_steps += usize::from(!out.active.is_empty());
@@ -31,8 +35,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         min_h = min_h.min(step_min(&di, &obstacle, &x, &out.u)?.h_min);
         x = di.step(&x, &out.u);
     }
+    let dist = ((x[0] - goal[0]).powi(2) + (x[1] - goal[1]).powi(2)).sqrt();
     println!(
-        "final state {x:.3?}, min h over continuous time {min_h:.4}, filter active in {active_steps} of 400 steps"
+        "after {} s: final state {x:.3?} ({dist:.4} from the goal), min h over continuous time {min_h:.4}, filter active in {active_steps} of {STEPS} steps",
+        STEPS as f64 * 0.02
     );
     // Gradients of the first input component of u* with respect to everything.
     let x = [-0.4, 0.05, 1.2, 0.0];
