@@ -525,13 +525,13 @@ fn simulate_rejects_a_model_for_another_system() {
             "quadruple_integrator.toml",
             "0,0,6,6,0",
             "-1,0,0,0,0,0,0,0",
-            "InputLayout { env_dim: 5, state_dim: 8, context_dim: 0 } and order 4",
+            "inputs (obstacle 5, state 8, context 0) and order 4",
         ),
         (
             "double_integrator_3d.toml",
             "0,0,0,6,6,6",
             "-1,0,0,0,0,0",
-            "InputLayout { env_dim: 6, state_dim: 6, context_dim: 0 } and order 2",
+            "inputs (obstacle 6, state 6, context 0) and order 2",
         ),
     ];
     for (name, env, x0, needs) in cases {
@@ -552,9 +552,8 @@ fn simulate_rejects_a_model_for_another_system() {
         assert_eq!(
             stderr(&o),
             format!(
-                "error: {}: shape mismatch: network with layout InputLayout {{ env_dim: 5, \
-                 state_dim: 4, context_dim: 0 }} and order 2 cannot run a config with layout \
-                 {needs}\n",
+                "error: {}: shape mismatch: network with inputs (obstacle 5, state 4, context \
+                 0) and order 2 cannot run a config with {needs}\n",
                 model.display()
             )
         );

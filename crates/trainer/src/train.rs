@@ -124,11 +124,17 @@ pub fn task_of(cfg: &Config) -> String {
 /// [`Error::Shape`] naming the mismatch.
 pub fn check_net(cfg: &Config, net: &AlphaNet) -> Result<()> {
     if net.layout() != layout(cfg) || net.order() != cfg.order() {
+        let inputs = |l: InputLayout| {
+            format!(
+                "inputs (obstacle {}, state {}, context {})",
+                l.env_dim, l.state_dim, l.context_dim
+            )
+        };
         return Err(Error::Shape(format!(
-            "network with layout {:?} and order {} cannot run a config with layout {:?} and order {}",
-            net.layout(),
+            "network with {} and order {} cannot run a config with {} and order {}",
+            inputs(net.layout()),
             net.order(),
-            layout(cfg),
+            inputs(layout(cfg)),
             cfg.order()
         )));
     }

@@ -355,7 +355,7 @@ fn inconsistent_checkpoints_are_refused() {
     let msg = Checkpoint::load(&path).unwrap_err().to_string();
     assert!(
         msg.starts_with(&format!(
-            "{}: shape mismatch: network with layout",
+            "{}: shape mismatch: network with inputs (obstacle 5, state 4, context 0) and order 2 cannot run a config with inputs (obstacle 5, state 8, context 0) and order 4",
             path.display()
         )),
         "{msg}"
@@ -395,7 +395,7 @@ fn a_state_of_another_config_is_refused() {
         assert!(matches!(err, Error::Shape(_)), "{err:?}");
         let msg = err.to_string();
         assert!(
-            msg.starts_with("shape mismatch: network with layout InputLayout { env_dim: 5, state_dim: 4, context_dim: 0 } and order 2 cannot run a config with layout"),
+            msg.starts_with("shape mismatch: network with inputs (obstacle 5, state 4, context 0) and order 2 cannot run a config with inputs"),
             "{msg}"
         );
         let dir = TempDir::new("refused");
