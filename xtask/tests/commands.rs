@@ -380,8 +380,9 @@ fn train_refuses_a_diverging_step_and_writes_no_null() {
     assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
     assert!(o.stdout.is_empty(), "{}", stdout(&o));
     assert!(
-        stderr(&o).starts_with("error: Adam step refused: params[")
-            && stderr(&o).contains("would become inf; parameters and moments are unchanged"),
+        stderr(&o).starts_with(
+            "error: non-finite value: iteration 0, learning rate 1e308: Adam step refused: params["
+        ) && stderr(&o).contains("would become inf; parameters and moments are unchanged"),
         "{}",
         stderr(&o)
     );

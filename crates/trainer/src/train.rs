@@ -319,7 +319,14 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
     let mut net = state.net.clone();
     let adam = state
         .adam
-        .stepped(state.net.params(), &batch.grad, net.params_mut())?;
+        .stepped(state.net.params(), &batch.grad, net.params_mut())
+        .map_err(|e| match e {
+            alphanet::AlphaNetError::DivergingStep { .. } => Error::NonFinite(format!(
+                "iteration {k}, learning rate {:e}: {e}",
+                state.adam.config().lr
+            )),
+            other => Error::Net(other),
+        })?;
     if let Err(err) = check_outputs_finite(problem, &net, &episodes) {
         return Err(Error::NonFinite(format!(
             "iteration {k}: the Adam step (learning rate {:e}) ruins the net ({err}); \

@@ -533,7 +533,8 @@ fn a_poisoned_gradient_is_refused_and_nothing_is_overwritten() {
     let err = train(&longer, state, Some(dir.path()), |_| {}).unwrap_err();
     assert_eq!(
         err.to_string(),
-        "Adam step refused: params[0] would become NaN; parameters and moments are unchanged"
+        "non-finite value: iteration 2, learning rate 1e-3: Adam step refused: params[0] would \
+         become NaN; parameters and moments are unchanged"
     );
     assert_files_unchanged(&bytes, "NaN parameter");
 }
