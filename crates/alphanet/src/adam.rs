@@ -167,14 +167,7 @@ impl Adam {
     /// (a huge learning rate or gradient, or a parameter that already is not finite). On
     /// error neither `params` nor the state changes.
     pub fn step(&mut self, params: &mut [f64], grad: &[f64]) -> Result<()> {
-        check_len("params", self.m.len(), params.len())?;
-        check_len("grad", self.m.len(), grad.len())?;
-        check_finite("grad", grad)?;
-        let t = self
-            .t
-            .checked_add(1)
-            .ok_or(AlphaNetError::StepCounterOverflow(self.t))?;
-        let rule = StepRule::new(&self.config, t);
+        let (t, rule) = self.next_rule(params, grad)?;
         // Nothing is written unless every new value is finite: a branch-free pass that
         // vectorises, and only on failure a second one that names the first bad entry.
         let finite = params.iter().zip(grad).zip(&self.m).zip(&self.v).fold(
@@ -219,15 +212,8 @@ impl Adam {
     /// # Ok::<(), alphanet::AlphaNetError>(())
     /// ```
     pub fn stepped(&self, params: &[f64], grad: &[f64], params_out: &mut [f64]) -> Result<Self> {
-        check_len("params", self.m.len(), params.len())?;
-        check_len("grad", self.m.len(), grad.len())?;
         check_len("params_out", self.m.len(), params_out.len())?;
-        check_finite("grad", grad)?;
-        let t = self
-            .t
-            .checked_add(1)
-            .ok_or(AlphaNetError::StepCounterOverflow(self.t))?;
-        let rule = StepRule::new(&self.config, t);
+        let (t, rule) = self.next_rule(params, grad)?;
         let n = self.m.len();
         let (mut m_out, mut v_out) = (vec![0.0; n], vec![0.0; n]);
         // Re-sliced to `n` so that the loop has no bounds checks and vectorises.
@@ -248,6 +234,19 @@ impl Adam {
             m: m_out,
             v: v_out,
         })
+    }
+
+    /// The checks shared by [`Adam::step`] and [`Adam::stepped`] (lengths, a finite
+    /// gradient, a step counter that can advance), and the next step count and its rule.
+    fn next_rule(&self, params: &[f64], grad: &[f64]) -> Result<(u64, StepRule)> {
+        check_len("params", self.m.len(), params.len())?;
+        check_len("grad", self.m.len(), grad.len())?;
+        check_finite("grad", grad)?;
+        let t = self
+            .t
+            .checked_add(1)
+            .ok_or(AlphaNetError::StepCounterOverflow(self.t))?;
+        Ok((t, StepRule::new(&self.config, t)))
     }
 
     /// The error naming the first entry whose step under `rule` is not finite.
