@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 use trainer::train::{TrainState, train};
 
 use crate::constant::{ConstantConfig, train_constant};
+use crate::imitation::{ImitationConfig, imitation_poles, label};
 use crate::methods::{EpisodeEval, ours_poles, run_episode};
 use crate::optimum::OptimumConfig;
 use crate::paper_figures::{Compare, comparison_figure};
@@ -29,6 +30,25 @@ use crate::progress::{Progress, Reporter, StageKind, Timing};
 use crate::protocol::{evaluate_scenario, par_map_chunked, safety_of};
 use crate::report::{Paired, Safety, ScenarioReport, Stat, title};
 use crate::{Error, Result, io_err};
+
+/// A method's row against Ours on the test set.
+fn variant(
+    name: String,
+    key: &str,
+    cfg: &trainer::Config,
+    records: &[crate::protocol::EpisodeRecord],
+    evals: &[EpisodeEval],
+) -> VariantResult {
+    let losses: Vec<f64> = evals.iter().map(|e| e.loss).collect();
+    let ours: Vec<f64> = records.iter().map(|r| r.ours.loss).collect();
+    VariantResult {
+        name,
+        loss: Stat::of_subtasks(&losses, cfg.eval().subtasks),
+        paired: Paired::of(key, &ours, &losses),
+        safety: safety_of(&evals.iter().collect::<Vec<_>>()),
+        deadlocks: evals.iter().filter(|e| e.deadlocked()).count(),
+    }
+}
 
 /// The embedded `configs/benchmark.toml`.
 pub const DEFAULT_BENCHMARK_TOML: &str = include_str!("../../../configs/benchmark.toml");
@@ -89,6 +109,9 @@ pub struct RawBenchmarkConfig {
     /// `[constant]`.
     #[serde(default)]
     pub constant: ConstantConfig,
+    /// `[imitation]`: the imitation of the optimum (off by default).
+    #[serde(default)]
+    pub imitation: ImitationConfig,
     /// Draw figures.
     #[serde(default = "yes")]
     pub figures: bool,
@@ -164,6 +187,7 @@ impl BenchmarkConfig {
     /// a scenario config that fails validation, and the search settings' errors.
     pub fn validate(raw: RawBenchmarkConfig, base: Option<&Path>) -> Result<Self> {
         crate::config::validate_search(&raw.optimum, &raw.constant)?;
+        raw.imitation.validate()?;
         if raw.scenarios.is_empty() {
             return Err(Error::Config {
                 field: "scenarios".to_owned(),
@@ -234,7 +258,9 @@ pub struct Benchmark {
 }
 
 impl Benchmark {
-    /// Whether any scenario has a continuous-time violation.
+    /// Whether any scenario has a continuous-time violation by one of its four methods
+    /// (Ours, the constant, random, the optimum). The other methods' rows report their own
+    /// violations and infeasible steps; they are measurements of those methods.
     pub fn has_violation(&self) -> bool {
         self.scenarios
             .iter()
@@ -280,10 +306,10 @@ impl Benchmark {
             .collect();
         if !variants.is_empty() {
             out.push_str("\nOther methods on the same test sets (Ours - method, paired):\n\n");
-            out.push_str("| Scenario | method | loss | Ours - method | Ours wins | deadlocks | violations |\n|---|---|---|---|---|---|---|\n");
+            out.push_str("| Scenario | method | loss | Ours - method | Ours wins | deadlocks | violations (min h) | infeasible steps |\n|---|---|---|---|---|---|---|---|\n");
             for (s, v) in variants {
                 out.push_str(&format!(
-                    "| {} | {} | {} | {:+.3} ± {:.3} ({:+.2} %) | {}/{} | {} | {} |\n",
+                    "| {} | {} | {} | {:+.3} ± {:.3} ({:+.2} %) | {}/{} | {} | {} ({:.3e}) | {} |\n",
                     title(&s.report.name),
                     v.name,
                     pm(&v.loss),
@@ -293,7 +319,9 @@ impl Benchmark {
                     v.paired.wins,
                     v.paired.n,
                     v.deadlocks,
-                    v.safety.violations
+                    v.safety.violations,
+                    v.safety.min_h,
+                    v.safety.infeasible_steps
                 ));
             }
         }
@@ -404,21 +432,46 @@ pub fn run_benchmark(
                 },
             )?;
             rep.finish();
-            let losses: Vec<f64> = evals.iter().map(|e| e.loss).collect();
-            let ours: Vec<f64> = ev.records.iter().map(|r| r.ours.loss).collect();
-            variants.push(VariantResult {
-                name: format!(
+            variants.push(variant(
+                format!(
                     "reference net ({})",
                     entry
                         .reference
                         .as_ref()
                         .map_or(String::new(), |p| p.display().to_string())
                 ),
-                loss: Stat::of_subtasks(&losses, scfg.eval().subtasks),
-                paired: Paired::of("reference", &ours, &losses),
-                safety: safety_of(&evals.iter().collect::<Vec<_>>()),
-                deadlocks: evals.iter().filter(|e| e.deadlocked()).count(),
-            });
+                "reference",
+                scfg,
+                &ev.records,
+                &evals,
+            ));
+        }
+        let imit = &cfg.raw.imitation;
+        if imit.episodes > 0 {
+            let problem = &*problem;
+            let labelled = label(name, problem, &constant.c, &cfg.raw.optimum, imit, &mut rep)?;
+            rep.start(
+                StageKind::Evaluate,
+                format!("evaluate {name} imitation"),
+                ev.episodes.len(),
+            );
+            let evals: Vec<EpisodeEval> = par_map_chunked(
+                &ev.episodes,
+                &mut rep,
+                || Ok((problem.rollout()?, alphanet::HeadTape::new(scfg.order())?)),
+                |(rollout, tape), _, ep| {
+                    let p = imitation_poles(problem, &labelled, imit.neighbours, ep, tape)?;
+                    run_episode(problem, &mut **rollout, ep, &p)
+                },
+            )?;
+            rep.finish();
+            variants.push(variant(
+                imit.label(),
+                "imitation",
+                scfg,
+                &ev.records,
+                &evals,
+            ));
         }
         if cfg.raw.figures {
             rep.start(StageKind::Figures, format!("figures {name}"), 1);

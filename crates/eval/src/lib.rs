@@ -31,6 +31,7 @@ pub mod config;
 pub mod constant;
 pub mod curve;
 pub mod figures;
+pub mod imitation;
 pub mod methods;
 pub mod optimum;
 pub mod paper_figures;

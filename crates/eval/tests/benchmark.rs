@@ -39,7 +39,9 @@ fn tiny(name: &str) -> String {
         .replace("subtasks = 4", "subtasks = 2")
 }
 
-const SEARCH: &str = "[optimum]\ngrid_points = 3\nrefine_starts = 1\niterations = 3\nmax_combinations = 4\n[constant]\ngrid_points = 3\n";
+const SEARCH: &str = "[optimum]\ngrid_points = 3\nrefine_starts = 1\niterations = 3\nmax_combinations = 4\n[constant]\ngrid_points = 3\n[imitation]\nepisodes = 3\nneighbours = 1\n";
+
+const IMITATION: &str = "imitation of the optimum (median poles of the 1 nearest of 3 optimum-labelled training episodes)";
 
 /// A protocol with the limits scenario and the two-obstacle one with its reference.
 fn protocol(dir: &Path, figures: bool) -> PathBuf {
@@ -125,14 +127,20 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
         assert!(s["safety"]["min_h"].as_f64().unwrap() >= 0.0, "{name}");
     }
     assert_eq!(scenarios[0]["purpose"], "box");
-    assert_eq!(scenarios[0]["variants"].as_array().unwrap().len(), 0);
-    let variants = scenarios[1]["variants"].as_array().unwrap();
+    let variants = scenarios[0]["variants"].as_array().unwrap();
     assert_eq!(variants.len(), 1);
+    assert_eq!(variants[0]["name"], IMITATION);
+    let variants = scenarios[1]["variants"].as_array().unwrap();
+    assert_eq!(variants.len(), 2);
     assert_eq!(
         variants[0]["name"],
         "reference net (benchmark/one_obstacle.toml)"
     );
-    assert_eq!(variants[0]["paired"]["n"], 4);
+    assert_eq!(variants[1]["name"], IMITATION);
+    for v in variants {
+        assert_eq!(v["paired"]["n"], 4);
+        assert!(v["loss"]["mean"].as_f64().unwrap().is_finite());
+    }
     assert!(!run.benchmark.has_violation());
     let md = std::fs::read_to_string(out.join("benchmark.md")).unwrap();
     assert!(
@@ -143,6 +151,8 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
         md.contains("| two | reference net (benchmark/one_obstacle.toml) |"),
         "{md}"
     );
+    assert!(md.contains(&format!("| two | {IMITATION} |")), "{md}");
+    assert!(md.contains(&format!("| limits | {IMITATION} |")), "{md}");
     assert!(md.contains("- **limits**: box\n"), "{md}");
 
     // Rerun on one thread, without figures: the same benchmark.json, byte for byte.
@@ -221,4 +231,13 @@ fn bad_protocols_are_clear_errors() {
     assert!(msg.contains("unknown field `size`"), "{msg}");
     let msg = refused(&format!("[optimum]\ngrid_points = 0\n{one}"), &cfg);
     assert!(msg.contains("optimum.grid_points"), "{msg}");
+    assert_eq!(
+        refused(
+            &format!("[imitation]\nepisodes = 2\nneighbours = 3\n{one}"),
+            &cfg
+        ),
+        "protocol config field `imitation.neighbours` = 3: must be in 1..=imitation.episodes (2)"
+    );
+    let msg = refused(&format!("[imitation]\nepisode = 2\n{one}"), &cfg);
+    assert!(msg.contains("unknown field `episode`"), "{msg}");
 }
