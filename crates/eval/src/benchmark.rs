@@ -258,13 +258,12 @@ pub struct Benchmark {
 }
 
 impl Benchmark {
-    /// Whether any scenario has a continuous-time violation by one of its four methods
-    /// (Ours, the constant, random, the optimum). The other methods' rows report their own
-    /// violations and infeasible steps; they are measurements of those methods.
+    /// Whether any scenario has a continuous-time violation, by any method (the other
+    /// methods' rows included).
     pub fn has_violation(&self) -> bool {
-        self.scenarios
-            .iter()
-            .any(|s| s.report.safety.violations > 0)
+        self.scenarios.iter().any(|s| {
+            s.report.safety.violations > 0 || s.variants.iter().any(|v| v.safety.violations > 0)
+        })
     }
 
     /// The table as Markdown (no wall time).
@@ -460,7 +459,7 @@ pub fn run_benchmark(
                 &mut rep,
                 || Ok((problem.rollout()?, alphanet::HeadTape::new(scfg.order())?)),
                 |(rollout, tape), _, ep| {
-                    let p = imitation_poles(problem, &labelled, imit.neighbours, ep, tape)?;
+                    let p = imitation_poles(problem, &labelled, imit, ep, tape)?;
                     run_episode(problem, &mut **rollout, ep, &p)
                 },
             )?;

@@ -14,16 +14,20 @@
 //! 2. **Prediction.** A test episode's feature vector is its obstacle parameters followed
 //!    by `x_0`; every coordinate is divided by its standard deviation over the labelled
 //!    episodes (1 where that is 0). The `neighbours` labelled episodes nearest in Euclidean
-//!    distance (ties broken by the lower index) vote per pole coordinate by the median of
-//!    `ln p` (for an even count, the mean of the two middle values), and the result is
-//!    clamped to the validity bounds and the pole cap of the test episode like every other
-//!    method's poles.
+//!    distance (ties broken by the lower index) vote per pole coordinate ([`Vote`]): the
+//!    smallest pole (the most cautious neighbour, the default) or the median of `ln p` (for
+//!    an even count, the mean of the two middle values). The result is clamped to the
+//!    validity bounds and the pole cap of the test episode like every other method's poles.
+//!
+//! Why the cautious vote: with actuator limits a pole slightly faster than an episode's
+//! optimum can make the hard QP infeasible and the robot collide, so the median of the
+//! neighbours' optima is not a safe gain. Both are measurements of the same question.
 //!
 //! Only episodes with as many obstacles as the test episode are neighbours.
 //!
 //! # Example
 //! ```
-//! use eval::imitation::Labelled;
+//! use eval::imitation::{Labelled, Vote};
 //! use trainer::sampler::Episode;
 //! // Two labelled episodes with one obstacle and a 2-d state (features: 2 + 2).
 //! let labelled = Labelled::new(
@@ -31,10 +35,11 @@
 //!     vec![vec![1.0, 2.0], vec![4.0, 8.0]],
 //! )?;
 //! let near_second = Episode { envs: vec![vec![1.9, 1.9]], x0: vec![1.9, 1.9] };
-//! assert_eq!(labelled.predict(&near_second, 1)?, vec![4.0, 8.0]);
-//! // Two neighbours: the geometric mean of their poles.
-//! let p = labelled.predict(&near_second, 2)?;
+//! assert_eq!(labelled.predict(&near_second, 1, Vote::Median)?, vec![4.0, 8.0]);
+//! // Two neighbours: the geometric mean of their poles, or the smaller ones.
+//! let p = labelled.predict(&near_second, 2, Vote::Median)?;
 //! assert!((p[0] - 2.0).abs() < 1e-12 && (p[1] - 4.0).abs() < 1e-12);
+//! assert_eq!(labelled.predict(&near_second, 2, Vote::Min)?, vec![1.0, 2.0]);
 //! # Ok::<(), eval::Error>(())
 //! ```
 
@@ -62,6 +67,19 @@ pub struct ImitationConfig {
     pub episodes: usize,
     /// Neighbours that vote on a test episode's poles.
     pub neighbours: usize,
+    /// How they vote.
+    pub vote: Vote,
+}
+
+/// How the nearest labelled episodes combine their poles, per coordinate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Vote {
+    /// The smallest pole: the most cautious neighbour.
+    #[default]
+    Min,
+    /// The median of `ln p` (the geometric mean of the two middle poles for an even count).
+    Median,
 }
 
 impl Default for ImitationConfig {
@@ -69,6 +87,7 @@ impl Default for ImitationConfig {
         Self {
             episodes: 0,
             neighbours: 5,
+            vote: Vote::Min,
         }
     }
 }
@@ -99,8 +118,12 @@ impl ImitationConfig {
 
     /// The method's name in the reports.
     pub fn label(&self) -> String {
+        let vote = match self.vote {
+            Vote::Min => "smallest",
+            Vote::Median => "median",
+        };
         format!(
-            "imitation of the optimum (median poles of the {} nearest of {} optimum-labelled training episodes)",
+            "imitation of the optimum ({vote} poles of the {} nearest of {} optimum-labelled training episodes)",
             self.neighbours, self.episodes
         )
     }
@@ -186,7 +209,7 @@ impl Labelled {
     /// # Errors
     /// [`Error::Config`] when no labelled episode has the episode's feature length, or
     /// `k == 0`.
-    pub fn predict(&self, episode: &Episode, k: usize) -> Result<Vec<f64>> {
+    pub fn predict(&self, episode: &Episode, k: usize, vote: Vote) -> Result<Vec<f64>> {
         let f = features(episode);
         let mut near: Vec<(f64, usize)> = self
             .features
@@ -222,7 +245,9 @@ impl Labelled {
                 vals.extend(near.iter().map(|&(_, j)| self.poles[j][q]));
                 vals.sort_by(f64::total_cmp);
                 let n = vals.len();
-                if n % 2 == 1 {
+                if vote == Vote::Min {
+                    vals[0]
+                } else if n % 2 == 1 {
                     vals[n / 2]
                 } else {
                     vals[n / 2 - 1].sqrt() * vals[n / 2].sqrt()
@@ -284,11 +309,11 @@ pub(crate) fn label(
 pub(crate) fn imitation_poles(
     problem: &dyn Problem,
     labelled: &Labelled,
-    k: usize,
+    settings: &ImitationConfig,
     episode: &Episode,
     tape: &mut alphanet::HeadTape,
 ) -> Result<Vec<f64>> {
-    let o = labelled.predict(episode, k)?;
+    let o = labelled.predict(episode, settings.neighbours, settings.vote)?;
     Ok(clamp_to_bounds(problem, episode, &o, tape)?.0)
 }
 
@@ -314,16 +339,20 @@ mod tests {
         let l = Labelled::new(f, p).unwrap();
         let q = ep(&[1.2, 0.0, 0.0]);
         // Nearest: 1 (2.0), then 2 (100.0), then 0 (1.0), then 3 (8.0).
-        assert_eq!(l.predict(&q, 1).unwrap(), vec![2.0]);
-        assert_eq!(l.predict(&q, 3).unwrap(), vec![2.0]);
-        let two = l.predict(&q, 2).unwrap()[0];
+        assert_eq!(l.predict(&q, 1, Vote::Median).unwrap(), vec![2.0]);
+        assert_eq!(l.predict(&q, 3, Vote::Median).unwrap(), vec![2.0]);
+        let two = l.predict(&q, 2, Vote::Median).unwrap()[0];
         assert!((two - (2.0f64 * 100.0).sqrt()).abs() < 1e-9, "{two}");
-        let four = l.predict(&q, 4).unwrap()[0];
+        let four = l.predict(&q, 4, Vote::Median).unwrap()[0];
         assert!((four - (2.0f64 * 8.0).sqrt()).abs() < 1e-12, "{four}");
         // All five: the median is 8.
-        assert_eq!(l.predict(&q, 5).unwrap(), vec![8.0]);
+        assert_eq!(l.predict(&q, 5, Vote::Median).unwrap(), vec![8.0]);
         // k above the count takes them all.
-        assert_eq!(l.predict(&q, 50).unwrap(), vec![8.0]);
+        assert_eq!(l.predict(&q, 50, Vote::Median).unwrap(), vec![8.0]);
+        // The cautious vote: the smallest of the k nearest.
+        assert_eq!(l.predict(&q, 2, Vote::Min).unwrap(), vec![2.0]);
+        assert_eq!(l.predict(&q, 3, Vote::Min).unwrap(), vec![1.0]);
+        assert_eq!(l.predict(&q, 5, Vote::Min).unwrap(), vec![1.0]);
     }
 
     #[test]
@@ -334,14 +363,17 @@ mod tests {
         let l = Labelled::new(f, vec![vec![1.0], vec![2.0]]).unwrap();
         // Raw distances 30.02 and 70; scaled (std 50 and 0.5): 4.36 and 1.96.
         let q = ep(&[30.0, 1.0, 0.0]);
-        assert_eq!(l.predict(&q, 1).unwrap(), vec![2.0]);
+        assert_eq!(l.predict(&q, 1, Vote::Median).unwrap(), vec![2.0]);
     }
 
     #[test]
     fn ties_go_to_the_lower_index_and_constant_coordinates_do_not_divide_by_zero() {
         let f = vec![vec![1.0, 5.0, 0.0], vec![-1.0, 5.0, 0.0]];
         let l = Labelled::new(f, vec![vec![3.0], vec![7.0]]).unwrap();
-        assert_eq!(l.predict(&ep(&[0.0, 5.0, 0.0]), 1).unwrap(), vec![3.0]);
+        assert_eq!(
+            l.predict(&ep(&[0.0, 5.0, 0.0]), 1, Vote::Min).unwrap(),
+            vec![3.0]
+        );
     }
 
     #[test]
@@ -352,12 +384,12 @@ mod tests {
             envs: vec![vec![0.0, 0.0], vec![0.0, 0.0]],
             x0: vec![0.0],
         };
-        assert_eq!(l.predict(&two, 1).unwrap(), vec![7.0, 9.0]);
+        assert_eq!(l.predict(&two, 1, Vote::Min).unwrap(), vec![7.0, 9.0]);
         let three = Episode {
             envs: vec![vec![0.0, 0.0]; 3],
             x0: vec![0.0],
         };
-        let e = l.predict(&three, 1).unwrap_err().to_string();
+        let e = l.predict(&three, 1, Vote::Min).unwrap_err().to_string();
         assert!(
             e.contains("no labelled episode has this many obstacles"),
             "{e}"
@@ -375,17 +407,20 @@ mod tests {
         let c = ImitationConfig {
             episodes: 4,
             neighbours: 5,
+            vote: Vote::Min,
         };
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("imitation.neighbours") && e.contains('5'), "{e}");
         let c = ImitationConfig {
             episodes: 4,
             neighbours: 0,
+            vote: Vote::Median,
         };
         assert!(c.validate().is_err());
         let c = ImitationConfig {
             episodes: MAX_EPISODES + 1,
             neighbours: 1,
+            vote: Vote::Min,
         };
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("imitation.episodes"), "{e}");

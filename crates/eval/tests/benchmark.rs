@@ -41,7 +41,7 @@ fn tiny(name: &str) -> String {
 
 const SEARCH: &str = "[optimum]\ngrid_points = 3\nrefine_starts = 1\niterations = 3\nmax_combinations = 4\n[constant]\ngrid_points = 3\n[imitation]\nepisodes = 3\nneighbours = 1\n";
 
-const IMITATION: &str = "imitation of the optimum (median poles of the 1 nearest of 3 optimum-labelled training episodes)";
+const IMITATION: &str = "imitation of the optimum (smallest poles of the 1 nearest of 3 optimum-labelled training episodes)";
 
 /// A protocol with the limits scenario and the two-obstacle one with its reference.
 fn protocol(dir: &Path, figures: bool) -> PathBuf {
@@ -142,6 +142,15 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
         assert!(v["loss"]["mean"].as_f64().unwrap().is_finite());
     }
     assert!(!run.benchmark.has_violation());
+    // A violation by another method's row counts too (exit 3 in `xtask benchmark`).
+    let mut hit = v.clone();
+    hit["scenarios"][0]["variants"][0]["safety"]["violations"] = 1.into();
+    let hit: eval::Benchmark = serde_json::from_value(hit).unwrap();
+    assert!(hit.has_violation());
+    let mut hit = v.clone();
+    hit["scenarios"][1]["safety"]["violations"] = 1.into();
+    let hit: eval::Benchmark = serde_json::from_value(hit).unwrap();
+    assert!(hit.has_violation());
     let md = std::fs::read_to_string(out.join("benchmark.md")).unwrap();
     assert!(
         md.starts_with("| Scenario | Random | Best constant | Ours |"),
@@ -238,6 +247,8 @@ fn bad_protocols_are_clear_errors() {
         ),
         "protocol config field `imitation.neighbours` = 3: must be in 1..=imitation.episodes (2)"
     );
+    let msg = refused(&format!("[imitation]\nvote = \"mean\"\n{one}"), &cfg);
+    assert!(msg.contains("unknown variant `mean`"), "{msg}");
     let msg = refused(&format!("[imitation]\nepisode = 2\n{one}"), &cfg);
     assert!(msg.contains("unknown field `episode`"), "{msg}");
 }
