@@ -80,9 +80,10 @@ pub fn run(args: &BenchmarkArgs) -> ExitCode {
         args.out.display()
     );
     if run.benchmark.has_violation() {
-        eprintln!(
-            "error: safety violation: the continuous-time audit found h < 0 (episodes/*.json say where)"
-        );
+        eprintln!("error: safety violation: the continuous-time audit found h < 0");
+        for line in run.benchmark.violation_report() {
+            eprintln!("  {line}");
+        }
         return ExitCode::from(EXIT_VIOLATION);
     }
     ExitCode::SUCCESS

@@ -258,6 +258,28 @@ pub struct Benchmark {
 }
 
 impl Benchmark {
+    /// One line per row with a continuous-time violation: the scenario, the method (the
+    /// four methods of a scenario as one row), the count and the smallest `h`.
+    pub fn violation_report(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for s in &self.scenarios {
+            let r = &s.report;
+            if r.safety.violations > 0 {
+                out.push(format!(
+                    "{}: {} violating episodes of Ours, the constant, random or the optimum, min h = {:.3e} (episodes/{}.json says where)",
+                    r.name, r.safety.violations, r.safety.min_h, r.name
+                ));
+            }
+            for v in s.variants.iter().filter(|v| v.safety.violations > 0) {
+                out.push(format!(
+                    "{}: {}: {} violating episodes, min h = {:.3e}",
+                    r.name, v.name, v.safety.violations, v.safety.min_h
+                ));
+            }
+        }
+        out
+    }
+
     /// Whether any scenario has a continuous-time violation, by any method (the other
     /// methods' rows included).
     pub fn has_violation(&self) -> bool {

@@ -147,10 +147,25 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
     hit["scenarios"][0]["variants"][0]["safety"]["violations"] = 1.into();
     let hit: eval::Benchmark = serde_json::from_value(hit).unwrap();
     assert!(hit.has_violation());
+    assert_eq!(
+        hit.violation_report(),
+        [format!(
+            "limits: {IMITATION}: 1 violating episodes, min h = {:.3e}",
+            hit.scenarios[0].variants[0].safety.min_h
+        )]
+    );
+    assert!(run.benchmark.violation_report().is_empty());
     let mut hit = v.clone();
     hit["scenarios"][1]["safety"]["violations"] = 1.into();
     let hit: eval::Benchmark = serde_json::from_value(hit).unwrap();
     assert!(hit.has_violation());
+    let line = &hit.violation_report()[0];
+    assert!(
+        line.starts_with(
+            "two: 1 violating episodes of Ours, the constant, random or the optimum, min h = "
+        ) && line.ends_with(" (episodes/two.json says where)"),
+        "{line}"
+    );
     let md = std::fs::read_to_string(out.join("benchmark.md")).unwrap();
     assert!(
         md.starts_with("| Scenario | Random | Best constant | Ours |"),
