@@ -15,9 +15,7 @@
 //! Every solve first equilibrates the problem by powers of two (exact in binary floating
 //! point): each row of `G` and `A` is divided by the power of two nearest its largest
 //! coefficient, the objective by the power of two nearest the geometric mean of the
-//! extreme diagonal entries of `P`. Rows and objectives already within a factor 16 of 1
-//! (magnitudes in `[1/16, 16)`) are left as they are, and when everything is, the solver
-//! reads the caller's data in place. The solution does not depend on how the rows or the
+//! extreme diagonal entries of `P`. The solution does not depend on how the rows or the
 //! objective were scaled (up to rounding), and rows with coefficients near `1e200` or
 //! `1e-200` are as good as rows near 1. Every test below is relative to the magnitudes of
 //! the row (or pivot) it is about; no absolute constant enters any of them.
@@ -84,7 +82,7 @@ use crate::adjoint::{Adjoint, kkt_adjoint};
 use crate::error::{QpError, Result, check_finite, check_len, check_slice};
 use crate::gi;
 use crate::linalg::{cholesky, dot, residual, solve_lower, solve_lower_t};
-use crate::scaling::{Data, Scaled};
+use crate::scaling::Scaled;
 use crate::settings::Settings;
 
 /// Relative symmetry tolerance for `P` (of `max |P_ij|`).
@@ -328,9 +326,8 @@ impl DenseSolution {
         let n = qp.n;
         let mut scaled = Scaled::default();
         scaled.fill(qp)?;
-        let data = scaled.data(qp);
         let mut l = vec![0.0; n * n];
-        cholesky(n, data.p, &mut l)?;
+        cholesky(n, &scaled.p, &mut l)?;
         let mut lambda_s = Vec::with_capacity(qp.m);
         for (i, (&li, &c)) in lambda.iter().zip(&scaled.row_scale).enumerate() {
             let v = li * scaled.sigma / c;
@@ -347,7 +344,7 @@ impl DenseSolution {
         sol.z.extend_from_slice(z);
         sol.lambda.extend_from_slice(lambda);
         sol.nu.extend_from_slice(nu);
-        let mut zhat: Vec<f64> = data.q.iter().map(|q| -q).collect();
+        let mut zhat: Vec<f64> = scaled.q.iter().map(|q| -q).collect();
         solve_lower(n, &l, &mut zhat);
         solve_lower_t(n, &l, &mut zhat);
         // pull_i = lambda'_i M'_ii with M'_ii = |L^{-1} G'_i^T|^2.
@@ -355,12 +352,12 @@ impl DenseSolution {
         let mut v = vec![0.0; n];
         for (i, (pull, &lam)) in pulls.iter_mut().zip(&lambda_s).enumerate() {
             if lam > 0.0 {
-                v.copy_from_slice(&data.g[i * n..(i + 1) * n]);
+                v.copy_from_slice(&scaled.g[i * n..(i + 1) * n]);
                 solve_lower(n, &l, &mut v);
                 *pull = lam * dot(&v, &v);
             }
         }
-        sol.status = classify_rows(&data, z, &zhat, &pulls, settings, false, &mut sol.active)?;
+        sol.status = classify_rows(&scaled, z, &zhat, &pulls, settings, false, &mut sol.active)?;
         Ok(sol)
     }
 
@@ -398,7 +395,7 @@ impl DenseSolution {
 /// is the test of the original problem.
 /// `check = false` skips the feasibility check (a solution computed elsewhere).
 fn classify_rows(
-    s: &Data<'_>,
+    s: &Scaled,
     z: &[f64],
     zhat: &[f64],
     pulls: &[f64],
@@ -431,7 +428,7 @@ fn classify_rows(
 
 /// The final feasibility check of the equality rows of the equilibrated problem `s` at
 /// `z`, relative to each row's magnitude.
-fn check_equalities(s: &Data<'_>, z: &[f64], zhat: &[f64], settings: &Settings) -> Result<()> {
+fn check_equalities(s: &Scaled, z: &[f64], zhat: &[f64], settings: &Settings) -> Result<()> {
     let n = z.len();
     for (k, &b) in s.b.iter().enumerate() {
         let (resid, magnitude) = residual(&s.a[k * n..(k + 1) * n], b, z, zhat);
@@ -633,7 +630,6 @@ impl DenseSolver {
         self.fact.valid = false;
         self.scaled.fill(qp)?;
         let sc = &self.scaled;
-        let data = sc.data(qp);
         let b = &mut self.gi;
         for v in [&mut b.l, &mut b.j, &mut b.r] {
             fit(v, n * n);
@@ -656,12 +652,12 @@ impl DenseSolver {
             n,
             m,
             n_eq,
-            p: data.p,
-            c: data.q,
-            g: data.g,
-            h: data.h,
-            a: data.a,
-            b: data.b,
+            p: &sc.p,
+            c: &sc.q,
+            g: &sc.g,
+            h: &sc.h,
+            a: &sc.a,
+            b: &sc.b,
         };
         let mut work = gi::Work {
             l: &mut b.l,
@@ -680,7 +676,7 @@ impl DenseSolver {
         };
         let outcome = gi::solve(&pb, &mut work, warm_start.unwrap_or(&[]), &self.settings)?;
         let q = outcome.q;
-        check_equalities(&data, &b.z[..n], &b.zhat[..n], &self.settings)?;
+        check_equalities(sc, &b.z[..n], &b.zhat[..n], &self.settings)?;
         out.z.clear();
         out.z.extend_from_slice(&b.z[..n]);
         b.lam_s.clear();
@@ -720,7 +716,7 @@ impl DenseSolver {
             }
         }
         out.status = classify_rows(
-            &data,
+            sc,
             &b.z[..n],
             &b.zhat[..n],
             &b.pull,
@@ -870,9 +866,8 @@ impl DenseSolver {
         let b = &mut self.adj;
         b.scaled.fill(qp)?;
         let sc = &b.scaled;
-        let data = sc.data(qp);
         fit(&mut b.l, n * n);
-        cholesky(n, data.p, &mut b.l)?;
+        cholesky(n, &sc.p, &mut b.l)?;
         let k = n_eq + sol.active.len();
         // Scaled multiplier of row id: sigma lambda / c (sigma nu / e).
         let scaled_mult = |id: usize| {
@@ -885,7 +880,7 @@ impl DenseSolver {
         };
         fit(&mut b.force, m);
         for &i in &sol.active {
-            let big = data.g[i * n..(i + 1) * n]
+            let big = sc.g[i * n..(i + 1) * n]
                 .iter()
                 .fold(0.0_f64, |s, v| s.max(v.abs()));
             b.force[i] = scaled_mult(i) * big;
@@ -899,9 +894,9 @@ impl DenseSolver {
         fit(&mut b.mult, k);
         for (t, &id) in b.order.iter().enumerate() {
             let row = if id < m {
-                &data.g[id * n..(id + 1) * n]
+                &sc.g[id * n..(id + 1) * n]
             } else {
-                &data.a[(id - m) * n..(id - m + 1) * n]
+                &sc.a[(id - m) * n..(id - m + 1) * n]
             };
             b.rows[t * n..(t + 1) * n].copy_from_slice(row);
             b.mult[t] = scaled_mult(id);

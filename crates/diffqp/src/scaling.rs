@@ -9,10 +9,7 @@
 //!
 //! with `c_i = 2^-k` bringing `max_j |G_ij|` into `[1, 2)` (a zero row: `|h_i|`), likewise
 //! `e_k` for the equality rows, and `sigma` a power of two bringing the geometric mean of
-//! the largest and smallest diagonal entry of `P` near 1. Data that is already of ordinary
-//! magnitude is left as it is: a row whose magnitude is in `[2^-BAND, 2^BAND)` keeps
-//! `c_i = 1`, and `sigma = 1` when that geometric mean is in the same band ([`BAND`] = 4).
-//! When every factor is 1 the solver reads the caller's data without copying it. The scaled QP has the same
+//! the largest and smallest diagonal entry of `P` near 1. The scaled QP has the same
 //! minimiser `z`; its multipliers are `lambda'_i = sigma lambda_i / c_i`,
 //! `nu'_k = sigma nu_k / e_k`, and the KKT adjoint `(d_z', d_lam')` of the scaled QP gives
 //! `d_z = sigma d_z'`, `d_lam_i = c_i d_lam'_i`. Multiplying by a power of two is exact in
@@ -60,24 +57,10 @@ pub(crate) fn row_normaliser(row: &[f64], rhs: f64) -> f64 {
     normaliser(if big > 0.0 { big } else { rhs.abs() })
 }
 
-/// Half-width, in binary orders of magnitude, of the band of magnitudes `[2^-BAND, 2^BAND)`
-/// that the dense solver's equilibration leaves unscaled.
-pub(crate) const BAND: i32 = 4;
-
-/// The dense solver's factor for a row of magnitude `x >= 0`: 1 inside the band (and for
-/// `x = 0`), [`normaliser`] outside it.
-pub(crate) fn banded_normaliser(x: f64) -> f64 {
-    if x > 0.0 && !(-BAND..BAND).contains(&exponent(x)) {
-        normaliser(x)
-    } else {
-        1.0
-    }
-}
-
 /// The objective factor `sigma`: a power of two bringing the geometric mean of the largest
 /// and smallest positive diagonal entry of `P` near 1, limited so that neither leaves the
-/// normal range; 1 when that mean is already in the band. 1 if some diagonal entry is not
-/// positive (the Cholesky factorisation reports it).
+/// normal range. 1 if some diagonal entry is not positive (the Cholesky factorisation
+/// reports it).
 pub(crate) fn objective_normaliser(n: usize, p: &[f64]) -> f64 {
     let mut lo = f64::INFINITY;
     let mut hi = 0.0_f64;
@@ -91,74 +74,39 @@ pub(crate) fn objective_normaliser(n: usize, p: &[f64]) -> f64 {
     }
     let (e_lo, e_hi) = (exponent(lo), exponent(hi));
     let mid = (e_lo + e_hi).div_euclid(2);
-    if (-BAND..BAND).contains(&mid) {
-        return 1.0;
-    }
     // Keep sigma * hi <= 2^1000 and sigma * lo >= 2^-1000 when the spread allows it.
     let k = (-mid).clamp(-1000 - e_lo, 1000 - e_hi).clamp(-1022, 1022);
     pow2(k)
 }
 
-/// Reusable buffers holding the equilibrated copy of a [`DenseQp`] (empty when every factor
-/// is 1: [`Scaled::data`] then returns the caller's data).
+/// Reusable buffers holding the equilibrated copy of a [`DenseQp`].
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Scaled {
     pub sigma: f64,
-    /// Every factor is 1 and nothing was copied.
-    pub identity: bool,
-    p: Vec<f64>,
-    q: Vec<f64>,
-    g: Vec<f64>,
-    h: Vec<f64>,
-    a: Vec<f64>,
-    b: Vec<f64>,
+    pub p: Vec<f64>,
+    pub q: Vec<f64>,
+    pub g: Vec<f64>,
+    pub h: Vec<f64>,
+    pub a: Vec<f64>,
+    pub b: Vec<f64>,
     /// `c_i` of the inequality rows, then `e_k` of the equality rows.
     pub row_scale: Vec<f64>,
 }
 
-/// The equilibrated QP data, borrowed from [`Scaled`] or, without scaling, from the QP.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Data<'s> {
-    pub p: &'s [f64],
-    pub q: &'s [f64],
-    pub g: &'s [f64],
-    pub h: &'s [f64],
-    pub a: &'s [f64],
-    pub b: &'s [f64],
-}
-
-/// The factors of the rows `rows` (`k x n`) with right-hand sides `rhs` into `factors`;
-/// whether every factor is 1.
-fn row_factors(n: usize, rows: &[f64], rhs: &[f64], factors: &mut [f64]) -> bool {
-    let mut identity = true;
-    for (i, (&r, f)) in rhs.iter().zip(factors.iter_mut()).enumerate() {
-        // The data is finite (checked by `DenseQp`), so a plain comparison is `max`.
-        let mut big = 0.0_f64;
-        for v in &rows[i * n..(i + 1) * n] {
-            let a = v.abs();
-            if a > big {
-                big = a;
-            }
-        }
-        let c = banded_normaliser(if big > 0.0 { big } else { r.abs() });
-        identity &= c == 1.0;
-        *f = c;
-    }
-    identity
-}
-
-/// Copy `rows` (`k x n`) and `rhs` scaled by `factors` into the sized buffers.
+/// Copy `rows` (`k x n`) and `rhs` scaled row by row into the sized buffers, recording
+/// the factors.
 fn scale_rows(
     n: usize,
     rows: &[f64],
     rhs: &[f64],
-    factors: &[f64],
     out_rows: &mut [f64],
     out_rhs: &mut [f64],
+    factors: &mut [f64],
     name: &'static str,
 ) -> Result<()> {
-    for (i, (&r, &c)) in rhs.iter().zip(factors).enumerate() {
+    for (i, &r) in rhs.iter().enumerate() {
         let row = &rows[i * n..(i + 1) * n];
+        let c = row_normaliser(row, r);
         for (o, v) in out_rows[i * n..(i + 1) * n].iter_mut().zip(row) {
             *o = v * c;
         }
@@ -171,6 +119,7 @@ fn scale_rows(
             });
         }
         out_rhs[i] = scaled;
+        factors[i] = c;
     }
     Ok(())
 }
@@ -181,8 +130,7 @@ fn fit(v: &mut Vec<f64>, len: usize) {
 }
 
 impl Scaled {
-    /// Compute the factors for `qp` and, unless every one is 1, fill the buffers with the
-    /// scaled copy (no allocation once they are large enough).
+    /// Fill the buffers from `qp` (no allocation once they are large enough).
     ///
     /// # Errors
     /// [`QpError::Range`] if a scaled right-hand side or `q` overflows (a row whose
@@ -192,14 +140,6 @@ impl Scaled {
         let (n, m, n_eq) = (qp.n(), qp.m(), qp.n_eq());
         self.sigma = objective_normaliser(n, qp.p());
         let sigma = self.sigma;
-        fit(&mut self.row_scale, m + n_eq);
-        let (ineq, eq) = self.row_scale.split_at_mut(m);
-        let rows_identity = row_factors(n, qp.g(), qp.h(), ineq);
-        let eq_identity = row_factors(n, qp.a(), qp.b(), eq);
-        self.identity = sigma == 1.0 && rows_identity && eq_identity;
-        if self.identity {
-            return Ok(());
-        }
         fit(&mut self.p, n * n);
         for (o, v) in self.p.iter_mut().zip(qp.p()) {
             *o = v * sigma;
@@ -219,49 +159,27 @@ impl Scaled {
         fit(&mut self.h, m);
         fit(&mut self.a, n_eq * n);
         fit(&mut self.b, n_eq);
-        let (ineq, eq) = self.row_scale.split_at(m);
+        fit(&mut self.row_scale, m + n_eq);
+        let (ineq, eq) = self.row_scale.split_at_mut(m);
         scale_rows(
             n,
             qp.g(),
             qp.h(),
-            ineq,
             &mut self.g,
             &mut self.h,
+            ineq,
             "h / max |G_i|",
         )?;
         scale_rows(
             n,
             qp.a(),
             qp.b(),
-            eq,
             &mut self.a,
             &mut self.b,
+            eq,
             "b / max |A_k|",
         )?;
         Ok(())
-    }
-
-    /// The equilibrated data of `qp`, which must be the QP of the last [`Scaled::fill`].
-    pub fn data<'s>(&'s self, qp: &'s DenseQp<'_>) -> Data<'s> {
-        if self.identity {
-            Data {
-                p: qp.p(),
-                q: qp.q(),
-                g: qp.g(),
-                h: qp.h(),
-                a: qp.a(),
-                b: qp.b(),
-            }
-        } else {
-            Data {
-                p: &self.p,
-                q: &self.q,
-                g: &self.g,
-                h: &self.h,
-                a: &self.a,
-                b: &self.b,
-            }
-        }
     }
 }
 
@@ -300,51 +218,6 @@ mod tests {
         assert_eq!(normaliser(0.0), 1.0);
         assert_eq!(row_normaliser(&[0.0, -3.0], 100.0), 0.5);
         assert_eq!(row_normaliser(&[0.0, 0.0], 100.0), 1.0 / 64.0);
-    }
-
-    #[test]
-    fn the_band_is_left_unscaled() {
-        assert_eq!(banded_normaliser(0.75), 1.0);
-        assert_eq!(banded_normaliser(1.0 / 16.0), 1.0);
-        assert_eq!(banded_normaliser(15.99), 1.0);
-        assert_eq!(banded_normaliser(16.0), 1.0 / 16.0);
-        assert_eq!(banded_normaliser(1.0 / 17.0), 32.0);
-        assert_eq!(banded_normaliser(0.0), 1.0);
-        assert_eq!(banded_normaliser(1e300), normaliser(1e300));
-        // The objective: geometric mean of the diagonal's extremes in the band.
-        assert_eq!(objective_normaliser(2, &[0.1, 0.0, 0.0, 10.0]), 1.0);
-        assert_eq!(objective_normaliser(1, &[15.0]), 1.0);
-        assert_eq!(objective_normaliser(1, &[16.0]), 1.0 / 16.0);
-        assert_eq!(objective_normaliser(1, &[1.0 / 17.0]), 32.0);
-    }
-
-    #[test]
-    fn data_in_the_band_is_read_in_place_and_other_data_is_scaled() {
-        let (p, q) = ([2.0, 0.5, 0.5, 3.0], [1.0, -1.0]);
-        let (g, h) = ([0.5, -0.25, 4.0, 1.0], [1.0, 2.0]);
-        let qp = DenseQp::new(&p, &q, &g, &h).unwrap();
-        let mut s = Scaled::default();
-        s.fill(&qp).unwrap();
-        assert!(s.identity);
-        assert_eq!((s.sigma, s.row_scale.as_slice()), (1.0, &[1.0, 1.0][..]));
-        let d = s.data(&qp);
-        assert!(std::ptr::eq(d.g, qp.g()) && std::ptr::eq(d.p, qp.p()));
-        assert!(s.g.is_empty(), "nothing copied");
-        // One row far outside the band: every buffer is a scaled copy.
-        let g2 = [0.5, -0.25, 4e10, 1e10];
-        let h2 = [1.0, 2e10];
-        let qp2 = DenseQp::new(&p, &q, &g2, &h2).unwrap();
-        s.fill(&qp2).unwrap();
-        assert!(!s.identity);
-        let c = normaliser(4e10);
-        assert_eq!(s.row_scale, [1.0, c]);
-        let d = s.data(&qp2);
-        assert_eq!(d.g, [0.5, -0.25, 4e10 * c, 1e10 * c]);
-        assert_eq!(d.h, [1.0, 2e10 * c]);
-        assert_eq!((d.p, d.q), (&p[..], &q[..]));
-        // And back: the same solver's buffers are not read for data in the band.
-        s.fill(&qp).unwrap();
-        assert!(s.identity && std::ptr::eq(s.data(&qp).h, qp.h()));
     }
 
     #[test]
