@@ -9,7 +9,11 @@
 //! every scenario the alpha-net is trained by Algorithm 1 with the scenario's `[train]` and
 //! `[net]` sections, the constant with the same budget; a scenario may also name a
 //! `reference` config whose net is trained and then applied to this scenario's test set
-//! (e.g. the paper's one-obstacle net per obstacle against a net that sees the others).
+//! (e.g. the paper's one-obstacle net per obstacle against a net that sees the others),
+//! and the protocol's `[imitation]` section (off unless `episodes > 0`) adds the imitation
+//! of the optimum ([`crate::imitation`]) to every scenario. These other methods are rows of
+//! `variants`; a continuous-time violation by any row, theirs included, is reported by
+//! [`Benchmark::has_violation`] and [`Benchmark::violation_report`].
 //!
 //! Files under `out`: `benchmark.json` ([`Benchmark`]), `benchmark.md`,
 //! `episodes/<scenario>.json`, `models/<scenario>.json`, `config/*.toml` and
