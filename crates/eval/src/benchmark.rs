@@ -51,6 +51,7 @@ fn variant(
         paired: Paired::of(key, &ours, &losses),
         safety: safety_of(&evals.iter().collect::<Vec<_>>()),
         deadlocks: evals.iter().filter(|e| e.deadlocked()).count(),
+        lowest: Lowest::of(evals),
     }
 }
 
@@ -237,6 +238,54 @@ pub struct VariantResult {
     pub safety: Safety,
     /// Its deadlocks.
     pub deadlocks: usize,
+    /// Where its continuous-time minimum of `h` is.
+    pub lowest: Lowest,
+}
+
+/// Where a method's lowest `h` over a test set is: the episode (index in the test set,
+/// as in `episodes/<scenario>.json`), the step, the time since the episode start and the
+/// obstacle (0-based).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Lowest {
+    /// The test episode.
+    pub episode: usize,
+    /// The step.
+    pub step: usize,
+    /// The time since the episode start.
+    pub time: f64,
+    /// The obstacle.
+    pub obstacle: usize,
+    /// The value of `h`.
+    pub h: f64,
+}
+
+impl Lowest {
+    /// The episode with the lowest `h` (the first on ties); zeros for no episode.
+    pub fn of(evals: &[EpisodeEval]) -> Self {
+        let worst = evals
+            .iter()
+            .enumerate()
+            .fold(None::<(usize, &EpisodeEval)>, |best, (i, e)| match best {
+                Some((_, b)) if b.min_h <= e.min_h => best,
+                _ => Some((i, e)),
+            });
+        match worst {
+            Some((episode, e)) => Self {
+                episode,
+                step: e.min_h_step,
+                time: e.min_h_time,
+                obstacle: e.min_h_obstacle,
+                h: e.min_h,
+            },
+            None => Self {
+                episode: 0,
+                step: 0,
+                time: 0.0,
+                obstacle: 0,
+                h: f64::INFINITY,
+            },
+        }
+    }
 }
 
 /// One scenario's row: the report and the extras.
@@ -270,14 +319,24 @@ impl Benchmark {
             let r = &s.report;
             if r.safety.violations > 0 {
                 out.push(format!(
-                    "{}: {} violating episodes of Ours, the constant, random or the optimum, min h = {:.3e} (episodes/{}.json says where)",
+                    "{}: violations in {} episodes of Ours, the constant, random or the optimum; min h = {:.3e} (episodes/{}.json says where)",
                     r.name, r.safety.violations, r.safety.min_h, r.name
                 ));
             }
             for v in s.variants.iter().filter(|v| v.safety.violations > 0) {
+                let w = &v.lowest;
                 out.push(format!(
-                    "{}: {}: {} violating episodes, min h = {:.3e}",
-                    r.name, v.name, v.safety.violations, v.safety.min_h
+                    "{}: {}: violations in {} of {} episodes; the lowest, h = {:.3e}, in test episode {} (index in episodes/{}.json), step {}, t = {:.2} s, obstacle #{}",
+                    r.name,
+                    v.name,
+                    v.safety.violations,
+                    v.paired.n,
+                    w.h,
+                    w.episode,
+                    r.name,
+                    w.step,
+                    w.time,
+                    w.obstacle + 1
                 ));
             }
         }
@@ -551,4 +610,42 @@ pub fn run_benchmark(
         timing,
         files,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn eval(min_h: f64, step: usize) -> EpisodeEval {
+        EpisodeEval {
+            loss: 1.0,
+            state_cost: 1.0,
+            slack_cost: 0.0,
+            infeasible_steps: 0,
+            min_h,
+            min_h_step: step,
+            min_h_time: 0.02 * step as f64,
+            min_h_obstacle: step % 2,
+            filter_effort: 0.0,
+            final_distance: 0.0,
+            p: vec![1.0, 1.0],
+        }
+    }
+
+    #[test]
+    fn the_lowest_h_is_located_and_ties_go_to_the_first() {
+        let evals = [eval(0.5, 3), eval(-0.2, 7), eval(0.1, 2), eval(-0.2, 9)];
+        assert_eq!(
+            Lowest::of(&evals),
+            Lowest {
+                episode: 1,
+                step: 7,
+                time: 0.02 * 7.0,
+                obstacle: 1,
+                h: -0.2
+            }
+        );
+        assert_eq!(Lowest::of(&evals[2..3]).episode, 0);
+        assert_eq!(Lowest::of(&[]).h, f64::INFINITY);
+    }
 }

@@ -13,7 +13,8 @@
 //!    with the best constant poles as the incumbent).
 //! 2. **Prediction.** A test episode's feature vector is its obstacle parameters followed
 //!    by `x_0`; every coordinate is divided by its standard deviation over the labelled
-//!    episodes (1 where that is 0). The `neighbours` labelled episodes nearest in Euclidean
+//!    episodes with as many obstacles (the population one, dividing by their count; 1
+//!    where it is 0). The `neighbours` labelled episodes nearest in Euclidean
 //!    distance (ties broken by the lower index) vote per pole coordinate ([`Vote`]): the
 //!    smallest pole (the most cautious neighbour, the default) or the median of `ln p` (for
 //!    an even count, the mean of the two middle values). The result is clamped to the
@@ -134,7 +135,9 @@ impl ImitationConfig {
 pub struct Labelled {
     features: Vec<Vec<f64>>,
     poles: Vec<Vec<f64>>,
-    scale: Vec<Vec<f64>>,
+    /// Per feature length: the population standard deviation of each coordinate over the
+    /// labelled episodes of that length (1 where it is 0).
+    scale: Vec<(usize, Vec<f64>)>,
 }
 
 /// An episode's feature vector: its obstacle parameters in order, then `x_0`.
@@ -171,19 +174,24 @@ impl Labelled {
                 ));
             }
         }
-        let scale = features
-            .iter()
-            .map(|f| {
-                let same: Vec<&Vec<f64>> = features.iter().filter(|g| g.len() == f.len()).collect();
+        // One scale per feature length (one per obstacle count), each computed once.
+        let mut lengths: Vec<usize> = features.iter().map(Vec::len).collect();
+        lengths.sort_unstable();
+        lengths.dedup();
+        let scale = lengths
+            .into_iter()
+            .map(|len| {
+                let same: Vec<&Vec<f64>> = features.iter().filter(|g| g.len() == len).collect();
                 let n = same.len() as f64;
-                (0..f.len())
+                let sd = (0..len)
                     .map(|q| {
                         let mean = same.iter().map(|g| g[q]).sum::<f64>() / n;
                         let var = same.iter().map(|g| (g[q] - mean).powi(2)).sum::<f64>() / n;
                         let sd = var.sqrt();
                         if sd > 0.0 && sd.is_finite() { sd } else { 1.0 }
                     })
-                    .collect()
+                    .collect();
+                (len, sd)
             })
             .collect();
         Ok(Self {
@@ -211,6 +219,11 @@ impl Labelled {
     /// `k == 0`.
     pub fn predict(&self, episode: &Episode, k: usize, vote: Vote) -> Result<Vec<f64>> {
         let f = features(episode);
+        let scale = self
+            .scale
+            .iter()
+            .find(|(len, _)| *len == f.len())
+            .map_or(&[][..], |(_, s)| s.as_slice());
         let mut near: Vec<(f64, usize)> = self
             .features
             .iter()
@@ -220,7 +233,7 @@ impl Labelled {
                 let d = f
                     .iter()
                     .zip(g)
-                    .zip(&self.scale[j])
+                    .zip(scale)
                     .map(|((a, b), s)| ((a - b) / s).powi(2))
                     .sum::<f64>();
                 (d, j)

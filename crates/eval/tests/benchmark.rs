@@ -139,6 +139,8 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
     assert_eq!(variants[1]["name"], IMITATION);
     for v in variants {
         assert_eq!(v["paired"]["n"], 4);
+        assert_eq!(v["lowest"]["h"], v["safety"]["min_h"]);
+        assert!(v["lowest"]["episode"].as_u64().unwrap() < 4);
         assert!(v["loss"]["mean"].as_f64().unwrap().is_finite());
     }
     assert!(!run.benchmark.has_violation());
@@ -147,11 +149,12 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
     hit["scenarios"][0]["variants"][0]["safety"]["violations"] = 1.into();
     let hit: eval::Benchmark = serde_json::from_value(hit).unwrap();
     assert!(hit.has_violation());
+    let w = &hit.scenarios[0].variants[0].lowest;
     assert_eq!(
         hit.violation_report(),
         [format!(
-            "limits: {IMITATION}: 1 violating episodes, min h = {:.3e}",
-            hit.scenarios[0].variants[0].safety.min_h
+            "limits: {IMITATION}: violations in 1 of 4 episodes; the lowest, h = {:.3e}, in test episode {} (index in episodes/limits.json), step {}, t = {:.2} s, obstacle #1",
+            w.h, w.episode, w.step, w.time
         )]
     );
     assert!(run.benchmark.violation_report().is_empty());
@@ -162,7 +165,7 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
     let line = &hit.violation_report()[0];
     assert!(
         line.starts_with(
-            "two: 1 violating episodes of Ours, the constant, random or the optimum, min h = "
+            "two: violations in 1 episodes of Ours, the constant, random or the optimum; min h = "
         ) && line.ends_with(" (episodes/two.json says where)"),
         "{line}"
     );
