@@ -242,10 +242,10 @@ pub struct VariantResult {
     pub lowest: Lowest,
 }
 
-/// Where a method's lowest `h` over a test set is: the episode (index in the test set,
-/// as in `episodes/<scenario>.json`), the step, the time since the episode start and the
-/// obstacle (0-based).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Where a method's lowest `h` over a test set is (its value is `safety.min_h`): the
+/// episode (index in the test set, as in `episodes/<scenario>.json`), the step, the time
+/// since the episode start and the obstacle (0-based).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Lowest {
     /// The test episode.
     pub episode: usize,
@@ -255,36 +255,21 @@ pub struct Lowest {
     pub time: f64,
     /// The obstacle.
     pub obstacle: usize,
-    /// The value of `h`.
-    pub h: f64,
 }
 
 impl Lowest {
     /// The episode with the lowest `h` (the first on ties); zeros for no episode.
     pub fn of(evals: &[EpisodeEval]) -> Self {
-        let worst = evals
+        evals
             .iter()
             .enumerate()
-            .fold(None::<(usize, &EpisodeEval)>, |best, (i, e)| match best {
-                Some((_, b)) if b.min_h <= e.min_h => best,
-                _ => Some((i, e)),
-            });
-        match worst {
-            Some((episode, e)) => Self {
+            .min_by(|a, b| a.1.min_h.total_cmp(&b.1.min_h))
+            .map_or_else(Self::default, |(episode, e)| Self {
                 episode,
                 step: e.min_h_step,
                 time: e.min_h_time,
                 obstacle: e.min_h_obstacle,
-                h: e.min_h,
-            },
-            None => Self {
-                episode: 0,
-                step: 0,
-                time: 0.0,
-                obstacle: 0,
-                h: f64::INFINITY,
-            },
-        }
+            })
     }
 }
 
@@ -331,7 +316,7 @@ impl Benchmark {
                     v.name,
                     v.safety.violations,
                     v.paired.n,
-                    w.h,
+                    v.safety.min_h,
                     w.episode,
                     r.name,
                     w.step,
@@ -642,10 +627,9 @@ mod tests {
                 step: 7,
                 time: 0.02 * 7.0,
                 obstacle: 1,
-                h: -0.2
             }
         );
         assert_eq!(Lowest::of(&evals[2..3]).episode, 0);
-        assert_eq!(Lowest::of(&[]).h, f64::INFINITY);
+        assert_eq!(Lowest::of(&[]), Lowest::default());
     }
 }
