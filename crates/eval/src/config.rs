@@ -347,7 +347,29 @@ pub fn validate_search(o: &OptimumConfig, c: &ConstantConfig) -> Result<()> {
             "must be in 1..=1000",
         ));
     }
-    positive("constant.learning_rate", c.learning_rate)
+    positive("constant.learning_rate", c.learning_rate)?;
+    if c.selection_batches > 1000 {
+        return Err(invalid(
+            "constant.selection_batches",
+            c.selection_batches,
+            "must be at most 1000",
+        ));
+    }
+    if c.selection_points > 1000 {
+        return Err(invalid(
+            "constant.selection_points",
+            c.selection_points,
+            "must be at most 1000",
+        ));
+    }
+    if !(c.selection_margin >= 0.0 && c.selection_margin < 1.0) {
+        return Err(invalid(
+            "constant.selection_margin",
+            c.selection_margin,
+            "must be in [0, 1)",
+        ));
+    }
+    Ok(())
 }
 
 impl Table1Config {

@@ -39,7 +39,7 @@ fn tiny(name: &str) -> String {
         .replace("subtasks = 4", "subtasks = 2")
 }
 
-const SEARCH: &str = "[optimum]\ngrid_points = 3\nrefine_starts = 1\niterations = 3\nmax_combinations = 4\n[constant]\ngrid_points = 3\n[imitation]\nepisodes = 3\nneighbours = 1\n";
+const SEARCH: &str = "[optimum]\ngrid_points = 3\nrefine_starts = 1\niterations = 3\nmax_combinations = 4\n[constant]\ngrid_points = 3\nselection_batches = 2\nselection_points = 3\n[imitation]\nepisodes = 3\nneighbours = 1\n";
 
 const IMITATION: &str = "imitation of the optimum (smallest poles of the 1 nearest of 3 optimum-labelled training episodes)";
 
@@ -125,6 +125,22 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
         assert!(opt <= s["constant"]["mean"].as_f64().unwrap(), "{name}");
         assert_eq!(s["safety"]["violations"], 0, "{name}");
         assert!(s["safety"]["min_h"].as_f64().unwrap() >= 0.0, "{name}");
+        // The constant's selection: 2 batches of 3 episodes; a chosen grid value is the
+        // poles, else the poles are Adam's end point, which does not beat it by the margin.
+        let sel = &s["constant_selection"];
+        assert_eq!(sel["episodes"], 6, "{name}");
+        let (adam, grid) = (
+            sel["adam_loss"].as_f64().unwrap(),
+            sel["grid_loss"].as_f64().unwrap(),
+        );
+        let chose = sel["chose_grid"].as_bool().unwrap();
+        assert_eq!(chose, grid < 0.99 * adam, "{name}: {sel}");
+        if chose {
+            let v = sel["grid_value"].as_f64().unwrap();
+            for p in s["constant_poles"].as_array().unwrap() {
+                assert_eq!(p.as_f64().unwrap(), v, "{name}");
+            }
+        }
     }
     assert_eq!(scenarios[0]["purpose"], "box");
     let variants = scenarios[0]["variants"].as_array().unwrap();
@@ -180,6 +196,14 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
     assert!(md.contains(&format!("| two | {IMITATION} |")), "{md}");
     assert!(md.contains(&format!("| limits | {IMITATION} |")), "{md}");
     assert!(md.contains("- **limits**: box\n"), "{md}");
+    assert!(
+        md.contains("\nThe best constant: Adam's end point against a grid of equal poles on the first training batches:\n\n- **limits**: "),
+        "{md}"
+    );
+    assert!(
+        md.contains("(mean slack-QP loss on 6 training episodes: Adam "),
+        "{md}"
+    );
 
     // Rerun on one thread, without figures: the same benchmark.json, byte for byte.
     let cfg = BenchmarkConfig::load(&protocol(&dir.0, false)).unwrap();

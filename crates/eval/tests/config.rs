@@ -92,6 +92,28 @@ fn invalid_values_name_field_and_value() {
     assert_eq!((f.as_str(), v.as_str()), ("constant.learning_rate", "0"));
     let (f, v, _) = config_error("[constant]\ngrid_min = -1.0\n");
     assert_eq!((f.as_str(), v.as_str()), ("constant.grid_min", "-1"));
+    let (f, v, _) = config_error("[constant]\nselection_margin = 1.0\n");
+    assert_eq!((f.as_str(), v.as_str()), ("constant.selection_margin", "1"));
+    let (f, v, _) = config_error("[constant]\nselection_margin = -0.1\n");
+    assert_eq!(
+        (f.as_str(), v.as_str()),
+        ("constant.selection_margin", "-0.1")
+    );
+    let (f, v, _) = config_error("[constant]\nselection_margin = nan\n");
+    assert_eq!(
+        (f.as_str(), v.as_str()),
+        ("constant.selection_margin", "NaN")
+    );
+    let (f, v, _) = config_error("[constant]\nselection_points = 1001\n");
+    assert_eq!(
+        (f.as_str(), v.as_str()),
+        ("constant.selection_points", "1001")
+    );
+    let (f, v, _) = config_error("[constant]\nselection_batches = 1001\n");
+    assert_eq!(
+        (f.as_str(), v.as_str()),
+        ("constant.selection_batches", "1001")
+    );
     let (f, v, _) = config_error("[optimum]\nstep_size = -0.5\n");
     assert_eq!((f.as_str(), v.as_str()), ("optimum.step_size", "-0.5"));
     let (f, v, _) = config_error("[optimum]\ntolerance = -1.0\n");
