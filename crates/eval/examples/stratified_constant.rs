@@ -45,7 +45,7 @@ fn score(
     problem: &dyn trainer::problem::Problem,
     episodes: &[Episode],
     grid: &[f64],
-) -> Result<Scores, Box<dyn std::error::Error + Send + Sync>> {
+) -> Result<Scores, BoxError> {
     let r = problem.config().order();
     episodes
         .par_iter()
@@ -101,15 +101,38 @@ fn features(ep: &Episode) -> (Vec<f64>, Vec<String>) {
     (f, names)
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
+}
+
+/// The `k`-th argument as a count, `default` if absent.
+fn count(args: &[String], k: usize, name: &str, default: usize) -> Result<usize, BoxError> {
+    args.get(k).map_or(Ok(default), |s| {
+        s.parse()
+            .map_err(|e| format!("{name} must be a non-negative integer, got {s:?} ({e})").into())
+    })
+}
+
+fn run() -> Result<(), BoxError> {
     let args: Vec<String> = std::env::args().collect();
     let path = PathBuf::from(
         args.get(1)
             .ok_or("usage: stratified_constant CONFIG [TRAIN] [BINS] [GRID]")?,
     );
-    let n_train: usize = args.get(2).map_or(Ok(600), |s| s.parse())?;
-    let bins: usize = args.get(3).map_or(Ok(4), |s| s.parse())?;
-    let points: usize = args.get(4).map_or(Ok(24), |s| s.parse())?;
+    let n_train = count(&args, 2, "TRAIN", 600)?;
+    let bins = count(&args, 3, "BINS", 4)?;
+    let points = count(&args, 4, "GRID", 24)?;
+    if n_train > 100_000 || points > 1000 {
+        return Err(format!(
+            "TRAIN must be at most 100000 and GRID at most 1000 (got TRAIN = {n_train}, GRID = {points})"
+        )
+        .into());
+    }
     if n_train < bins || bins == 0 || points == 0 {
         return Err(format!(
             "need TRAIN >= BINS >= 1 and GRID >= 1 (got TRAIN = {n_train}, BINS = {bins}, GRID = {points})"
