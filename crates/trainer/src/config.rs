@@ -301,7 +301,11 @@ impl Default for EnvConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EcbfConfig {
-    /// Margin `eps` of the validity bounds `b_i`.
+    /// Margin `eps` of the validity bounds `b_i = max(-v_(i-1)'/v_(i-1), 0) + eps`. A pole
+    /// clamped to its bound leaves `v_i(0) = eps v_(i-1)(0)`, so a small `eps` makes the
+    /// next bound large: on chains of order 3 and more with moving starts the clamped
+    /// poles can then cascade (measured on the quadruple integrator with start speeds up
+    /// to 0.3 m/s: poles up to 1e5 with `eps = 0.1`, 1e3 with 0.5, at most 42 with 2).
     pub eps: f64,
     /// The filter enforces the ECBF condition on `h - h_margin`.
     pub h_margin: f64,
