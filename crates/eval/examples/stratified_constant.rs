@@ -21,10 +21,15 @@
 //! * Also printed: the mean training and test loss of every grid value, and the
 //!   per-episode best grid value on the test set (a hindsight oracle, not a method).
 //!
-//! `cargo run --release -p eval --example stratified_constant -- CONFIG [TRAIN] [BINS] [GRID]`
-//! with a scenario config such as `configs/benchmark/limits.toml`, `TRAIN` training
-//! episodes (default 600), `BINS` bins per feature (default 4) and `GRID` grid values
-//! (default 24). Deterministic (the seeds of the config).
+//! * `--effort W` scores `loss + W E` instead, with the filter's intervention
+//!   `E = dt sum_t |u_t - u_perf,t|^2`, or with `--total-effort W` the total effort
+//!   `E = dt sum_t |u_t|^2`: does a control cost make the best gains environment-dependent?
+//!
+//! `cargo run --release -p eval --example stratified_constant -- CONFIG [TRAIN] [BINS] [GRID]
+//! [--effort W | --total-effort W]` with a scenario config such as
+//! `configs/benchmark/limits.toml`, `TRAIN` training episodes (default 600), `BINS` bins per
+//! feature (default 4) and `GRID` grid values (default 24). Deterministic (the seeds of the
+//! config).
 
 use std::path::PathBuf;
 
@@ -41,11 +46,20 @@ const STREAM: u64 = 0x7374_7261;
 /// Test loss and infeasible steps of every grid value, per episode.
 type Scores = Vec<Vec<(f64, usize)>>;
 
+/// The control cost added to the loss: `weight` times the intervention or the total effort.
+#[derive(Clone, Copy)]
+struct Effort {
+    weight: f64,
+    total: bool,
+}
+
 fn score(
     problem: &dyn trainer::problem::Problem,
     episodes: &[Episode],
     grid: &[f64],
+    effort: Effort,
 ) -> Result<Scores, BoxError> {
+    let dt = problem.config().task().dt;
     let r = problem.config().order();
     episodes
         .par_iter()
@@ -57,7 +71,15 @@ fn score(
                     let c = vec![v; ep.envs.len() * r];
                     let (p, _) = clamp_to_bounds(problem, ep, &c, &mut tape)?;
                     let e = run_episode(problem, &mut *rollout, ep, &p)?;
-                    Ok((e.loss, e.infeasible_steps))
+                    let cost = if effort.weight == 0.0 {
+                        0.0
+                    } else if effort.total {
+                        let u = rollout.trajectory().u;
+                        effort.weight * dt * u.iter().map(|v| v * v).sum::<f64>()
+                    } else {
+                        effort.weight * rollout.filter_effort()
+                    };
+                    Ok((e.loss + cost, e.infeasible_steps))
                 })
                 .collect()
         })
@@ -119,11 +141,31 @@ fn count(args: &[String], k: usize, name: &str, default: usize) -> Result<usize,
 }
 
 fn run() -> Result<(), BoxError> {
-    let args: Vec<String> = std::env::args().collect();
-    let path = PathBuf::from(
-        args.get(1)
-            .ok_or("usage: stratified_constant CONFIG [TRAIN] [BINS] [GRID]")?,
-    );
+    let mut args: Vec<String> = std::env::args().collect();
+    let mut effort = Effort {
+        weight: 0.0,
+        total: false,
+    };
+    if let Some(k) = args
+        .iter()
+        .position(|a| a == "--effort" || a == "--total-effort")
+    {
+        let flag = args.remove(k);
+        let value = (k < args.len())
+            .then(|| args.remove(k))
+            .ok_or(format!("{flag} needs a weight"))?;
+        effort.weight = value
+            .parse()
+            .ok()
+            .filter(|w: &f64| w.is_finite() && *w >= 0.0)
+            .ok_or(format!(
+                "{flag} must be a finite weight >= 0, got {value:?}"
+            ))?;
+        effort.total = flag == "--total-effort";
+    }
+    let path = PathBuf::from(args.get(1).ok_or(
+        "usage: stratified_constant CONFIG [TRAIN] [BINS] [GRID] [--effort W | --total-effort W]",
+    )?);
     let n_train = count(&args, 2, "TRAIN", 600)?;
     let bins = count(&args, 3, "BINS", 4)?;
     let points = count(&args, 4, "GRID", 24)?;
@@ -145,12 +187,20 @@ fn run() -> Result<(), BoxError> {
     let grid = log_grid(0.5, 200.0, points);
     let train = sample_episodes(&cfg, cfg.train().seed, Stream::Other(STREAM), n_train)?;
     let test = test_set(&cfg)?;
-    let st = score(problem, &train, &grid)?;
-    let ss = score(problem, &test, &grid)?;
+    let st = score(problem, &train, &grid, effort)?;
+    let ss = score(problem, &test, &grid, effort)?;
 
     let unavoidable: Vec<usize> = (0..train.len())
         .filter(|&i| st[i].iter().all(|&(_, inf)| inf > 0))
         .collect();
+    if effort.weight > 0.0 {
+        let kind = if effort.total {
+            "total effort dt sum |u|^2"
+        } else {
+            "intervention dt sum |u - u_perf|^2"
+        };
+        println!("scores: test loss + {} x {kind}", effort.weight);
+    }
     println!(
         "{}: {} training episodes ({} unavoidable: infeasible at every grid value), {} test episodes",
         path.display(),
