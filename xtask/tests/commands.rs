@@ -1053,8 +1053,9 @@ fn reproduce_table1_small_run_writes_reports() {
     .expect("writable");
     let out = dir.join("out");
     let o = xtask(&["reproduce-table1", "--config", s(&cfg), "--out", s(&out)]);
-    // "Ours below the best constant" is reported, not required: two untrained-looking nets
-    // lose to the best constant, exactly those checks are unticked, and the run succeeds.
+    // "Ours below the best constant" is reported, not required: the barely trained nets
+    // lose to the best constant in all three scenarios, exactly those checks are unticked,
+    // and the run succeeds.
     assert_ok(&o);
     let checks: Vec<(bool, String)> = stdout(&o)
         .lines()
@@ -1076,10 +1077,7 @@ fn reproduce_table1_small_run_writes_reports() {
     ] {
         expected.push((true, format!("{sc}: optimum no worse than Ours")));
         expected.push((true, format!("{sc}: no continuous-time safety violation")));
-        expected.push((
-            sc == "quadruple_integrator",
-            format!("{sc}: Ours below the best constant"),
-        ));
+        expected.push((false, format!("{sc}: Ours below the best constant")));
     }
     assert_eq!(checks, expected, "{}", stdout(&o));
     assert!(stdout(&o).contains("Double Integrator"), "{}", stdout(&o));
