@@ -6,7 +6,9 @@
 //! constant poles with the same budget, evaluates Ours, the constant, random valid poles
 //! and the global per-environment optimum on the test set with the continuous-time safety
 //! audit, and writes `benchmark.json` (deterministic for a given protocol), `benchmark.md`,
-//! `episodes/`, `models/`, `config/` and `figures/` under `--out` (default
+//! `benchmark.toml` (the protocol as run, over the resolved scenario configs in `config/`:
+//! `--config OUT/benchmark.toml` reruns it), `episodes/`, `models/`, `config/` and
+//! `figures/` under `--out` (default
 //! `results/benchmark`; one that already holds files needs `--force`). Exit status: 0 on success, 1 when the run fails, 2 for a bad flag
 //! or config file, 3 when the audit finds `h < 0` in any episode of any method.
 
@@ -75,7 +77,7 @@ pub fn run(args: &BenchmarkArgs) -> ExitCode {
     println!("{}", run.benchmark.markdown_body());
     println!("Where the time went:\n{}", run.timing.summary());
     println!(
-        "Wrote {} files under {} (benchmark.json, benchmark.md, config/, models/, episodes/, figures/).",
+        "Wrote {} files under {} (benchmark.json, benchmark.md, benchmark.toml, config/, models/, episodes/, figures/).",
         run.files.len(),
         args.out.display()
     );

@@ -20,6 +20,15 @@
 //!   all training episodes, and by the mean over the avoidable ones.
 //! * Also printed: the mean training and test loss of every grid value, and the
 //!   per-episode best grid value on the test set (a hindsight oracle, not a method).
+//! * Each feature's line lists the bins' values `v` from the lowest quantile of the feature
+//!   to the highest, the test loss of the piecewise-constant poles, and the paired
+//!   difference to the one constant (mean +- standard error over the test episodes, and in
+//!   how many episodes it is lower or higher). The losses are heavy-tailed (a deadlock or
+//!   an infeasible start costs many times a typical episode), so the mean can be worse
+//!   while most episodes are better.
+//!
+//! It takes about a second per scenario for the integrators and 10 s for the unicycle on
+//! two cores (after the build).
 //!
 //! * `--effort W` scores `loss + W E` instead, with the filter's intervention
 //!   `E = dt sum_t |u_t - u_perf,t|^2`, or with `--total-effort W` the total effort
@@ -106,14 +115,25 @@ fn mean_se(xs: &[f64]) -> (f64, f64) {
     (m, (var / n).sqrt())
 }
 
-/// The features of an episode (every obstacle's parameters, then `x_0`) and their names.
-fn features(ep: &Episode) -> (Vec<f64>, Vec<String>) {
+/// The features of an episode (every obstacle's parameters, then `x_0`) and their names
+/// (an ellipse's parameters are `(cx, cy, l1, l2, theta)`; other shapes' are numbered).
+fn features(cfg: &trainer::Config, ep: &Episode) -> (Vec<f64>, Vec<String>) {
+    const ELLIPSE: [&str; 5] = ["cx", "cy", "l1", "l2", "theta"];
     let mut f = Vec::new();
     let mut names = Vec::new();
     for (j, e) in ep.envs.iter().enumerate() {
+        let ellipse = cfg
+            .env()
+            .obstacles
+            .get(j)
+            .is_some_and(|o| o.shape == "ellipse" && e.len() == ELLIPSE.len());
         for (k, v) in e.iter().enumerate() {
             f.push(*v);
-            names.push(format!("obstacle {j} parameter {k}"));
+            names.push(if ellipse {
+                format!("obstacle {j} {}", ELLIPSE[k])
+            } else {
+                format!("obstacle {j} parameter {k}")
+            });
         }
     }
     for (k, v) in ep.x0.iter().enumerate() {
@@ -122,6 +142,9 @@ fn features(ep: &Episode) -> (Vec<f64>, Vec<String>) {
     }
     (f, names)
 }
+
+const USAGE: &str =
+    "usage: stratified_constant CONFIG [TRAIN] [BINS] [GRID] [--effort W | --total-effort W]";
 
 type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
@@ -166,6 +189,9 @@ fn run() -> Result<(), BoxError> {
     let path = PathBuf::from(args.get(1).ok_or(
         "usage: stratified_constant CONFIG [TRAIN] [BINS] [GRID] [--effort W | --total-effort W]",
     )?);
+    if args.len() > 5 {
+        return Err(format!("unexpected argument {:?}; {USAGE}", args[5]).into());
+    }
     let n_train = count(&args, 2, "TRAIN", 600)?;
     let bins = count(&args, 3, "BINS", 4)?;
     let points = count(&args, 4, "GRID", 24)?;
@@ -232,11 +258,11 @@ fn run() -> Result<(), BoxError> {
         .filter(|i| !unavoidable.contains(i))
         .collect();
     let (ft, names) = {
-        let pairs: Vec<_> = train.iter().map(features).collect();
+        let pairs: Vec<_> = train.iter().map(|ep| features(&cfg, ep)).collect();
         let names = pairs.first().map(|p| p.1.clone()).unwrap_or_default();
         (pairs.into_iter().map(|p| p.0).collect::<Vec<_>>(), names)
     };
-    let fs: Vec<Vec<f64>> = test.iter().map(|ep| features(ep).0).collect();
+    let fs: Vec<Vec<f64>> = test.iter().map(|ep| features(&cfg, ep).0).collect();
     let mut pools = vec![("all training episodes", &all)];
     if !unavoidable.is_empty() {
         pools.push(("the avoidable training episodes", &avoidable));
@@ -259,6 +285,7 @@ fn run() -> Result<(), BoxError> {
             let mut vals: Vec<f64> = pool.iter().map(|&i| ft[i][q]).collect();
             vals.sort_by(f64::total_cmp);
             if vals.first() == vals.last() {
+                println!("  by {name:<22} (the same in every training episode: skipped)");
                 continue;
             }
             let cuts: Vec<f64> = (1..bins).map(|b| vals[b * vals.len() / bins]).collect();

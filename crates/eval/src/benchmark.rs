@@ -202,6 +202,15 @@ impl BenchmarkConfig {
         }
         let mut scenarios = Vec::with_capacity(raw.scenarios.len());
         for (i, s) in raw.scenarios.iter().enumerate() {
+            // Names become file names (config/NAME.toml, episodes/NAME.json, ...).
+            let safe = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
+            if s.name.is_empty() || s.name.len() > 64 || !s.name.chars().all(safe) {
+                return Err(Error::Config {
+                    field: format!("scenarios[{i}].name"),
+                    value: s.name.clone(),
+                    reason: "must be 1 to 64 characters of A-Z, a-z, 0-9, '_' and '-' (it names the output files)".to_owned(),
+                });
+            }
             if raw.scenarios[..i].iter().any(|o| o.name == s.name) {
                 return Err(Error::Config {
                     field: format!("scenarios[{i}].name"),
@@ -253,7 +262,8 @@ pub struct Lowest {
     pub step: usize,
     /// The time since the episode start.
     pub time: f64,
-    /// The obstacle.
+    /// The obstacle, as an index from 0 (messages print it from 1, as `obstacle #k`, like
+    /// every command-line message).
     pub obstacle: usize,
 }
 
@@ -413,7 +423,7 @@ impl Benchmark {
                 "Adam's end point kept"
             };
             out.push_str(&format!(
-                "- **{}**: {verdict} (mean slack-QP loss on {} training episodes: Adam {:.3}, grid value {:.3} {:.3}); poles {:?}\n",
+                "- **{}**: {verdict} (mean slack-QP loss on {} training episodes: Adam's end point {:.3}, grid value {:.3}: {:.3}); constant c = {:?} (before the validity-bound clamp)\n",
                 title(&s.report.name),
                 sel.episodes,
                 sel.adam_loss,
@@ -600,6 +610,13 @@ pub fn run_benchmark(
             scfg.to_toml().as_bytes(),
             &mut files,
         )?;
+        if let Some(rcfg) = reference {
+            write(
+                out.join("config").join(format!("{name}.reference.toml")),
+                rcfg.to_toml().as_bytes(),
+                &mut files,
+            )?;
+        }
         rows.push(BenchmarkScenario {
             report: ev.report,
             purpose: entry.purpose.clone(),
@@ -613,6 +630,22 @@ pub fn run_benchmark(
     let benchmark = Benchmark { scenarios: rows };
     let bpath = out.join("benchmark.json");
     write(bpath.clone(), &json(&benchmark, &bpath)?, &mut files)?;
+    // The protocol as run, pointing at the resolved scenario configs written above, so
+    // that `--config OUT/benchmark.toml` reruns exactly this benchmark.
+    let mut protocol = cfg.raw.clone();
+    for s in &mut protocol.scenarios {
+        s.config = PathBuf::from(format!("config/{}.toml", s.name));
+        if s.reference.is_some() {
+            s.reference = Some(PathBuf::from(format!("config/{}.reference.toml", s.name)));
+        }
+    }
+    let ppath = out.join("benchmark.toml");
+    let text = toml::to_string_pretty(&protocol).map_err(|e| io_err(&ppath, e))?;
+    write(
+        ppath,
+        format!("# The benchmark protocol as run (cargo xtask benchmark --config this file reruns it).\n{text}").as_bytes(),
+        &mut files,
+    )?;
     write(
         out.join("benchmark.md"),
         format!(

@@ -57,10 +57,10 @@ pub struct ConstantConfig {
     /// Adam learning rate on `ln c`.
     pub learning_rate: f64,
     /// Training batches (of `train.envs` episodes, iterations `0..selection_batches`) the
-    /// final selection is scored on; 0 turns it off.
+    /// final selection is scored on; 0 turns it off. At most 1000.
     pub selection_batches: usize,
     /// Log-spaced equal-pole values in `[grid_min, grid_max]` the selection compares with
-    /// Adam's end point; 0 turns it off.
+    /// Adam's end point (1: `grid_min` alone); 0 turns it off. At most 1000.
     pub selection_points: usize,
     /// Relative margin by which the best grid value must beat Adam's end point to replace
     /// it (in `[0, 1)`).

@@ -47,7 +47,7 @@ pub struct EpisodeEval {
     pub min_h_step: usize,
     /// Its time since the episode start.
     pub min_h_time: f64,
-    /// The obstacle.
+    /// The obstacle, as an index from 0.
     pub min_h_obstacle: usize,
     /// How much the filter changed the performance input: `dt sum_t |u_t - u_perf,t|^2`.
     pub filter_effort: f64,

@@ -95,7 +95,9 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
         [
             "benchmark.json",
             "benchmark.md",
+            "benchmark.toml",
             "config/limits.toml",
+            "config/two.reference.toml",
             "config/two.toml",
             "episodes/limits.json",
             "episodes/two.json",
@@ -105,7 +107,7 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
             "models/two.json",
         ]
     );
-    assert_eq!(run.files.len(), 10);
+    assert_eq!(run.files.len(), 12);
     let v: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("benchmark.json")).unwrap())
             .unwrap();
@@ -201,7 +203,7 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
         "{md}"
     );
     assert!(
-        md.contains("(mean slack-QP loss on 6 training episodes: Adam "),
+        md.contains("(mean slack-QP loss on 6 training episodes: Adam's end point "),
         "{md}"
     );
 
@@ -219,6 +221,59 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
         std::fs::read(again.join("benchmark.json")).unwrap()
     );
     assert!(!again.join("figures").exists());
+
+    // The written protocol reruns the same benchmark from the resolved configs: the same
+    // JSON but for the reference net's label, which names its config file.
+    let written = BenchmarkConfig::load(&out.join("benchmark.toml")).unwrap();
+    assert_eq!(
+        written.raw().scenarios[1].config,
+        Path::new("config/two.toml")
+    );
+    assert_eq!(written.raw().constant, cfg.raw().constant);
+    let rerun = dir.0.join("rerun");
+    run_benchmark(&written, &rerun, &mut |_| {}).unwrap();
+    let relabelled = std::fs::read_to_string(rerun.join("benchmark.json"))
+        .unwrap()
+        .replace(
+            "reference net (config/two.reference.toml)",
+            "reference net (benchmark/one_obstacle.toml)",
+        );
+    assert_eq!(
+        std::fs::read_to_string(out.join("benchmark.json")).unwrap(),
+        relabelled
+    );
+}
+
+#[test]
+fn scenario_names_are_file_names() {
+    let dir = TempDir::new("names");
+    std::fs::create_dir_all(dir.0.join("benchmark")).unwrap();
+    std::fs::write(
+        dir.0.join("benchmark/limits.toml"),
+        tiny("benchmark/limits.toml"),
+    )
+    .unwrap();
+    for bad in ["", "../up", "/abs", "a.b", "a b", &"x".repeat(65)] {
+        let path = dir.0.join("protocol.toml");
+        std::fs::write(
+            &path,
+            format!("[[scenarios]]\nname = \"{bad}\"\nconfig = \"benchmark/limits.toml\"\n"),
+        )
+        .unwrap();
+        match BenchmarkConfig::load(&path) {
+            Err(eval::Error::Config { field, value, .. }) => {
+                assert_eq!((field.as_str(), value.as_str()), ("scenarios[0].name", bad));
+            }
+            other => panic!("{bad:?}: expected a config error, got {other:?}"),
+        }
+    }
+    let path = dir.0.join("protocol.toml");
+    std::fs::write(
+        &path,
+        "[[scenarios]]\nname = \"Ok_name-2\"\nconfig = \"benchmark/limits.toml\"\n",
+    )
+    .unwrap();
+    BenchmarkConfig::load(&path).unwrap();
 }
 
 #[test]
