@@ -27,7 +27,9 @@
 //! have huge gradients, and Adam settles well below it; a grid value just below the cliff
 //! is better on training and test episodes alike (measured: limits at `c = (3.5, 4.6)`
 //! after Adam against `(8.8, 8.8)` from the grid, 4 % apart on the test set).
-//! `selection_batches = 0` or `selection_points = 0` turns the selection off.
+//! `selection_batches = 0` or `selection_points = 0` turns the selection off. The Adam
+//! phase ignores `train.clip_norm` (a norm of `dL/d ln c` is not comparable with one of
+//! the net's parameter gradient); the selection is the constant's remedy for the cliff.
 //!
 //! Budget: the same rollouts as the net's training plus `grid_points x train.envs` forward
 //! passes, plus `(selection_points + 1) x selection_batches x train.envs` for the selection.

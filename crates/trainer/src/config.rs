@@ -389,6 +389,14 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Write a checkpoint every this many iterations (and at the end).
     pub checkpoint_every: usize,
+    /// Gradient-norm clipping: a batch gradient `g` with `|g| > clip_norm` is scaled to
+    /// norm `clip_norm` before the Adam step (none by default, as in the paper). A batch
+    /// whose episodes include a start that the current poles cannot save (an infeasible
+    /// QP under actuator limits) has a gradient orders of magnitude larger than the others;
+    /// unclipped, it inflates Adam's second moment and pushes the poles far from where
+    /// the typical batch wants them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clip_norm: Option<f64>,
 }
 
 impl Default for TrainConfig {
@@ -399,6 +407,7 @@ impl Default for TrainConfig {
             learning_rate: 1e-3,
             seed: 0,
             checkpoint_every: 10,
+            clip_norm: None,
         }
     }
 }
@@ -993,6 +1002,9 @@ impl Config {
         at_most("train.envs", tr.envs, MAX_ENVS)?;
         at_most("train.iterations", tr.iterations, MAX_ITERATIONS)?;
         positive("train.learning_rate", tr.learning_rate)?;
+        if let Some(c) = tr.clip_norm {
+            positive("train.clip_norm", c)?;
+        }
         if tr.checkpoint_every == 0 {
             return Err(invalid("train.checkpoint_every", 0, "must be at least 1"));
         }

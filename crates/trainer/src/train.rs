@@ -317,9 +317,14 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
     // finite on this iteration's inputs (a finite but ruinous step, from a huge learning
     // rate, overflows the next forward and is refused like a non-finite one).
     let mut net = state.net.clone();
+    let grad = clipped(
+        batch.grad,
+        report.grad_norm,
+        problem.config().train().clip_norm,
+    );
     let adam = state
         .adam
-        .stepped(state.net.params(), &batch.grad, net.params_mut())
+        .stepped(state.net.params(), &grad, net.params_mut())
         .map_err(|e| match e {
             alphanet::AlphaNetError::DivergingStep { .. } => Error::NonFinite(format!(
                 "iteration {k}, learning rate {:e}: {e}",
@@ -338,6 +343,19 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
     state.adam = adam;
     state.iteration += 1;
     Ok(report)
+}
+
+/// `g` scaled to norm `clip` if its norm `norm` exceeds it (`train.clip_norm`), else `g`.
+pub fn clipped(mut g: Vec<f64>, norm: f64, clip: Option<f64>) -> Vec<f64> {
+    if let Some(c) = clip
+        && norm > c
+    {
+        let s = c / norm;
+        for v in &mut g {
+            *v *= s;
+        }
+    }
+    g
 }
 
 /// Output bound below which [`check_outputs_finite`] needs no forward pass: far enough

@@ -891,6 +891,24 @@ fn training_and_eval_sizes() {
         "must be positive",
     );
     refuses(
+        &format!("{BASE}[train]\nclip_norm = 0.0\n"),
+        "train.clip_norm",
+        "0",
+        "must be positive",
+    );
+    refuses(
+        &format!("{BASE}[train]\nclip_norm = -2.0\n"),
+        "train.clip_norm",
+        "-2",
+        "must be positive",
+    );
+    refuses(
+        &format!("{BASE}[train]\nclip_norm = inf\n"),
+        "train.clip_norm",
+        "inf",
+        "must be finite",
+    );
+    refuses(
         &format!("{BASE}[net]\nhidden = [100, 0]\n"),
         "net.hidden[1]",
         "0",

@@ -76,3 +76,46 @@ fn training_with_moving_starts_lowers_the_held_out_loss() {
         "held-out loss did not decrease: {before} -> {after}"
     );
 }
+
+/// Gradient-norm clipping: inactive when every batch gradient is below the threshold (the
+/// run is bit-identical to an unclipped one), active below the smallest norm (a different
+/// run, with the same pre-clip norm reported at iteration 0).
+#[test]
+fn clip_norm_clips_only_above_the_threshold() {
+    let base = common::config("double_integrator.toml")
+        .with(|r| {
+            r.train.iterations = 4;
+            r.train.envs = 4;
+        })
+        .unwrap();
+    let run = |cfg: &Config| train(cfg, TrainState::new(cfg).unwrap(), None, |_| {}).unwrap();
+    let (plain, reports) = run(&base);
+    let largest = reports.iter().map(|r| r.grad_norm).fold(0.0, f64::max);
+    let smallest = reports
+        .iter()
+        .map(|r| r.grad_norm)
+        .fold(f64::INFINITY, f64::min);
+    let loose = base
+        .clone()
+        .with(|r| r.train.clip_norm = Some(2.0 * largest))
+        .unwrap();
+    let (same, same_reports) = run(&loose);
+    assert_eq!(same.net.params(), plain.net.params());
+    assert_eq!(same_reports, reports);
+    let tight = base
+        .with(|r| r.train.clip_norm = Some(0.1 * smallest))
+        .unwrap();
+    let (clipped, clipped_reports) = run(&tight);
+    assert_ne!(clipped.net.params(), plain.net.params());
+    assert_eq!(clipped_reports[0], reports[0]);
+    assert_ne!(clipped_reports[3].loss, reports[3].loss);
+}
+
+#[test]
+fn clipped_scales_to_the_threshold_exactly() {
+    use trainer::train::clipped;
+    assert_eq!(clipped(vec![6.0, -8.0], 10.0, Some(5.0)), [3.0, -4.0]);
+    assert_eq!(clipped(vec![3.0, -4.0], 5.0, Some(5.0)), [3.0, -4.0]);
+    assert_eq!(clipped(vec![3.0, -4.0], 5.0, Some(10.0)), [3.0, -4.0]);
+    assert_eq!(clipped(vec![3.0, -4.0], 5.0, None), [3.0, -4.0]);
+}
