@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use trainer::train::{TrainState, train};
 
-use crate::constant::{ConstantConfig, Selection, train_constant};
+use crate::constant::{ConstantConfig, train_constant};
 use crate::imitation::{ImitationConfig, imitation_poles, label};
 use crate::methods::{EpisodeEval, ours_poles, run_episode};
 use crate::optimum::OptimumConfig;
@@ -296,10 +296,6 @@ pub struct BenchmarkScenario {
     pub variants: Vec<VariantResult>,
     /// Training iterations of Ours.
     pub train_iterations: usize,
-    /// The constant's final selection between Adam's end point and a grid of equal poles
-    /// (`None` when `[constant]` turns it off).
-    #[serde(default)]
-    pub constant_selection: Option<Selection>,
 }
 
 /// `benchmark.json`.
@@ -408,34 +404,9 @@ impl Benchmark {
                 ));
             }
         }
-        let mut first = true;
-        for s in &self.scenarios {
-            let Some(sel) = s.constant_selection.as_ref() else {
-                continue;
-            };
-            if first {
-                out.push_str("\nThe best constant: Adam's end point against a grid of equal poles on the first training batches:\n\n");
-                first = false;
-            }
-            let verdict = if sel.chose_grid {
-                "the grid value replaced Adam's end point"
-            } else {
-                "Adam's end point kept"
-            };
-            out.push_str(&format!(
-                "- **{}**: {verdict} (mean slack-QP loss on {} training episodes: Adam's end point {:.3}, grid value {:.3}: {:.3}); constant c = {:?} (before the validity-bound clamp)\n",
-                title(&s.report.name),
-                sel.episodes,
-                sel.adam_loss,
-                sel.grid_value,
-                sel.grid_loss,
-                s.report
-                    .constant_poles
-                    .iter()
-                    .map(|v| (v * 1000.0).round() / 1000.0)
-                    .collect::<Vec<_>>()
-            ));
-        }
+        out.push_str(&crate::report::selection_markdown(
+            self.scenarios.iter().map(|s| &s.report),
+        ));
         out.push_str("\nWhat each scenario is for:\n\n");
         for s in &self.scenarios {
             out.push_str(&format!("- **{}**: {}\n", title(&s.report.name), s.purpose));
@@ -617,12 +588,13 @@ pub fn run_benchmark(
                 &mut files,
             )?;
         }
+        let mut report = ev.report;
+        report.constant_selection = constant.selection.clone();
         rows.push(BenchmarkScenario {
-            report: ev.report,
+            report,
             purpose: entry.purpose.clone(),
             variants,
             train_iterations: scfg.train().iterations,
-            constant_selection: constant.selection.clone(),
         });
     }
     rep.start(StageKind::Reports, "reports", 0);

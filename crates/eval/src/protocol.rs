@@ -294,6 +294,7 @@ pub fn summarise(
             Paired::of("optimal", &ours_l, &losses(&|r| &r.optimal)),
         ],
         constant_poles: constant.to_vec(),
+        constant_selection: None,
         optimum_evaluations: records
             .iter()
             .map(|r| r.optimal_evaluations as f64)

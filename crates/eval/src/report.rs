@@ -164,6 +164,11 @@ pub struct ScenarioReport {
     pub paired: Vec<Paired>,
     /// The constant poles.
     pub constant_poles: Vec<f64>,
+    /// The constant's final selection between Adam's end point and a grid of equal poles
+    /// (`None` when turned off, or when the scenario reuses another scenario's constant,
+    /// as Table I's multiple obstacles reuses the double integrator's).
+    #[serde(default)]
+    pub constant_selection: Option<crate::constant::Selection>,
     /// Mean rollouts per episode of the optimum's search.
     pub optimum_evaluations: f64,
     /// Largest pole Ours used on the test set.
@@ -382,6 +387,37 @@ pub fn title(name: &str) -> String {
     }
 }
 
+/// The constants' selections as a Markdown list (empty if no scenario has one).
+pub fn selection_markdown<'a>(scenarios: impl IntoIterator<Item = &'a ScenarioReport>) -> String {
+    let mut out = String::new();
+    for s in scenarios {
+        let Some(sel) = s.constant_selection.as_ref() else {
+            continue;
+        };
+        if out.is_empty() {
+            out.push_str("\nThe best constant: Adam's end point against a grid of equal poles on the first training batches:\n\n");
+        }
+        let verdict = if sel.chose_grid {
+            "the grid value replaced Adam's end point"
+        } else {
+            "Adam's end point kept"
+        };
+        out.push_str(&format!(
+            "- **{}**: {verdict} (mean slack-QP loss on {} training episodes: Adam's end point {:.3}, grid value {:.3}: {:.3}); constant c = {:?} (before the validity-bound clamp)\n",
+            title(&s.name),
+            sel.episodes,
+            sel.adam_loss,
+            sel.grid_value,
+            sel.grid_loss,
+            s.constant_poles
+                .iter()
+                .map(|v| (v * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>()
+        ));
+    }
+    out
+}
+
 impl Table1 {
     /// [`Table1::markdown_body`] followed by the wall time.
     pub fn markdown(&self) -> String {
@@ -495,6 +531,7 @@ impl Table1 {
                 sc.dt_p_max,
             ));
         }
+        out.push_str(&selection_markdown(&self.scenarios));
         out.push_str("\nChecks:\n\n");
         out.push_str(&checks_markdown(&self.checks()));
         out

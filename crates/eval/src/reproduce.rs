@@ -174,7 +174,7 @@ fn run(
         &mut rep,
     )?;
     let opt = cfg.optimum();
-    let di = evaluate_scenario(
+    let mut di = evaluate_scenario(
         Scenario::DoubleIntegrator.name(),
         di_cfg,
         &di_net.net,
@@ -183,7 +183,7 @@ fn run(
         di_net.final_loss(),
         &mut rep,
     )?;
-    let qi = evaluate_scenario(
+    let mut qi = evaluate_scenario(
         Scenario::QuadrupleIntegrator.name(),
         qi_cfg,
         &qi_net.net,
@@ -201,6 +201,10 @@ fn run(
         di_net.final_loss(),
         &mut rep,
     )?;
+    di.report.constant_selection = di_net.constant.selection.clone();
+    qi.report.constant_selection = qi_net.constant.selection.clone();
+    // Multiple obstacles reuses the double integrator's constant: its selection is listed
+    // once, under the double integrator.
 
     let mut curves = Vec::new();
     for &s in &cfg.curve().scenarios {
@@ -389,7 +393,8 @@ pub fn evaluate(
     let c = train_constant(&*problem, constant)?;
     rep.tick(1, None);
     rep.finish();
-    let ev: ScenarioEval = evaluate_scenario(name, cfg, net, &c.c, optimum, None, &mut rep)?;
+    let mut ev: ScenarioEval = evaluate_scenario(name, cfg, net, &c.c, optimum, None, &mut rep)?;
+    ev.report.constant_selection = c.selection.clone();
     rep.start(StageKind::Figures, "figures", 1);
     comparison_figure(
         &out.join("figures").join("ours_vs_optimum.svg"),

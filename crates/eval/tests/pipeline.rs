@@ -22,6 +22,8 @@ fn small_config() -> Table1Config {
             raw.optimum.refine_starts = 1;
             raw.optimum.iterations = 4;
             raw.constant.grid_points = 3;
+            raw.constant.selection_batches = 2;
+            raw.constant.selection_points = 3;
         })
         .unwrap()
 }
@@ -154,7 +156,24 @@ fn end_to_end_reproduction_is_complete_and_deterministic() {
             .map(|p| p["baseline"].as_str().unwrap())
             .collect();
         assert_eq!(baselines, ["random", "constant", "optimal"]);
+        // The constant's selection: 2 batches of 4 episodes for the two trained constants;
+        // multiple obstacles reuses the double integrator's and lists none.
+        let sel = &s["constant_selection"];
+        if s["name"] == "multiple_obstacles" {
+            assert!(sel.is_null(), "{sel}");
+        } else {
+            assert_eq!(sel["episodes"], 8, "{sel}");
+            let (adam, grid) = (
+                sel["adam_loss"].as_f64().unwrap(),
+                sel["grid_loss"].as_f64().unwrap(),
+            );
+            assert_eq!(sel["chose_grid"].as_bool().unwrap(), grid < 0.99 * adam);
+        }
     }
+    let md = std::fs::read_to_string(a.0.join("table1.md")).unwrap();
+    assert!(md.contains("\nThe best constant: Adam's end point against a grid of equal poles on the first training batches:\n\n- **Double Integrator**: "), "{md}");
+    assert!(md.contains("- **Quadruple Integrator**: "), "{md}");
+    assert!(!md.contains("- **Multiple Obstacles**: "), "{md}");
 
     // The optimum is never worse than Ours, per episode and per column.
     for sc in &rep.table1.scenarios {
