@@ -7,7 +7,8 @@
 //! and the global per-environment optimum on the test set with the continuous-time safety
 //! audit, and writes `benchmark.json` (deterministic for a given protocol), `benchmark.md`,
 //! `benchmark.toml` (the protocol as run, over the resolved scenario configs in `config/`:
-//! `--config OUT/benchmark.toml` reruns it), `episodes/`, `models/`, `config/` and
+//! `--config OUT/benchmark.toml` reruns it with the same numbers; only a reference net's
+//! label, which names its config file, changes), `episodes/`, `models/`, `config/` and
 //! `figures/` under `--out` (default
 //! `results/benchmark`; one that already holds files needs `--force`). Exit status: 0 on success, 1 when the run fails, 2 for a bad flag
 //! or config file, 3 when the audit finds `h < 0` in any episode of any method.

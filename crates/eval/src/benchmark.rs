@@ -615,7 +615,7 @@ pub fn run_benchmark(
     let text = toml::to_string_pretty(&protocol).map_err(|e| io_err(&ppath, e))?;
     write(
         ppath,
-        format!("# The benchmark protocol as run (cargo xtask benchmark --config this file reruns it).\n{text}").as_bytes(),
+        format!("# The benchmark protocol as run: cargo xtask benchmark --config this file reruns it\n# (the same numbers; a reference net's label names its config file, config/NAME.reference.toml).\n{text}").as_bytes(),
         &mut files,
     )?;
     write(

@@ -301,11 +301,12 @@ impl Default for EnvConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EcbfConfig {
-    /// Margin `eps` of the validity bounds `b_i = max(-v_(i-1)'/v_(i-1), 0) + eps`. A pole
-    /// clamped to its bound leaves `v_i(0) = eps v_(i-1)(0)`, so a small `eps` makes the
-    /// next bound large: on chains of order 3 and more with moving starts the clamped
-    /// poles can then cascade (measured on the quadruple integrator with start speeds up
-    /// to 0.3 m/s: poles up to 1e5 with `eps = 0.1`, 1e3 with 0.5, at most 42 with 2).
+    /// Margin `eps` of the validity bounds `b_i = max(-v_(i-1)'/v_(i-1), 0) + eps` (default
+    /// 0.1, positive): every pole is at least `eps`. A pole clamped to a bound whose first
+    /// term is active leaves `v_i(0) = eps v_(i-1)(0)`, so a small `eps` makes the next
+    /// bound large: on chains of order 3 and more with moving starts the clamped poles can
+    /// then cascade (measured on the quadruple integrator with start speeds up to 0.3 m/s:
+    /// poles up to 1e5 with `eps = 0.1`, 1e3 with 0.5, at most 42.2 with 2).
     pub eps: f64,
     /// The filter enforces the ECBF condition on `h - h_margin`.
     pub h_margin: f64,
@@ -389,8 +390,12 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Write a checkpoint every this many iterations (and at the end).
     pub checkpoint_every: usize,
-    /// Gradient-norm clipping: a batch gradient `g` with `|g| > clip_norm` is scaled to
-    /// norm `clip_norm` before the Adam step (none by default, as in the paper). A batch
+    /// Gradient-norm clipping: a batch gradient `g` (the batch mean of `dL/dtheta` over all
+    /// the net's parameters) with Euclidean norm `|g| > clip_norm` is scaled to norm
+    /// `clip_norm` before the Adam step (none by default, as in the paper; finite and
+    /// positive). The `grad_norm` of the training log is `|g|` before clipping, which tells
+    /// the scale; a value far below the typical norm clips every batch and slows training
+    /// to a crawl (Adam's step is scale-invariant only at its start). A batch
     /// whose episodes include a start that the current poles cannot save (an infeasible
     /// QP under actuator limits) has a gradient orders of magnitude larger than the others;
     /// unclipped, it inflates Adam's second moment and pushes the poles far from where
