@@ -267,6 +267,13 @@ pub fn validate_search(o: &OptimumConfig, c: &ConstantConfig) -> Result<()> {
             Err(invalid(field, v, "must be finite and positive"))
         }
     };
+    let at_most = |field: &str, v: usize, max: usize| {
+        if v <= max {
+            Ok(())
+        } else {
+            Err(invalid(field, v, &format!("must be at most {max}")))
+        }
+    };
     positive("optimum.grid_min", o.grid_min)?;
     positive("optimum.grid_max", o.grid_max)?;
     if o.grid_max < o.grid_min {
@@ -299,9 +306,7 @@ pub fn validate_search(o: &OptimumConfig, c: &ConstantConfig) -> Result<()> {
             ));
         }
     }
-    if o.sweeps > 100 {
-        return Err(invalid("optimum.sweeps", o.sweeps, "must be at most 100"));
-    }
+    at_most("optimum.sweeps", o.sweeps, 100)?;
     if !(1..=1_000_000).contains(&o.max_combinations) {
         return Err(invalid(
             "optimum.max_combinations",
@@ -309,20 +314,8 @@ pub fn validate_search(o: &OptimumConfig, c: &ConstantConfig) -> Result<()> {
             "must be in 1..=1000000",
         ));
     }
-    if o.iterations > 100_000 {
-        return Err(invalid(
-            "optimum.iterations",
-            o.iterations,
-            "must be at most 100000",
-        ));
-    }
-    if o.refine_starts > 1000 {
-        return Err(invalid(
-            "optimum.refine_starts",
-            o.refine_starts,
-            "must be at most 1000",
-        ));
-    }
+    at_most("optimum.iterations", o.iterations, 100_000)?;
+    at_most("optimum.refine_starts", o.refine_starts, 1000)?;
     positive("optimum.step_size", o.step_size)?;
     if !(o.tolerance.is_finite() && o.tolerance >= 0.0) {
         return Err(invalid(
@@ -348,20 +341,8 @@ pub fn validate_search(o: &OptimumConfig, c: &ConstantConfig) -> Result<()> {
         ));
     }
     positive("constant.learning_rate", c.learning_rate)?;
-    if c.selection_batches > 1000 {
-        return Err(invalid(
-            "constant.selection_batches",
-            c.selection_batches,
-            "must be at most 1000",
-        ));
-    }
-    if c.selection_points > 1000 {
-        return Err(invalid(
-            "constant.selection_points",
-            c.selection_points,
-            "must be at most 1000",
-        ));
-    }
+    at_most("constant.selection_batches", c.selection_batches, 1000)?;
+    at_most("constant.selection_points", c.selection_points, 1000)?;
     if !(c.selection_margin >= 0.0 && c.selection_margin < 1.0) {
         return Err(invalid(
             "constant.selection_margin",

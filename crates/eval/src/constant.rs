@@ -113,18 +113,18 @@ pub struct ConstantOutcome {
     pub selection: Option<Selection>,
 }
 
-/// Loss and `dL/dc` (zeros unless `grad`) of the constant `c` on each of `episodes`
-/// (slack QP), in parallel, in episode order.
-fn per_episode(
+/// Mean loss and `dL/dc` of the constant `c` over `episodes` (slack QP), in parallel,
+/// reduced in episode order.
+fn batch(
     problem: &dyn Problem,
     episodes: &[Episode],
     c: &[f64],
     grad: bool,
-) -> Result<Vec<(f64, Vec<f64>)>> {
+) -> Result<(f64, Vec<f64>)> {
     let cfg = problem.config();
     let r = cfg.order();
     let eps = cfg.ecbf().eps;
-    let per = episodes
+    let per: Vec<Result<(f64, Vec<f64>)>> = episodes
         .par_iter()
         .map_init(
             || problem.rollout(),
@@ -158,25 +158,12 @@ fn per_episode(
                 Ok((out.loss, c_bar))
             },
         )
-        .collect::<Vec<Result<_>>>();
-    // The first error in episode order, whatever the thread count.
-    per.into_iter().collect()
-}
-
-/// Mean loss and `dL/dc` of the constant `c` over `episodes` (slack QP), reduced in
-/// episode order.
-fn batch(
-    problem: &dyn Problem,
-    episodes: &[Episode],
-    c: &[f64],
-    grad: bool,
-) -> Result<(f64, Vec<f64>)> {
-    let r = problem.config().order();
-    let per = per_episode(problem, episodes, c, grad)?;
+        .collect();
     let n = episodes.len().max(1) as f64;
     let mut loss = 0.0;
     let mut g = vec![0.0; r];
-    for (l, cb) in per {
+    for item in per {
+        let (l, cb) = item?;
         loss += l;
         for (a, b) in g.iter_mut().zip(cb) {
             *a += b;
