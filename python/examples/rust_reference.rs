@@ -94,7 +94,7 @@ fn case(name: &str, seed: u64, n: usize, d: usize, m: usize, zeta: Option<f64>) 
         .expect("the backward of a solved instance succeeds");
         out_u.extend_from_slice(sol.u());
         out_lam.extend_from_slice(sol.lambda());
-        out_delta.extend_from_slice(sol.delta());
+        out_delta.extend(sol.delta());
         out_active.extend((0..m).map(|j| sol.active().contains(j)));
         out_infeasible.push(infeasible);
         out_du.extend(du);

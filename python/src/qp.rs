@@ -242,7 +242,9 @@ fn ecbf_qp<'py>(
                     *flag = fell_back;
                     u[k * d..(k + 1) * d].copy_from_slice(sol.u());
                     lam[k * m..(k + 1) * m].copy_from_slice(sol.lambda());
-                    delta[k * m..(k + 1) * m].copy_from_slice(sol.delta());
+                    for (o, v) in delta[k * m..(k + 1) * m].iter_mut().zip(sol.delta()) {
+                        *o = v;
+                    }
                     for (j, act) in active[k * m..(k + 1) * m].iter_mut().enumerate() {
                         *act = sol.active().contains(j);
                     }

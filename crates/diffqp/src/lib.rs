@@ -92,6 +92,7 @@ mod settings;
 pub use dense::{DenseGrads, DenseQp, DenseSolution, DenseSolver, Status};
 pub use ecbf::{
     ActiveBounds, ActiveSet, D_MAX, EcbfGrads, EcbfQp, EcbfSolution, InputLimits, M_MAX, Mode,
+    Slacks,
 };
 pub use error::{Infeasibility, QpError, Result};
 #[cfg(feature = "clarabel")]

@@ -113,7 +113,7 @@ fn limits_of(c: &Case) -> Option<(&[f64], &[f64])> {
 /// Loss `u_bar . u + delta_bar . delta`.
 fn loss(c: &Case, sol: &EcbfSolution) -> f64 {
     let slack = match c.mode {
-        Mode::Slack(_) => dot(&c.delta_bar, sol.delta()),
+        Mode::Slack(_) => dot(&c.delta_bar, &sol.delta().collect::<Vec<_>>()),
         Mode::Hard => 0.0,
     };
     dot(&c.u_bar, sol.u()) + slack
@@ -217,7 +217,7 @@ fn structured_path_equals_generic_path() {
                 prop_assert!((x - y).abs() < 1e-9 * scale, "u {:?} vs generic {:?}", s.u(), generic.z());
             }
             if let Mode::Slack(_) = c.mode {
-                for (x, y) in s.delta().iter().zip(&generic.z()[d..]) {
+                for (x, y) in s.delta().zip(&generic.z()[d..]) {
                     prop_assert!((x - y).abs() < 1e-9 * scale);
                 }
             }

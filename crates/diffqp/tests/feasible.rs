@@ -165,7 +165,7 @@ fn ecbf_single_row_slack_closed_form() {
         .unwrap();
     assert_eq!(sol.status(), Status::Optimal);
     assert_close(sol.u(), &[0.75, 0.0], 1e-15);
-    assert_close(sol.delta(), &[0.25], 1e-15);
+    assert_close(&sol.delta().collect::<Vec<_>>(), &[0.25], 1e-15);
     assert_close(sol.lambda(), &[0.5], 1e-15);
     assert!(sol.active().contains(0));
     assert!((sol.objective(&[1.0, 0.0]) - 0.125).abs() < 1e-15);
@@ -202,7 +202,7 @@ fn ecbf_two_hard_rows_meet_at_a_corner() {
     assert_eq!(sol.status(), Status::Optimal);
     assert_close(sol.u(), &[0.0, 0.0], 1e-15);
     assert_close(sol.lambda(), &[2.0, 2.0], 1e-15);
-    assert_close(sol.delta(), &[0.0, 0.0], 0.0);
+    assert_close(&sol.delta().collect::<Vec<_>>(), &[0.0, 0.0], 0.0);
     assert_eq!(sol.active().iter().collect::<Vec<_>>(), vec![0, 1]);
     // Slack mode, zeta = 1: each row separately minimises (u - 1)^2 + delta^2 s.t.
     // -u + delta >= 0, so u = delta = 1/2 and lambda = 2 zeta delta = 1.
@@ -216,7 +216,7 @@ fn ecbf_two_hard_rows_meet_at_a_corner() {
         )
         .unwrap();
     assert_close(slack.u(), &[0.5, 0.5], 1e-15);
-    assert_close(slack.delta(), &[0.5, 0.5], 1e-15);
+    assert_close(&slack.delta().collect::<Vec<_>>(), &[0.5, 0.5], 1e-15);
     assert_close(slack.lambda(), &[1.0, 1.0], 1e-15);
 }
 

@@ -150,7 +150,7 @@ proptest! {
         let mode = if hard { Mode::Hard } else { Mode::Slack(zeta.abs()) };
         let warm = ActiveSet::from_indices(&(0..32).filter(|j| warm & (1 << j) != 0).collect::<Vec<_>>()).unwrap();
         let Ok(sol) = qp.solve(&u_perf, &a, &b, mode, Some(warm)) else { return Ok(()) };
-        prop_assert!(all_finite(sol.u()) && all_finite(sol.delta()) && all_finite(sol.lambda()));
+        prop_assert!(all_finite(sol.u()) && sol.delta().all(f64::is_finite) && all_finite(sol.lambda()));
         prop_assert!(all_finite(sol.mu_lower()) && all_finite(sol.mu_upper()));
         if let Some(l) = qp.limits() {
             for i in 0..d {

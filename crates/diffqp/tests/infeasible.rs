@@ -100,7 +100,7 @@ fn ecbf_hard_single_row_with_zero_gradient() {
     let sol = qp.solve(&u_perf, &a, &b, Mode::Slack(1e3), None).unwrap();
     assert_eq!(sol.status(), Status::Optimal);
     assert_eq!(sol.u(), &u_perf);
-    assert!((sol.delta()[0] - 1.0).abs() < 1e-12);
+    assert!((sol.delta().next().unwrap() - 1.0).abs() < 1e-12);
     assert!((sol.lambda()[0] - 2e3).abs() < 1e-9);
 }
 
@@ -118,7 +118,7 @@ fn ecbf_hard_two_obstacles_pulling_apart() {
     );
     let sol = qp.solve(&u_perf, &a, &b, Mode::Slack(1.0), None).unwrap();
     assert!(sol.u()[0].abs() < 1e-14 && (sol.u()[1] - 0.5).abs() < 1e-14);
-    assert!((sol.delta()[0] - 1.0).abs() < 1e-14 && (sol.delta()[1] - 1.0).abs() < 1e-14);
+    assert!(sol.delta().all(|v| (v - 1.0).abs() < 1e-14) && sol.delta().len() == 2);
     assert!((sol.lambda()[0] - 2.0).abs() < 1e-14 && (sol.lambda()[1] - 2.0).abs() < 1e-14);
     // The warm start from the infeasible hard attempt's rows does not matter.
     let warm = diffqp::ActiveSet::from_indices(&[0]).unwrap();
@@ -197,7 +197,7 @@ fn ecbf_one_row_beyond_the_limits() {
         .solve(&[0.0, 0.0], &a, &b, Mode::Slack(64.0), None)
         .unwrap();
     assert_eq!(sol.u(), &[1.0, 1.0]);
-    assert_eq!(sol.delta(), &[0.5]);
+    assert_eq!(sol.delta().collect::<Vec<_>>(), [0.5]);
     assert_eq!(sol.lambda(), &[64.0]);
     assert_eq!(sol.mu_upper(), &[62.0, 62.0]);
     assert_eq!(sol.mu_lower(), &[0.0, 0.0]);

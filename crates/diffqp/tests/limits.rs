@@ -82,7 +82,7 @@ fn one_row_with_one_limit_binding() {
         (sol.u()[0], 1.0),
         (sol.u()[1], 1.5),
         (sol.lambda()[0], 3.0),
-        (sol.delta()[0], 0.5),
+        (sol.delta().next().unwrap(), 0.5),
         (sol.mu_upper()[0], 1.0),
     ] {
         assert!((got - want).abs() < 1e-15, "{sol:?}");
@@ -94,6 +94,42 @@ fn one_row_with_one_limit_binding() {
         (bb[0] + 0.75).abs() < 1e-15 && (hi[0] + 0.75).abs() < 1e-15,
         "{bb:?} {hi:?}"
     );
+}
+
+/// A solution reused across solvers (a tape slot): solved with binding limits, then in
+/// place by a solver without limits, it equals a fresh solve and reports no limits.
+#[test]
+fn a_solution_reused_without_limits_forgets_them() {
+    let boxed = limited(2, 1, &[-INF, -INF], &[1.0, INF]);
+    let (u_perf, a, b) = ([0.0, 0.0], [1.0, 1.0], [-3.0]);
+    let mut sol = boxed
+        .solve(&u_perf, &a, &b, Mode::Slack(3.0), None)
+        .unwrap();
+    assert_eq!(sol.mu_upper()[0], 1.0);
+    let free = EcbfQp::new(2, 1).unwrap();
+    free.solve_in_place(&u_perf, &a, &b, Mode::Slack(3.0), None, &mut sol)
+        .unwrap();
+    let fresh = free.solve(&u_perf, &a, &b, Mode::Slack(3.0), None).unwrap();
+    assert_eq!(sol, fresh);
+    assert!(!sol.has_limits());
+    assert_eq!(
+        (sol.mu_lower(), sol.mu_upper()),
+        (&[0.0; 2][..], &[0.0; 2][..])
+    );
+    assert_eq!(sol.active_bounds().len(), 0);
+    // zeta = 3 without the limit: u = (lambda / 2) (1, 1), delta = lambda / 6 and
+    // u_0 + u_1 + delta = 3, so lambda = 18 / 7 and delta = 3 / 7.
+    let (lambda, delta) = (sol.lambda()[0], sol.delta().collect::<Vec<_>>());
+    assert!((lambda - 18.0 / 7.0).abs() < 1e-15, "{sol:?}");
+    assert_eq!(delta, [lambda * (0.5 / 3.0)]);
+    assert!((delta[0] - 3.0 / 7.0).abs() < 1e-15);
+    // And back: solved again with the limits, the same slot equals a fresh boxed solve.
+    boxed
+        .solve_in_place(&u_perf, &a, &b, Mode::Hard, None, &mut sol)
+        .unwrap();
+    assert_eq!(sol, boxed.solve(&u_perf, &a, &b, Mode::Hard, None).unwrap());
+    assert_eq!((sol.mode(), sol.mu_upper()), (Mode::Hard, &[2.0, 0.0][..]));
+    assert_eq!(sol.delta().collect::<Vec<_>>(), [0.0]);
 }
 
 #[test]
@@ -187,8 +223,8 @@ fn infinite_limits_change_nothing() {
                 .solve(&u_perf, &a[..2 * m], &b[..m], mode, None)
                 .unwrap();
             assert_eq!(
-                (s.u(), s.lambda(), s.delta()),
-                (t.u(), t.lambda(), t.delta())
+                (s.u(), s.lambda(), s.delta().collect::<Vec<_>>()),
+                (t.u(), t.lambda(), t.delta().collect::<Vec<_>>())
             );
             assert_eq!((s.active(), s.status()), (t.active(), t.status()));
             assert!(t.active_bounds().is_empty() && t.has_limits() && !s.has_limits());
@@ -298,7 +334,7 @@ fn clarabel_agrees_with_limits() {
                 let cl = cl.unwrap();
                 let mut z = sol.u().to_vec();
                 if !hard {
-                    z.extend_from_slice(sol.delta());
+                    z.extend(sol.delta());
                 }
                 let (obj, obj_cl) = (dense.view().objective(&z), dense.view().objective(cl.z()));
                 prop_assert!((obj - obj_cl).abs() < 1e-7 * (1.0 + obj.abs()), "{obj} vs clarabel {obj_cl}");

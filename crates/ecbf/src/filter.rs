@@ -593,7 +593,7 @@ where
             .collect();
         Ok(Filtered {
             u,
-            delta: sol.delta().to_vec(),
+            delta: sol.delta().collect(),
             lambda: sol.lambda().to_vec(),
             active: sol.active().iter().collect(),
             infeasible,

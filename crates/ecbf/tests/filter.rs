@@ -933,7 +933,7 @@ proptest! {
         prop_assert_eq!(infeasible, out.infeasible);
         prop_assert_eq!(sol.u(), &out.u[..]);
         prop_assert_eq!(sol.lambda(), &out.lambda[..]);
-        prop_assert_eq!(sol.delta(), &out.delta[..]);
+        prop_assert_eq!(sol.delta().collect::<Vec<_>>(), out.delta.clone());
         prop_assert_eq!(sol.active().iter().collect::<Vec<_>>(), out.active.clone());
         let mut warm = sol;
         f.solve_into(&u_nom, &a, &b, Some(sol.active()), &mut warm).unwrap();

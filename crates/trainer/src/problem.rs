@@ -209,11 +209,7 @@ where
         let states: Vec<f64> = r.states().iter().flatten().copied().collect();
         let u_perf: Vec<f64> = r.u_perf().iter().flatten().copied().collect();
         let u: Vec<f64> = r.solutions().iter().flat_map(|s| s.u().to_vec()).collect();
-        let delta: Vec<f64> = r
-            .solutions()
-            .iter()
-            .flat_map(|s| s.delta().to_vec())
-            .collect();
+        let delta: Vec<f64> = r.solutions().iter().flat_map(|s| s.delta()).collect();
         let mut h = Vec::with_capacity(r.states().len() * m);
         for x in r.states() {
             for b in r.filter().barriers() {

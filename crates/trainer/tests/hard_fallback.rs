@@ -51,11 +51,7 @@ fn pinched_between_two_obstacles_falls_back_and_counts() {
         .filter(|s| matches!(s.mode(), Mode::Slack(_)))
         .count();
     assert_eq!(slack_steps, out.infeasible_steps);
-    assert!(
-        sols[0].delta().iter().any(|&d| d > 0.0),
-        "step 0: {:?}",
-        sols[0]
-    );
+    assert!(sols[0].delta().any(|d| d > 0.0), "step 0: {:?}", sols[0]);
     assert!(matches!(sols[0].mode(), Mode::Slack(z) if z == cfg.ecbf().zeta));
     assert!(out.slack_cost > 0.0 && out.loss.is_finite());
     assert!(rollout.states().iter().flatten().all(|v| v.is_finite()));

@@ -78,7 +78,7 @@ where
                 }
                 if kind == QpKind::Hard && out.infeasible_steps == 0 {
                     assert!(
-                        sols[t].delta().iter().all(|&d| d == 0.0),
+                        sols[t].delta().all(|d| d == 0.0),
                         "{what} t {t}: hard QP with slack"
                     );
                 }

@@ -48,11 +48,11 @@ impl EcbfQp {
         delta_bar: &[f64],
         out: Outputs<'_>,
     ) -> Result<()> {
-        let (d, m) = (sol.d, sol.m);
+        let (d, m) = (sol.d(), sol.m());
         check_len("solution d", d, self.d)?;
         check_slice("a", a, m * d)?;
         check_slice("u_bar", u_bar, d)?;
-        match sol.mode {
+        match sol.mode() {
             Mode::Slack(_) => check_slice("delta_bar", delta_bar, m)?,
             Mode::Hard if delta_bar.is_empty() => {}
             Mode::Hard => check_slice("delta_bar", delta_bar, m)?,
@@ -91,7 +91,7 @@ impl EcbfQp {
         delta_bar: &[f64],
         out: Outputs<'_>,
     ) -> Result<()> {
-        let (d, m) = (sol.d, sol.m);
+        let (d, m) = (sol.d(), sol.m());
         let bounds = if LIMITS {
             sol.active_bounds()
         } else {
@@ -119,7 +119,7 @@ impl EcbfQp {
         // Adjoint multipliers of the active limits (`d_lam` of the rows `u_i <= u_max_i`
         // and `-u_i <= -u_min_i`), by coordinate.
         let mut d_bound = [0.0; D_MAX];
-        match sol.mode {
+        match sol.mode() {
             Mode::Slack(zeta) => {
                 let inv_2zeta = 0.5 / zeta;
                 if k > 0 {
@@ -166,7 +166,7 @@ impl EcbfQp {
                     a,
                     lambda,
                     bounds,
-                    sol.bounds.map(|b| (b.mu_lower, b.mu_upper)),
+                    sol.has_limits.then_some((sol.bounds.mu_lower, sol.bounds.mu_upper)),
                     u_bar,
                     self.settings.dependence_tol,
                     &mut d_u,
@@ -224,7 +224,7 @@ fn one_row_adjoint<const LIMITS: bool>(
     dependence_tol: f64,
     mut out: Outputs<'_>,
 ) -> Result<()> {
-    let (d, m) = (sol.d, sol.m);
+    let (d, m) = (sol.d(), sol.m());
     let bounds = if LIMITS {
         sol.active_bounds()
     } else {
@@ -247,7 +247,7 @@ fn one_row_adjoint<const LIMITS: bool>(
                 af_af += a_row[i] * a_row[i];
             }
         }
-        let (num, den, kept) = match sol.mode {
+        let (num, den, kept) = match sol.mode() {
             Mode::Slack(zeta) => {
                 let inv_2zeta = 0.5 / zeta;
                 (

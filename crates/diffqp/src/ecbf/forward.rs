@@ -95,9 +95,7 @@ impl EcbfQp {
                 value: inv2z,
             });
         }
-        sol.d = d;
-        sol.m = m;
-        sol.mode = mode;
+        sol.set_shape(d, m, mode);
         sol.active = ActiveSet::EMPTY;
         sol.status = Status::Optimal;
         // A fixed-length loop: a variable-length copy of a few bytes would be a libc call,
@@ -109,7 +107,7 @@ impl EcbfQp {
         // Limits that are all infinite are no rows: the paths without limits solve it.
         match self.finite_limits() {
             None => {
-                sol.bounds = self.limits.map(|_| Bounds::ZERO);
+                sol.reset_bounds(self.limits.is_some());
                 match m {
                     0 => return Ok(()),
                     1 => return self.one_row(sol, u_perf, a, b[0], inv2z),
@@ -118,22 +116,18 @@ impl EcbfQp {
                         with_rows!(m, M => self.solve_slack::<M>(sol, u_perf, a, b, inv2z, warm))?;
                     }
                     _ => {
-                        let (lambda, delta) = sol.rows_mut(m);
-                        lambda[..m].fill(0.0);
-                        delta[..m].fill(0.0);
+                        sol.rows_mut(m)[..m].fill(0.0);
                         with_rows!(m, M => self.solve_hard::<M>(sol, u_perf, a, b, warm))?;
                     }
                 }
             }
             Some(limits) => {
-                sol.bounds = Some(Bounds::ZERO);
+                sol.reset_bounds(true);
                 match m {
                     0 => clip_only(sol, u_perf, limits),
                     1 => self.one_row_box(sol, u_perf, a, b[0], inv2z, limits)?,
                     _ => {
-                        let (lambda, delta) = sol.rows_mut(m);
-                        lambda[..m].fill(0.0);
-                        delta[..m].fill(0.0);
+                        sol.rows_mut(m)[..m].fill(0.0);
                         if inv2z > 0.0 {
                             with_rows!(m, M => self.solve_box::<{ D_MAX + M }, { M + 2 * D_MAX }>(
                                 sol, u_perf, a, b, inv2z, warm, limits
@@ -147,7 +141,8 @@ impl EcbfQp {
                 }
             }
         }
-        if !(all_finite(&sol.u[..d]) && all_finite(sol.lambda()) && all_finite(sol.delta())) {
+        if !(all_finite(&sol.u[..d]) && all_finite(sol.lambda()) && sol.delta().all(f64::is_finite))
+        {
             return Err(QpError::Numerical(
                 "the ECBF-QP solution overflowed (input magnitudes too large)",
             ));
@@ -250,9 +245,7 @@ impl EcbfQp {
                 "the ECBF-QP solution overflowed (input magnitudes too large)",
             ));
         }
-        let (l, dl) = sol.rows_mut(1);
-        l[0] = lambda;
-        dl[0] = delta;
+        sol.rows_mut(1)[0] = lambda;
         sol.active = ActiveSet::EMPTY.with(0, active);
         sol.status = if weak {
             Status::Degenerate
@@ -377,7 +370,7 @@ impl EcbfQp {
                 fixed[i] = limits.clip(i, u_perf[i]);
             }
         }
-        let bounds = sol.bounds.get_or_insert(Bounds::ZERO);
+        let bounds = &mut sol.bounds;
         for i in 0..d {
             let up = u_perf[i];
             if free[i] {
@@ -394,9 +387,7 @@ impl EcbfQp {
             }
         }
         let lambda = c * lam_s;
-        let (l, dl) = sol.rows_mut(1);
-        l[0] = lambda;
-        dl[0] = lambda * inv2z;
+        sol.rows_mut(1)[0] = lambda;
         Ok(())
     }
 
@@ -476,11 +467,7 @@ impl EcbfQp {
                 sol.u[i] += 0.5 * lj * a[j * d + i];
             }
         }
-        let (lambda, delta) = sol.rows_mut(m);
-        for j in 0..m {
-            lambda[j] = x[j];
-            delta[j] = x[j] * inv2z;
-        }
+        sol.rows_mut(m)[..m].copy_from_slice(&x[..m]);
         Ok(())
     }
 
@@ -523,7 +510,7 @@ impl EcbfQp {
             Err(e) => return Err(e),
         };
         sol.u[..d].copy_from_slice(&st.z[..d]);
-        let (lambda, _) = sol.rows_mut(m);
+        let lambda = sol.rows_mut(m);
         for (&j, &u) in st.act[..q].iter().zip(&st.u[..q]) {
             lambda[j] = c[j] * u.max(0.0);
         }
@@ -605,12 +592,11 @@ impl EcbfQp {
             sol.u[i] = limits.clip(i, st.z[i]);
         }
         let mut bounds = Bounds::ZERO;
-        let (lambda, delta) = sol.rows_mut(m);
+        let lambda = sol.rows_mut(m);
         for (&k, &u) in st.act[..q].iter().zip(&st.u[..q]) {
             let u = u.max(0.0);
             if k < m {
                 lambda[k] = c[k] * u;
-                delta[k] = lambda[k] * inv2z;
             } else {
                 let (i, upper) = limit_of[k];
                 if upper {
@@ -620,7 +606,7 @@ impl EcbfQp {
                 }
             }
         }
-        sol.bounds = Some(bounds);
+        sol.bounds = bounds;
         Ok(())
     }
 
@@ -642,10 +628,11 @@ impl EcbfQp {
         let u = &sol.u;
         let mut active_rows = ActiveSet::EMPTY;
         let mut degenerate = false;
-        let (lambdas, deltas) = (sol.lambda(), sol.delta());
+        let lambdas = sol.lambda();
         for j in 0..m {
             let aj = &a[j * d..(j + 1) * d];
-            let (lambda, delta) = (lambdas[j], deltas[j]);
+            // The slack as `EcbfSolution::delta` derives it.
+            let (lambda, delta) = (lambdas[j], lambdas[j] * inv2z);
             let mut value = b[j] + delta;
             let mut magnitude = b[j].abs() + delta.abs();
             let mut aa = 0.0;
@@ -686,7 +673,7 @@ impl EcbfQp {
         limits: &InputLimits,
     ) -> Result<()> {
         let settings: &Settings = &self.settings;
-        let mut bounds = sol.bounds.unwrap_or(Bounds::ZERO);
+        let mut bounds = sol.bounds;
         bounds.active = super::types::ActiveBounds::EMPTY;
         for i in 0..self.d {
             let u = sol.u[i];
@@ -714,14 +701,14 @@ impl EcbfQp {
                 }
             }
         }
-        sol.bounds = Some(bounds);
+        sol.bounds = bounds;
         Ok(())
     }
 }
 
 /// No rows, limits: `u = clip(u_perf)`, multipliers `2 |u_perf - u|` of the clipping side.
 fn clip_only(sol: &mut EcbfSolution, u_perf: &[f64], limits: &InputLimits) {
-    let bounds = sol.bounds.get_or_insert(Bounds::ZERO);
+    let bounds = &mut sol.bounds;
     for (i, &up) in u_perf.iter().enumerate() {
         let u = limits.clip(i, up);
         sol.u[i] = u;
@@ -876,9 +863,9 @@ impl EcbfQp {
         )?;
         let limits = self.limits.unwrap_or(none);
         let mut sol = EcbfSolution::shell(d, mode);
-        sol.m = m;
+        sol.set_shape(d, m, mode);
         sol.u[..d].copy_from_slice(u_perf);
-        sol.bounds = Some(Bounds::ZERO);
+        sol.reset_bounds(true);
         if inv2z > 0.0 {
             with_rows!(m, M => self.solve_box::<{ D_MAX + M }, { M + 2 * D_MAX }>(
                 &mut sol, u_perf, a, b, inv2z, ActiveSet::EMPTY, &limits
@@ -955,7 +942,7 @@ mod tests {
             let close = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(p, q)| (p - q).abs() <= 1e-10 * scale);
             prop_assert!(close(fast.u(), general.u()), "{fast:?} vs {general:?}");
             prop_assert!(close(fast.lambda(), general.lambda()), "{fast:?} vs {general:?}");
-            prop_assert!(close(fast.delta(), general.delta()), "{fast:?} vs {general:?}");
+            prop_assert!(close(&fast.delta().collect::<Vec<_>>(), &general.delta().collect::<Vec<_>>()), "{fast:?} vs {general:?}");
             prop_assert!(close(fast.mu_lower(), general.mu_lower()), "{fast:?} vs {general:?}");
             prop_assert!(close(fast.mu_upper(), general.mu_upper()), "{fast:?} vs {general:?}");
             if fast.status() == Status::Optimal && general.status() == Status::Optimal {

@@ -96,7 +96,7 @@ mod forward;
 mod stack;
 mod types;
 
-pub use types::{ActiveBounds, ActiveSet, EcbfGrads, EcbfSolution, InputLimits};
+pub use types::{ActiveBounds, ActiveSet, EcbfGrads, EcbfSolution, InputLimits, Slacks};
 
 #[cfg(doc)]
 use crate::dense::Status;

@@ -6,7 +6,6 @@ use std::fmt;
 use super::{D_MAX, M_MAX, Mode};
 use crate::dense::Status;
 use crate::error::{QpError, Result};
-use crate::linalg::dot;
 
 /// Rows a solution stores inline without the large buffer (every `m <= FEW` solve writes
 /// only these, so a one-row solve never touches `M_MAX`-entry arrays).
@@ -285,35 +284,21 @@ impl InputLimits {
     }
 }
 
-/// Per-row results: inline for `m <= FEW`, the full `M_MAX` otherwise (see [`FEW`]).
+/// Row multipliers: inline for `m <= FEW`, the full `M_MAX` otherwise (see [`FEW`]).
 // The size difference is the point: a solve with few rows writes only the small variant.
 #[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy)]
 pub(crate) enum Rows {
-    Few {
-        lambda: [f64; FEW],
-        delta: [f64; FEW],
-    },
-    Many {
-        lambda: [f64; M_MAX],
-        delta: [f64; M_MAX],
-    },
+    Few([f64; FEW]),
+    Many([f64; M_MAX]),
 }
 
 impl Rows {
     #[inline]
     fn lambda(&self) -> &[f64] {
         match self {
-            Self::Few { lambda, .. } => lambda,
-            Self::Many { lambda, .. } => lambda,
-        }
-    }
-
-    #[inline]
-    fn delta(&self) -> &[f64] {
-        match self {
-            Self::Few { delta, .. } => delta,
-            Self::Many { delta, .. } => delta,
+            Self::Few(lambda) => lambda,
+            Self::Many(lambda) => lambda,
         }
     }
 }
@@ -342,22 +327,45 @@ static NO_MULTIPLIERS: [f64; D_MAX] = [0.0; D_MAX];
 /// Solution of one ECBF-QP: small and `Copy`, it is everything [`super::EcbfQp::backward`]
 /// needs besides the rows `a`, so a rollout can store one per step as its tape.
 ///
+/// The slacks are not stored: at the optimum `delta_j = lambda_j / (2 zeta)` exactly (the
+/// stationarity of the slack), which is how every solve computes them, so
+/// [`EcbfSolution::delta`] derives them from the multipliers.
+///
 /// Equality (`==`) compares what the accessors return.
-// Cache-line aligned: returned by value, the solution is moved by `memcpy`, and unaligned
-// copies of its ~700 bytes cost more than a one-row solve (measured 10 ns of 70).
+// Cache-line aligned and 384 bytes: returned by value, the solution is moved by `memcpy`,
+// whose cost grows with the size (a 704-byte solution, with stored slacks and wide
+// counters, made a one-row forward + backward about 15 % slower) and is higher for
+// unaligned copies.
 #[derive(Clone, Copy)]
 #[repr(align(64))]
 pub struct EcbfSolution {
-    pub(crate) d: usize,
-    pub(crate) m: usize,
-    pub(crate) mode: Mode,
     pub(crate) u: [f64; D_MAX],
     pub(crate) rows: Rows,
+    /// The limits' multipliers and active flags (unspecified without limits).
+    pub(crate) bounds: Bounds,
+    /// `zeta` in slack mode, `0` in hard mode (see [`EcbfSolution::mode`]).
+    zeta: f64,
     pub(crate) active: ActiveSet,
     pub(crate) status: Status,
-    /// `None` iff solved without input limits.
-    pub(crate) bounds: Option<Bounds>,
+    d: u8,
+    m: u8,
+    /// Whether solved with input limits.
+    pub(crate) has_limits: bool,
 }
+
+/// `zeta` of a slack-mode solve, `0` for hard mode (valid slack weights are positive).
+#[inline(always)]
+fn zeta_of(mode: Mode) -> f64 {
+    match mode {
+        Mode::Slack(zeta) => zeta,
+        Mode::Hard => 0.0,
+    }
+}
+
+const _: () = assert!(D_MAX <= u8::MAX as usize);
+const _: () = assert!(M_MAX <= u8::MAX as usize);
+// The size is a speed contract (see the comment on the struct).
+const _: () = assert!(std::mem::size_of::<EcbfSolution>() == 384);
 
 impl EcbfSolution {
     /// A solution for `d` inputs to be filled by a solve (no rows, no limits). The row
@@ -366,49 +374,87 @@ impl EcbfSolution {
     #[inline(always)]
     pub(crate) fn shell(d: usize, mode: Mode) -> Self {
         Self {
-            d,
-            m: 0,
-            mode,
             u: [0.0; D_MAX],
-            rows: Rows::Few {
-                lambda: [0.0; FEW],
-                delta: [0.0; FEW],
-            },
+            rows: Rows::Few([0.0; FEW]),
+            bounds: Bounds::ZERO,
+            zeta: zeta_of(mode),
             active: ActiveSet::EMPTY,
             status: Status::Optimal,
-            bounds: None,
+            d: d as u8,
+            m: 0,
+            has_limits: false,
         }
     }
 
-    /// `(lambda, delta)` with room for at least `m` rows; entries `>= m` are unspecified.
+    /// Set the dimensions and the mode (`d <= D_MAX`, `m <= M_MAX`).
+    #[inline(always)]
+    pub(crate) fn set_shape(&mut self, d: usize, m: usize, mode: Mode) {
+        debug_assert!(d <= D_MAX && m <= M_MAX);
+        self.d = d as u8;
+        self.m = m as u8;
+        self.zeta = zeta_of(mode);
+    }
+
+    /// Record whether the solve has limits, and if so zero their multipliers (without
+    /// limits they are never read: fewer stores to reload when the solution is moved).
+    #[inline(always)]
+    pub(crate) fn reset_bounds(&mut self, has_limits: bool) {
+        if has_limits {
+            self.bounds = Bounds::ZERO;
+        }
+        self.has_limits = has_limits;
+    }
+
+    /// `lambda` with room for at least `m` rows; entries `>= m` are unspecified.
     #[inline]
-    pub(crate) fn rows_mut(&mut self, m: usize) -> (&mut [f64], &mut [f64]) {
-        if m > FEW && matches!(self.rows, Rows::Few { .. }) {
-            self.rows = Rows::Many {
-                lambda: [0.0; M_MAX],
-                delta: [0.0; M_MAX],
-            };
+    pub(crate) fn rows_mut(&mut self, m: usize) -> &mut [f64] {
+        if m > FEW && matches!(self.rows, Rows::Few(_)) {
+            self.rows = Rows::Many([0.0; M_MAX]);
         }
         match &mut self.rows {
-            Rows::Few { lambda, delta } => (lambda, delta),
-            Rows::Many { lambda, delta } => (lambda, delta),
+            Rows::Few(lambda) => lambda,
+            Rows::Many(lambda) => lambda,
+        }
+    }
+
+    /// `1 / (2 zeta)` of the solve (`0` in hard mode), as the solvers compute it.
+    #[inline]
+    fn inv2z(&self) -> f64 {
+        if self.zeta > 0.0 {
+            0.5 / self.zeta
+        } else {
+            0.0
         }
     }
 
     /// The filtered input `u*` (`d`).
     #[inline]
     pub fn u(&self) -> &[f64] {
-        &self.u[..self.d]
+        &self.u[..self.d()]
     }
-    /// The slacks `delta* >= 0` (`m`; zeros in hard mode).
+    /// The slacks `delta*_j = lambda_j / (2 zeta) >= 0` (`m` values; zeros in hard mode).
+    ///
+    /// ```
+    /// use diffqp::{EcbfQp, Mode};
+    /// let qp = EcbfQp::new(2, 1)?;
+    /// // a . u + b + delta >= 0 with a = (1, 0), b = -1: u_0 and delta share the deficit.
+    /// let sol = qp.solve(&[0.0, 0.0], &[1.0, 0.0], &[-1.0], Mode::Slack(1.0), None)?;
+    /// let delta: Vec<f64> = sol.delta().collect();
+    /// assert_eq!(delta, [sol.lambda()[0] / 2.0]);
+    /// assert!((sol.u()[0] + delta[0] - 1.0).abs() < 1e-15);
+    /// # Ok::<(), diffqp::QpError>(())
+    /// ```
     #[inline]
-    pub fn delta(&self) -> &[f64] {
-        &self.rows.delta()[..self.m]
+    pub fn delta(&self) -> Slacks<'_> {
+        Slacks {
+            lambda: self.lambda().iter(),
+            inv2z: self.inv2z(),
+        }
     }
     /// Multipliers `lambda >= 0` of the rows (`m`).
     #[inline]
     pub fn lambda(&self) -> &[f64] {
-        &self.rows.lambda()[..self.m]
+        &self.rows.lambda()[..self.m()]
     }
     /// Active rows (combined test, see [`crate::dense`]); the warm start of the next step.
     #[inline]
@@ -423,44 +469,56 @@ impl EcbfSolution {
     /// The mode it was solved in.
     #[inline]
     pub fn mode(&self) -> Mode {
-        self.mode
+        if self.zeta > 0.0 {
+            Mode::Slack(self.zeta)
+        } else {
+            Mode::Hard
+        }
     }
     /// Input dimension `d`.
     #[inline]
     pub fn d(&self) -> usize {
-        self.d
+        usize::from(self.d)
     }
     /// Number of rows `m`.
     #[inline]
     pub fn m(&self) -> usize {
-        self.m
+        usize::from(self.m)
     }
     /// Whether the problem had input limits.
     #[inline]
     pub fn has_limits(&self) -> bool {
-        self.bounds.is_some()
+        self.has_limits
     }
     /// The active input limits (empty without limits).
     #[inline]
     pub fn active_bounds(&self) -> ActiveBounds {
-        self.bounds.map_or(ActiveBounds::EMPTY, |b| b.active)
+        if self.has_limits {
+            self.bounds.active
+        } else {
+            ActiveBounds::EMPTY
+        }
     }
     /// Multipliers `mu_lower >= 0` of `u >= u_min` (`d`; zeros where the limit is inactive
     /// or infinite, and without limits).
     #[inline]
     pub fn mu_lower(&self) -> &[f64] {
-        match &self.bounds {
-            Some(b) => &b.mu_lower[..self.d],
-            None => &NO_MULTIPLIERS[..self.d],
-        }
+        let b = if self.has_limits {
+            &self.bounds.mu_lower
+        } else {
+            &NO_MULTIPLIERS
+        };
+        &b[..self.d()]
     }
     /// Multipliers `mu_upper >= 0` of `u <= u_max` (`d`).
     #[inline]
     pub fn mu_upper(&self) -> &[f64] {
-        match &self.bounds {
-            Some(b) => &b.mu_upper[..self.d],
-            None => &NO_MULTIPLIERS[..self.d],
-        }
+        let b = if self.has_limits {
+            &self.bounds.mu_upper
+        } else {
+            &NO_MULTIPLIERS
+        };
+        &b[..self.d()]
     }
     /// Objective `|u - u_perf|^2 + zeta |delta|^2` (without the slack term in hard mode).
     pub fn objective(&self, u_perf: &[f64]) -> f64 {
@@ -470,8 +528,8 @@ impl EcbfSolution {
             .zip(u_perf)
             .map(|(u, p)| (u - p) * (u - p))
             .sum();
-        match self.mode {
-            Mode::Slack(zeta) => du + zeta * dot(self.delta(), self.delta()),
+        match self.mode() {
+            Mode::Slack(zeta) => du + zeta * self.delta().map(|v| v * v).sum::<f64>(),
             Mode::Hard => du,
         }
     }
@@ -481,10 +539,9 @@ impl PartialEq for EcbfSolution {
     fn eq(&self, other: &Self) -> bool {
         self.d == other.d
             && self.m == other.m
-            && self.mode == other.mode
+            && self.mode() == other.mode()
             && self.u() == other.u()
             && self.lambda() == other.lambda()
-            && self.delta() == other.delta()
             && self.active == other.active
             && self.status == other.status
             && self.has_limits() == other.has_limits()
@@ -497,10 +554,10 @@ impl PartialEq for EcbfSolution {
 impl fmt::Debug for EcbfSolution {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let mut s = f.debug_struct("EcbfSolution");
-        s.field("mode", &self.mode)
+        s.field("mode", &self.mode())
             .field("u", &self.u())
             .field("lambda", &self.lambda())
-            .field("delta", &self.delta())
+            .field("delta", &self.delta().collect::<Vec<_>>())
             .field("active", &self.active.iter().collect::<Vec<_>>())
             .field("status", &self.status);
         if self.has_limits() {
@@ -511,6 +568,32 @@ impl fmt::Debug for EcbfSolution {
         s.finish()
     }
 }
+
+/// The slacks of an [`EcbfSolution`], `delta_j = lambda_j / (2 zeta)` in row order (zeros
+/// in hard mode); see [`EcbfSolution::delta`].
+#[derive(Debug, Clone)]
+pub struct Slacks<'s> {
+    lambda: std::slice::Iter<'s, f64>,
+    inv2z: f64,
+}
+
+impl Iterator for Slacks<'_> {
+    type Item = f64;
+
+    #[inline]
+    fn next(&mut self) -> Option<f64> {
+        self.lambda.next().map(|l| l * self.inv2z)
+    }
+
+    #[inline]
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        self.lambda.size_hint()
+    }
+}
+
+impl ExactSizeIterator for Slacks<'_> {}
+
+impl std::iter::FusedIterator for Slacks<'_> {}
 
 /// Output buffers of [`super::EcbfQp::backward_full`]: the gradients of the loss with
 /// respect to every input of the ECBF-QP, overwritten by the call.
