@@ -43,8 +43,14 @@ fn pow2(k: i32) -> f64 {
 
 /// The power of two `c` with `c * x` in `[1, 2)` for a finite `x > 0` (clamped so that `c`
 /// itself is representable: `2^-1023 <= c <= 2^1022`); 1 for `x = 0`.
+#[inline]
 pub(crate) fn normaliser(x: f64) -> f64 {
-    if x > 0.0 {
+    let biased = (x.to_bits() >> 52) as i64;
+    if (2..=2045).contains(&biased) {
+        // Normal, positive, exponent e = biased - 1023 in [-1021, 1022]: c = 2^-e, whose
+        // biased exponent is 2046 - biased (the general path below gives the same bits).
+        f64::from_bits(((2046 - biased) as u64) << 52)
+    } else if x > 0.0 {
         pow2(-exponent(x).clamp(-1022, 1023))
     } else {
         1.0
@@ -52,6 +58,7 @@ pub(crate) fn normaliser(x: f64) -> f64 {
 }
 
 /// The factor of one row `c z <= rhs`: normalises `max_j |c_j|`, or `|rhs|` for a zero row.
+#[inline]
 pub(crate) fn row_normaliser(row: &[f64], rhs: f64) -> f64 {
     let big = row.iter().fold(0.0_f64, |s, v| s.max(v.abs()));
     normaliser(if big > 0.0 { big } else { rhs.abs() })
@@ -104,10 +111,14 @@ fn scale_rows(
     factors: &mut [f64],
     name: &'static str,
 ) -> Result<()> {
-    for (i, &r) in rhs.iter().enumerate() {
-        let row = &rows[i * n..(i + 1) * n];
+    if n == 0 {
+        // Not reached: a `DenseQp` has at least one variable.
+        return Ok(());
+    }
+    let rows = rows.chunks_exact(n).zip(out_rows.chunks_exact_mut(n));
+    for (i, ((&r, (row, out_row)), factor)) in rhs.iter().zip(rows).zip(factors).enumerate() {
         let c = row_normaliser(row, r);
-        for (o, v) in out_rows[i * n..(i + 1) * n].iter_mut().zip(row) {
+        for (o, v) in out_row.iter_mut().zip(row) {
             *o = v * c;
         }
         let scaled = r * c;
@@ -119,7 +130,7 @@ fn scale_rows(
             });
         }
         out_rhs[i] = scaled;
-        factors[i] = c;
+        *factor = c;
     }
     Ok(())
 }
@@ -218,6 +229,24 @@ mod tests {
         assert_eq!(normaliser(0.0), 1.0);
         assert_eq!(row_normaliser(&[0.0, -3.0], 100.0), 0.5);
         assert_eq!(row_normaliser(&[0.0, 0.0], 100.0), 1.0 / 64.0);
+    }
+
+    #[test]
+    fn the_normal_fast_path_agrees_with_the_general_one() {
+        // Every exponent, the smallest and largest mantissa and one in between.
+        for biased in 0..2047u64 {
+            for mantissa in [0, 1, 0x8_0000_0000_0000, (1u64 << 52) - 1] {
+                let x = f64::from_bits((biased << 52) | mantissa);
+                if x == 0.0 {
+                    continue;
+                }
+                let general = pow2(-exponent(x).clamp(-1022, 1023));
+                assert_eq!(normaliser(x).to_bits(), general.to_bits(), "{x:e}");
+            }
+        }
+        for x in [0.0, -0.0, -1.0, f64::NAN] {
+            assert_eq!(normaliser(x), 1.0, "{x}");
+        }
     }
 
     #[test]
