@@ -77,10 +77,15 @@ pub fn run(args: &BenchmarkArgs) -> ExitCode {
     };
     println!("{}", run.benchmark.markdown_body());
     println!("Where the time went:\n{}", run.timing.summary());
+    let figures = run
+        .files
+        .iter()
+        .any(|f| f.starts_with(args.out.join("figures")));
     println!(
-        "Wrote {} files under {} (benchmark.json, benchmark.md, benchmark.toml, config/, models/, episodes/, figures/).",
+        "Wrote {} files under {} (benchmark.json, benchmark.md, benchmark.toml, config/, models/, episodes/{}).",
         run.files.len(),
-        args.out.display()
+        args.out.display(),
+        if figures { ", figures/" } else { "" }
     );
     if run.benchmark.has_violation() {
         eprintln!("error: safety violation: the continuous-time audit found h < 0");

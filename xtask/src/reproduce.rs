@@ -148,15 +148,17 @@ fn run(config: Option<&Path>, out: &Path, force: bool, paper: bool) -> ExitCode 
         println!("{}", a.markdown());
     }
     println!("Where the time went:\n{}", rep.timing.summary());
+    let figures = rep.files.iter().any(|f| f.starts_with(out.join("figures")));
     println!(
-        "Wrote {} files under {} (table1.json, table1.md{}, config/, models/, episodes/, figures/).",
+        "Wrote {} files under {} (table1.json, table1.md{}, config/, models/, episodes/{}).",
         rep.files.len(),
         out.display(),
         if rep.ablations.is_some() {
             ", ablations.json, ablations.md"
         } else {
             ""
-        }
+        },
+        if figures { ", figures/" } else { "" }
     );
     if rep.table1.has_violation() {
         eprintln!(

@@ -89,9 +89,16 @@ pub fn check_out(
     let o = normalise(out);
     for (name, input) in inputs {
         let i = normalise(input);
-        if i == o || (out_is_dir && i.starts_with(&o)) {
+        if i == o {
             return Err(format!(
                 "{flag} {} would overwrite the input {name} {} (choose another output)",
+                out.display(),
+                input.display()
+            ));
+        }
+        if out_is_dir && i.starts_with(&o) {
+            return Err(format!(
+                "{flag} {} contains the input {name} {}, which the run could overwrite (choose an output directory that holds no input)",
                 out.display(),
                 input.display()
             ));

@@ -52,6 +52,13 @@ fn a_small_protocol_runs_and_writes_its_files() {
         assert!(out.join(f).is_file(), "{f}");
     }
     assert!(!out.join("figures").exists());
+    // Figures are off, so the summary line does not list them.
+    assert!(
+        text.contains(
+            "(benchmark.json, benchmark.md, benchmark.toml, config/, models/, episodes/)."
+        ),
+        "{text}"
+    );
 
     // A second run into the same directory is refused and changes nothing; --force replaces.
     let before = std::fs::read(out.join("benchmark.json")).unwrap();

@@ -271,7 +271,7 @@ fn train_refuses_an_out_that_contains_its_config() {
         assert_bad(
             &train(&cfg, 1, out, &[]),
             &[&format!(
-                "--out {} would overwrite the input --config {}",
+                "--out {} contains the input --config {}, which the run could overwrite",
                 out.display(),
                 cfg.display()
             )],
@@ -911,7 +911,7 @@ fn eval_refuses_an_out_holding_its_inputs_and_a_model_for_another_system() {
     assert_bad(
         &eval(&cfg, &run),
         &[&format!(
-            "--out {} would overwrite the input --model {}",
+            "--out {} contains the input --model {}, which the run could overwrite",
             run.display(),
             model.display()
         )],
@@ -919,7 +919,7 @@ fn eval_refuses_an_out_holding_its_inputs_and_a_model_for_another_system() {
     assert_bad(
         &eval(&cfg, &cfg_dir),
         &[&format!(
-            "--out {} would overwrite the input --config {}",
+            "--out {} contains the input --config {}, which the run could overwrite",
             cfg_dir.display(),
             cfg.display()
         )],
@@ -927,7 +927,7 @@ fn eval_refuses_an_out_holding_its_inputs_and_a_model_for_another_system() {
     assert_bad(
         &eval(&cfg, &dir),
         &[&format!(
-            "--out {} would overwrite the input --config",
+            "--out {} contains the input --config",
             dir.display()
         )],
     );
@@ -1081,6 +1081,21 @@ fn reproduce_table1_small_run_writes_reports() {
     }
     assert_eq!(checks, expected, "{}", stdout(&o));
     assert!(stdout(&o).contains("Double Integrator"), "{}", stdout(&o));
+    // Figures are off: the summary lists no figures/, and none were written.
+    let wrote = stdout(&o)
+        .lines()
+        .find(|l| l.starts_with("Wrote "))
+        .expect("a summary line")
+        .to_owned();
+    assert!(
+        wrote.ends_with("(table1.json, table1.md, config/, models/, episodes/)."),
+        "{wrote}"
+    );
+    assert!(
+        !out.join("figures")
+            .join("fig1_motivating_example.svg")
+            .exists()
+    );
     let json: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("table1.json")).expect("table1.json"),
     )

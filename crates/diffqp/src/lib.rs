@@ -72,7 +72,7 @@
 //!
 //! | bench id | median |
 //! |---|---|
-//! | `ecbf_qp/fwd_bwd/m1` (one row, 2 inputs, `solve` returning the solution; measured with a former 704-byte solution, the 384-byte one is about 15 % faster) | 55.7 ns |
+//! | `ecbf_qp/fwd_bwd/m1` (one row, 2 inputs, `solve` returning the solution; measured with a former 704-byte solution; the 384-byte one takes 14 % less by the medians and 17 % less by the fastest runs, measured side by side) | 55.7 ns |
 //! | `ecbf_qp/fwd_bwd_in_place/m1` (the same with `solve_in_place` into a reused solution) | 32.9 ns |
 //! | `ecbf_qp/fwd_bwd/m1_box` (one row and box limits on both inputs) | 104.9 ns |
 //! | `ecbf_qp/fwd_bwd/m32` (32 rows) | 4.46 us |

@@ -18,7 +18,8 @@
 //!
 //! `cargo run --release -p eval --example convergence -- CONFIG [ITERATIONS] [EVERY] [VAL]`,
 //! for example with `configs/benchmark/limits.toml 4000 200`. Deterministic (the seeds of the
-//! config). The limits scenario's 4000 iterations take about 5 s on two cores.
+//! config). The limits scenario's 4000 iterations take about 10 s on two cores. `-h` or
+//! `--help` prints the usage.
 
 use std::path::PathBuf;
 
@@ -67,6 +68,10 @@ fn mean_loss(problem: &dyn Problem, net: &AlphaNet, episodes: &[Episode]) -> Res
 
 fn run() -> Result<(), BoxError> {
     let args: Vec<String> = std::env::args().collect();
+    if args.iter().skip(1).any(|a| a == "-h" || a == "--help") {
+        println!("{USAGE}");
+        return Ok(());
+    }
     let path = PathBuf::from(args.get(1).ok_or(USAGE)?);
     if args.len() > 5 {
         return Err(format!("unexpected argument {:?}; {USAGE}", args[5]).into());

@@ -38,7 +38,7 @@
 //! [--effort W | --total-effort W]` with a scenario config such as
 //! `configs/benchmark/limits.toml`, `TRAIN` training episodes (default 600), `BINS` bins per
 //! feature (default 4) and `GRID` grid values (default 24). Deterministic (the seeds of the
-//! config).
+//! config). `-h` or `--help` prints the usage.
 
 use std::path::PathBuf;
 
@@ -165,6 +165,10 @@ fn count(args: &[String], k: usize, name: &str, default: usize) -> Result<usize,
 
 fn run() -> Result<(), BoxError> {
     let mut args: Vec<String> = std::env::args().collect();
+    if args.iter().skip(1).any(|a| a == "-h" || a == "--help") {
+        println!("{USAGE}");
+        return Ok(());
+    }
     let mut effort = Effort {
         weight: 0.0,
         total: false,

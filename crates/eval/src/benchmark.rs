@@ -90,7 +90,8 @@ pub const EMBEDDED_SCENARIOS: [(&str, &str); 6] = [
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioEntry {
-    /// Its name in the reports.
+    /// Its name in the reports and in the output files (`config/NAME.toml`, ...): 1 to 64
+    /// characters of `A-Z`, `a-z`, `0-9`, `_` and `-`, not starting with `-`.
     pub name: String,
     /// Its config file (relative to the protocol file; embedded ones by their name).
     pub config: PathBuf,
@@ -204,11 +205,15 @@ impl BenchmarkConfig {
         for (i, s) in raw.scenarios.iter().enumerate() {
             // Names become file names (config/NAME.toml, episodes/NAME.json, ...).
             let safe = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
-            if s.name.is_empty() || s.name.len() > 64 || !s.name.chars().all(safe) {
+            if s.name.is_empty()
+                || s.name.len() > 64
+                || !s.name.chars().all(safe)
+                || s.name.starts_with('-')
+            {
                 return Err(Error::Config {
                     field: format!("scenarios[{i}].name"),
                     value: s.name.clone(),
-                    reason: "must be 1 to 64 characters of A-Z, a-z, 0-9, '_' and '-' (it names the output files)".to_owned(),
+                    reason: "must be 1 to 64 characters of A-Z, a-z, 0-9, '_' and '-', not starting with '-' (it names the output files)".to_owned(),
                 });
             }
             if raw.scenarios[..i].iter().any(|o| o.name == s.name) {

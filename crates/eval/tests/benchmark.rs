@@ -253,7 +253,7 @@ fn scenario_names_are_file_names() {
         tiny("benchmark/limits.toml"),
     )
     .unwrap();
-    for bad in ["", "../up", "/abs", "a.b", "a b", &"x".repeat(65)] {
+    for bad in ["", "../up", "/abs", "a.b", "a b", "-x", &"x".repeat(65)] {
         let path = dir.0.join("protocol.toml");
         std::fs::write(
             &path,

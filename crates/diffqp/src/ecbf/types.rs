@@ -327,15 +327,16 @@ static NO_MULTIPLIERS: [f64; D_MAX] = [0.0; D_MAX];
 /// Solution of one ECBF-QP: small and `Copy`, it is everything [`super::EcbfQp::backward`]
 /// needs besides the rows `a`, so a rollout can store one per step as its tape.
 ///
-/// The slacks are not stored: at the optimum `delta_j = lambda_j / (2 zeta)` exactly (the
-/// stationarity of the slack), which is how every solve computes them, so
-/// [`EcbfSolution::delta`] derives them from the multipliers.
+/// The slacks are not stored: at the optimum `delta_j = lambda_j / (2 zeta)` (the
+/// stationarity of the slack), and every solve computes them in floating point as
+/// `lambda_j * (0.5 / zeta)`, so [`EcbfSolution::delta`] derives them from the
+/// multipliers, bit for bit as the solvers and the backward use them.
 ///
 /// Equality (`==`) compares what the accessors return.
 // Cache-line aligned and 384 bytes: returned by value, the solution is moved by `memcpy`,
-// whose cost grows with the size (a 704-byte solution, with stored slacks and wide
-// counters, made a one-row forward + backward about 15 % slower) and is higher for
-// unaligned copies.
+// whose cost grows with the size (with a 704-byte solution, stored slacks and wide
+// counters, a one-row forward + backward through `solve` took 16-20 % longer) and is
+// higher for unaligned copies.
 #[derive(Clone, Copy)]
 #[repr(align(64))]
 pub struct EcbfSolution {
@@ -432,7 +433,8 @@ impl EcbfSolution {
     pub fn u(&self) -> &[f64] {
         &self.u[..self.d()]
     }
-    /// The slacks `delta*_j = lambda_j / (2 zeta) >= 0` (`m` values; zeros in hard mode).
+    /// The slacks `delta*_j = lambda_j / (2 zeta) >= 0` (`m` values, computed as
+    /// `lambda_j * (0.5 / zeta)`; zeros in hard mode).
     ///
     /// ```
     /// use diffqp::{EcbfQp, Mode};
@@ -569,8 +571,8 @@ impl fmt::Debug for EcbfSolution {
     }
 }
 
-/// The slacks of an [`EcbfSolution`], `delta_j = lambda_j / (2 zeta)` in row order (zeros
-/// in hard mode); see [`EcbfSolution::delta`].
+/// The slacks of an [`EcbfSolution`], `delta_j = lambda_j / (2 zeta)` (computed as
+/// `lambda_j * (0.5 / zeta)`) in row order, zeros in hard mode; see [`EcbfSolution::delta`].
 #[derive(Debug, Clone)]
 pub struct Slacks<'s> {
     lambda: std::slice::Iter<'s, f64>,
