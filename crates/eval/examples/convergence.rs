@@ -21,6 +21,10 @@
 //! config). The limits scenario's 4000 iterations take about 10 s on two cores. `-h` or
 //! `--help` prints the usage.
 
+#[path = "common/cli.rs"]
+mod cli;
+
+use cli::{BoxError, count};
 use std::path::PathBuf;
 
 use alphanet::AlphaNet;
@@ -34,21 +38,8 @@ use trainer::train::{TrainState, train_iteration};
 
 const USAGE: &str = "usage: convergence CONFIG [ITERATIONS] [EVERY] [VAL]";
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
-
 fn main() {
-    if let Err(e) = run() {
-        eprintln!("error: {e}");
-        std::process::exit(2);
-    }
-}
-
-/// The `k`-th argument as a count, `default` if absent.
-fn count(args: &[String], k: usize, name: &str, default: usize) -> Result<usize, BoxError> {
-    args.get(k).map_or(Ok(default), |s| {
-        s.parse()
-            .map_err(|e| format!("{name} must be a non-negative integer, got {s:?} ({e})").into())
-    })
+    cli::exit_on_error(run);
 }
 
 /// Mean test loss of the net's poles over `episodes` (in parallel; the sum in episode
@@ -68,8 +59,7 @@ fn mean_loss(problem: &dyn Problem, net: &AlphaNet, episodes: &[Episode]) -> Res
 
 fn run() -> Result<(), BoxError> {
     let args: Vec<String> = std::env::args().collect();
-    if args.iter().skip(1).any(|a| a == "-h" || a == "--help") {
-        println!("{USAGE}");
+    if cli::help(&args, USAGE) {
         return Ok(());
     }
     let path = PathBuf::from(args.get(1).ok_or(USAGE)?);

@@ -40,6 +40,10 @@
 //! feature (default 4) and `GRID` grid values (default 24). Deterministic (the seeds of the
 //! config). `-h` or `--help` prints the usage.
 
+#[path = "common/cli.rs"]
+mod cli;
+
+use cli::{BoxError, count};
 use std::path::PathBuf;
 
 use alphanet::HeadTape;
@@ -146,27 +150,13 @@ fn features(cfg: &trainer::Config, ep: &Episode) -> (Vec<f64>, Vec<String>) {
 const USAGE: &str =
     "usage: stratified_constant CONFIG [TRAIN] [BINS] [GRID] [--effort W | --total-effort W]";
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
-
 fn main() {
-    if let Err(e) = run() {
-        eprintln!("error: {e}");
-        std::process::exit(2);
-    }
-}
-
-/// The `k`-th argument as a count, `default` if absent.
-fn count(args: &[String], k: usize, name: &str, default: usize) -> Result<usize, BoxError> {
-    args.get(k).map_or(Ok(default), |s| {
-        s.parse()
-            .map_err(|e| format!("{name} must be a non-negative integer, got {s:?} ({e})").into())
-    })
+    cli::exit_on_error(run);
 }
 
 fn run() -> Result<(), BoxError> {
     let mut args: Vec<String> = std::env::args().collect();
-    if args.iter().skip(1).any(|a| a == "-h" || a == "--help") {
-        println!("{USAGE}");
+    if cli::help(&args, USAGE) {
         return Ok(());
     }
     let mut effort = Effort {
