@@ -1,0 +1,179 @@
+//! The argument handling of the eval examples (`convergence`, `stratified_constant`): every
+//! bad argument exits 2 with a message naming it, before any training or evaluation runs;
+//! `-h` prints the usage and exits 0.
+//!
+//! `cargo test` builds the examples next to the test binaries (`target/<profile>/examples`),
+//! so these tests run the built programs.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// The built example `name`, beside this test's directory of binaries.
+fn example(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("path of the test binary");
+    // target/<profile>/deps/examples-<hash> -> target/<profile>/examples/<name>
+    let dir = exe
+        .parent()
+        .and_then(|deps| deps.parent())
+        .expect("the test binary lives in target/<profile>/deps")
+        .join("examples");
+    let path = dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        path.exists(),
+        "{} is not built: `cargo test -p eval` builds the examples (a single `--test` does not)",
+        path.display()
+    );
+    path
+}
+
+fn run(name: &str, args: &[&str]) -> Output {
+    let config = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../configs/benchmark/limits.toml"
+    );
+    let args: Vec<&str> = args
+        .iter()
+        .map(|a| if *a == "CONFIG" { config } else { a })
+        .collect();
+    Command::new(example(name))
+        .args(&args)
+        .output()
+        .expect("the example runs")
+}
+
+/// Exit status 2 and a message on stderr that contains `needle`, nothing on stdout.
+fn refused(name: &str, args: &[&str], needle: &str) {
+    let out = run(name, args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{name} {args:?}: {stderr}");
+    assert!(
+        stderr.starts_with("error: ") && stderr.contains(needle),
+        "{name} {args:?}: expected {needle:?} in {stderr:?}"
+    );
+    assert!(out.stdout.is_empty(), "{name} {args:?} printed a result");
+}
+
+#[test]
+fn convergence_refuses_bad_arguments_by_name() {
+    let c = "convergence";
+    refused(c, &[], "usage: convergence CONFIG");
+    refused(c, &["/nonexistent/config.toml"], "/nonexistent/config.toml");
+    refused(
+        c,
+        &["CONFIG", "abc"],
+        "ITERATIONS must be a non-negative integer, got \"abc\"",
+    );
+    refused(
+        c,
+        &["CONFIG", "-5"],
+        "ITERATIONS must be a non-negative integer, got \"-5\"",
+    );
+    refused(
+        c,
+        &["CONFIG", "10", "x"],
+        "EVERY must be a non-negative integer, got \"x\"",
+    );
+    refused(
+        c,
+        &["CONFIG", "10", "5", "1.5"],
+        "VAL must be a non-negative integer, got \"1.5\"",
+    );
+    refused(
+        c,
+        &["CONFIG", "10", "0"],
+        "EVERY and VAL must be at least 1 (got 0 and 200)",
+    );
+    refused(
+        c,
+        &["CONFIG", "10", "5", "0"],
+        "EVERY and VAL must be at least 1 (got 5 and 0)",
+    );
+    refused(
+        c,
+        &["CONFIG", "1000001"],
+        "ITERATIONS must be at most 1000000",
+    );
+    refused(c, &["CONFIG", "10", "5", "100001"], "VAL at most 100000");
+    refused(
+        c,
+        &["CONFIG", "1", "1", "1", "extra"],
+        "unexpected argument \"extra\"",
+    );
+}
+
+#[test]
+fn stratified_constant_refuses_bad_arguments_by_name() {
+    let s = "stratified_constant";
+    refused(s, &[], "usage: stratified_constant CONFIG");
+    refused(s, &["/nonexistent/config.toml"], "/nonexistent/config.toml");
+    refused(
+        s,
+        &["CONFIG", "many"],
+        "TRAIN must be a non-negative integer, got \"many\"",
+    );
+    refused(
+        s,
+        &["CONFIG", "10", "-1"],
+        "BINS must be a non-negative integer, got \"-1\"",
+    );
+    refused(
+        s,
+        &["CONFIG", "10", "2", "g"],
+        "GRID must be a non-negative integer, got \"g\"",
+    );
+    refused(
+        s,
+        &["CONFIG", "3", "4"],
+        "need TRAIN >= BINS >= 1 and GRID >= 1 (got TRAIN = 3, BINS = 4, GRID = 24)",
+    );
+    refused(
+        s,
+        &["CONFIG", "10", "0"],
+        "(got TRAIN = 10, BINS = 0, GRID = 24)",
+    );
+    refused(
+        s,
+        &["CONFIG", "10", "2", "0"],
+        "(got TRAIN = 10, BINS = 2, GRID = 0)",
+    );
+    refused(s, &["CONFIG", "100001"], "TRAIN must be at most 100000");
+    refused(
+        s,
+        &["CONFIG", "10", "2", "1001"],
+        "GRID at most 1000 (got TRAIN = 10, GRID = 1001)",
+    );
+    refused(
+        s,
+        &["CONFIG", "1", "1", "1", "extra"],
+        "unexpected argument \"extra\"",
+    );
+    refused(s, &["CONFIG", "--effort"], "--effort needs a weight");
+    refused(
+        s,
+        &["CONFIG", "--effort", "-1"],
+        "--effort must be a finite weight >= 0, got \"-1\"",
+    );
+    refused(
+        s,
+        &["CONFIG", "--total-effort", "inf"],
+        "--total-effort must be a finite weight >= 0, got \"inf\"",
+    );
+    refused(s, &["CONFIG", "--effort", "nan"], "got \"nan\"");
+}
+
+#[test]
+fn help_prints_the_usage_and_exits_0() {
+    for (name, usage) in [
+        ("convergence", "CONFIG [ITERATIONS] [EVERY] [VAL]"),
+        ("stratified_constant", "CONFIG [TRAIN] [BINS] [GRID]"),
+    ] {
+        for flag in ["-h", "--help"] {
+            // Help wins over every other argument, even a missing config.
+            let out = run(name, &["/nonexistent/config.toml", flag]);
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            assert_eq!(out.status.code(), Some(0), "{name} {flag}");
+            assert!(stdout.contains(usage), "{name} {flag}: {stdout:?}");
+            assert!(out.stderr.is_empty(), "{name} {flag}");
+        }
+    }
+}
