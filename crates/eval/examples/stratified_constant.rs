@@ -19,7 +19,9 @@
 //!   a mean over hundreds of episodes. The constants are chosen twice: by the mean over
 //!   all training episodes, and by the mean over the avoidable ones.
 //! * Also printed: the mean training and test loss of every grid value, and the
-//!   per-episode best grid value on the test set (a hindsight oracle, not a method).
+//!   per-episode best grid value on the test set (a hindsight oracle, not a method), with
+//!   how much of its gain over the constant the largest single episode and the ten largest
+//!   carry (a heavy-tailed mean can be one outlier).
 //! * Each feature's line lists the bins' values `v` from the lowest quantile of the feature
 //!   to the highest, the test loss of the piecewise-constant poles, and the paired
 //!   difference to the one constant (mean +- standard error over the test episodes, and in
@@ -239,11 +241,11 @@ fn run() -> Result<(), BoxError> {
             col[col.len() / 2]
         );
     }
-    let oracle = ss
+    let per_episode: Vec<f64> = ss
         .iter()
         .map(|row| row.iter().map(|s| s.0).fold(f64::INFINITY, f64::min))
-        .sum::<f64>()
-        / ss.len() as f64;
+        .collect();
+    let oracle = per_episode.iter().sum::<f64>() / ss.len() as f64;
 
     let all: Vec<usize> = (0..train.len()).collect();
     let avoidable: Vec<usize> = all
@@ -270,6 +272,18 @@ fn run() -> Result<(), BoxError> {
             grid[g],
             100.0 * (oracle / b - 1.0)
         );
+        // How concentrated the oracle's gain is: a mean gain can be one outlier.
+        let mut gains: Vec<f64> = base.iter().zip(&per_episode).map(|(c, o)| c - o).collect();
+        let total: f64 = gains.iter().sum();
+        gains.sort_by(|a, b| b.total_cmp(a));
+        if total > 0.0 {
+            println!(
+                "  the oracle's gain over it: the largest single episode's is {:.0} % of the total, the 10 largest {:.0} %; median gain {:.3}",
+                100.0 * gains[0] / total,
+                100.0 * gains.iter().take(10).sum::<f64>() / total,
+                gains[gains.len() / 2]
+            );
+        }
         // Only features that differ between episodes and have the same length in all.
         for (q, name) in names.iter().enumerate() {
             if ft.iter().chain(&fs).any(|f| f.len() != names.len()) {

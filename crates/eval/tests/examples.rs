@@ -1,4 +1,5 @@
-//! The argument handling of the eval examples (`convergence`, `stratified_constant`): every
+//! The argument handling of the eval examples (`convergence`, `stratified_constant`,
+//! `state_feedback`): every
 //! bad argument exits 2 with a message naming it, before any training or evaluation runs;
 //! `-h` prints the usage and exits 0.
 //!
@@ -162,10 +163,71 @@ fn stratified_constant_refuses_bad_arguments_by_name() {
 }
 
 #[test]
+fn state_feedback_refuses_bad_arguments_and_other_systems() {
+    let s = "state_feedback";
+    refused(s, &[], "usage: state_feedback CONFIG");
+    refused(s, &["/nonexistent/config.toml"], "/nonexistent/config.toml");
+    refused(
+        s,
+        &["CONFIG", "x"],
+        "TRAIN must be a non-negative integer, got \"x\"",
+    );
+    refused(s, &["CONFIG", "0"], "TRAIN must be in 1..=100000, got 0");
+    refused(
+        s,
+        &["CONFIG", "100001"],
+        "TRAIN must be in 1..=100000, got 100001",
+    );
+    refused(
+        s,
+        &["CONFIG", "5", "extra"],
+        "unexpected argument \"extra\"",
+    );
+    for other in ["two_obstacles", "unicycle"] {
+        let config = format!(
+            "{}/../../configs/benchmark/{other}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        refused(
+            s,
+            &[&config],
+            "needs the planar double integrator (order = 2, 2D) with one ellipse obstacle",
+        );
+    }
+}
+
+#[test]
+fn state_feedback_reports_every_family_against_the_constant() {
+    // A small selection set; the example itself checks its simulator against the
+    // benchmark's rollout before it selects anything (an error otherwise).
+    let out = run("state_feedback", &["CONFIG", "4"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("4 training episodes, 200 test episodes"),
+        "{stdout}"
+    );
+    for line in [
+        "(the reference)",
+        "  braking envelope Braking {",
+        "  time to contact  Contact {",
+    ] {
+        assert!(stdout.contains(line), "{line:?} missing in {stdout}");
+    }
+    assert_eq!(stdout.matches("lower in ").count(), 2, "{stdout}");
+}
+
+#[test]
 fn help_prints_the_usage_and_exits_0() {
     for (name, usage) in [
         ("convergence", "CONFIG [ITERATIONS] [EVERY] [VAL]"),
         ("stratified_constant", "CONFIG [TRAIN] [BINS] [GRID]"),
+        ("state_feedback", "CONFIG [TRAIN]"),
     ] {
         for flag in ["-h", "--help"] {
             // Help wins over every other argument, even a missing config.
