@@ -58,6 +58,16 @@ pub fn run(args: &BenchmarkArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // The scenario files the protocol names are inputs too.
+    let files = cfg.input_files();
+    let inputs: Vec<(&str, &std::path::Path)> = files
+        .iter()
+        .map(|(name, path)| (name.as_str(), path.as_path()))
+        .collect();
+    if let Err(e) = check_out("--out", &args.out, true, &inputs) {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let bar = progress_bar();
     let result = {
         let mut cb = on_progress(&bar);

@@ -16,7 +16,7 @@ use std::process::ExitCode;
 use alphanet::AlphaNet;
 
 use crate::reproduce::{on_progress, progress_bar};
-use crate::util::{EXIT_VIOLATION, check_fresh, check_out};
+use crate::util::{EXIT_VIOLATION, check_fresh, check_out, model_poles};
 
 /// Arguments of `cargo xtask eval`.
 #[derive(clap::Args)]
@@ -67,6 +67,22 @@ pub fn run(args: &EvalArgs) -> ExitCode {
     };
     if let Err(e) = eval::protocol::check_net(&cfg, &net) {
         eprintln!("error: {}: {e}", args.model.display());
+        return ExitCode::from(2);
+    }
+    // The model's poles on every test episode, before anything runs: a model whose
+    // outputs overflow is bad input (exit 2), not a failure of the evaluation.
+    let checked = trainer::problem::problem(&cfg)
+        .map_err(|e| format!("{}: {e}", args.config.display()))
+        .and_then(|problem| {
+            let test = eval::protocol::test_set(&cfg).map_err(|e| e.to_string())?;
+            test.iter().enumerate().try_for_each(|(k, ep)| {
+                model_poles(&args.model, &*problem, &net, ep)
+                    .map(|_| ())
+                    .map_err(|e| format!("test episode {k}: {e}"))
+            })
+        });
+    if let Err(e) = checked {
+        eprintln!("error: {e}");
         return ExitCode::from(2);
     }
     let (optimum, constant) = match eval::Table1Config::embedded() {

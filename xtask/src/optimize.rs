@@ -98,16 +98,19 @@ fn optimize(args: &OptimizeArgs) -> Result<(String, bool), String> {
         })
         .map_err(|e| format!("--env: {m} obstacles: {e}"))?
     };
-    let settings = match &args.protocol {
-        Some(p) => eval::Table1Config::load(p)
-            .map_err(|e| e.to_string())?
-            .optimum()
-            .clone(),
-        None => eval::Table1Config::embedded()
-            .map_err(|e| e.to_string())?
-            .optimum()
-            .clone(),
-    };
+    let protocol = match &args.protocol {
+        Some(p) => eval::Table1Config::load(p),
+        None => eval::Table1Config::embedded(),
+    }
+    .map_err(|e| e.to_string())?;
+    // The scenario files the protocol names are inputs too (`--force` must not replace one).
+    let files = protocol.input_files();
+    let named: Vec<(&str, &std::path::Path)> = files
+        .iter()
+        .map(|(name, p)| (name.as_str(), p.as_path()))
+        .collect();
+    check_out("--out", &args.out, false, &named)?;
+    let settings = protocol.optimum().clone();
     let problem = problem(&cfg).map_err(|e| e.to_string())?;
     let mut envs = Vec::with_capacity(m);
     for (j, text) in args.envs.iter().enumerate() {

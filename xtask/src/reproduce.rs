@@ -115,7 +115,13 @@ fn run(config: Option<&Path>, out: &Path, force: bool, paper: bool) -> ExitCode 
             return ExitCode::from(2);
         }
     };
-    let inputs: Vec<(&str, &Path)> = config.iter().map(|c| ("--config", *c)).collect();
+    // The protocol file and the scenario files it names.
+    let files = cfg.input_files();
+    let inputs: Vec<(&str, &Path)> = config
+        .iter()
+        .map(|c| ("--config", *c))
+        .chain(files.iter().map(|(name, p)| (name.as_str(), p.as_path())))
+        .collect();
     if let Err(e) = crate::util::check_out("--out", out, true, &inputs)
         .and_then(|()| crate::util::check_fresh("--out", out, force))
     {

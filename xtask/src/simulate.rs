@@ -22,11 +22,11 @@ use std::process::ExitCode;
 
 use alphanet::AlphaNet;
 use trainer::Config;
-use trainer::problem::{Problem, net_poles, problem};
+use trainer::problem::{Problem, problem};
 use trainer::rollout::QpKind;
 use trainer::sampler::Episode;
 
-use crate::util::{EXIT_VIOLATION, check_new_file, check_out, fail, parse_list};
+use crate::util::{EXIT_VIOLATION, check_new_file, check_out, fail, model_poles, parse_list};
 
 /// Flags of `cargo xtask simulate`.
 #[derive(clap::Args, Debug)]
@@ -109,10 +109,7 @@ fn poles(
         (Some(path), _) => {
             let net = AlphaNet::load_json(path).map_err(|e| e.to_string())?;
             trainer::train::check_net(cfg, &net).map_err(|e| format!("{}: {e}", path.display()))?;
-            let mut ws: Vec<_> = (0..m).map(|_| net.workspace()).collect();
-            let mut p = vec![0.0; m * r];
-            net_poles(problem, &net, episode, &mut ws, &mut p).map_err(|e| e.to_string())?;
-            Ok(p)
+            model_poles(path, problem, &net, episode)
         }
         (None, Some(text)) => {
             let p = parse_list("--p", text)?;

@@ -76,6 +76,7 @@ fn prepare(args: &TrainArgs) -> Result<(Config, TrainState, PathBuf), String> {
             None => ck_cfg,
         };
         state.check_fits(&cfg).map_err(|e| e.to_string())?;
+        trainer::train::check_log(&files.log, state.iteration).map_err(|e| e.to_string())?;
         return Ok((cfg, state, dir.clone()));
     }
     let Some(out) = args.out.clone() else {
@@ -85,6 +86,12 @@ fn prepare(args: &TrainArgs) -> Result<(Config, TrainState, PathBuf), String> {
         return Err("train needs --config FILE".to_owned());
     };
     check_out("--out", &out, true, &[("--config", config.as_path())])?;
+    if out.exists() && !out.is_dir() {
+        return Err(format!(
+            "--out {} is an existing file, not a run directory (choose another path)",
+            out.display()
+        ));
+    }
     let files = RunFiles::in_dir(&out);
     if !args.force
         && let Some(existing) = files.all().into_iter().find(|p| p.exists())

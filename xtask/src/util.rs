@@ -11,18 +11,27 @@ pub fn fail(msg: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(2)
 }
 
-/// Parses `"1.0,-2,3e-1"` into numbers; `what` names the flag in the error.
+/// Parses `"1.0,-2,3e-1"` into numbers; `what` names the flag in the error. Every number
+/// must be finite and at most `trainer::config::MAX_PARAMETER` (1e12) in absolute value
+/// (ellipse weights `l = 1 / a^2` up to 1e12 are obstacles of semi-axis 1e-6; beyond the
+/// bound the filter's squares and products of states, parameters and poles leave the range
+/// of f64).
 pub fn parse_list(what: &str, text: &str) -> Result<Vec<f64>, String> {
+    let max = trainer::config::MAX_PARAMETER;
     text.split(',')
         .map(|s| {
             let s = s.trim();
             let v: f64 = s
                 .parse()
                 .map_err(|_| format!("{what}: `{s}` is not a number (in `{text}`)"))?;
-            if v.is_finite() {
-                Ok(v)
-            } else {
+            if !v.is_finite() {
                 Err(format!("{what}: `{s}` is not finite (in `{text}`)"))
+            } else if v.abs() > max {
+                Err(format!(
+                    "{what}: `{s}` is beyond {max:e} in absolute value (in `{text}`)"
+                ))
+            } else {
+                Ok(v)
             }
         })
         .collect()
@@ -149,4 +158,32 @@ pub fn check_fresh(flag: &str, out: &std::path::Path, force: bool) -> Result<(),
         )),
         None => Ok(()),
     }
+}
+
+/// The alpha-net's poles for `episode` (`m x r`), refused (naming `model`) when they or
+/// their ECBF gains `K_alpha` (the coefficients of `prod (s + p_i)`) are not finite numbers:
+/// a model whose outputs overflow is bad input, like `--p` poles that do.
+pub fn model_poles(
+    model: &std::path::Path,
+    problem: &dyn trainer::problem::Problem,
+    net: &alphanet::AlphaNet,
+    episode: &trainer::sampler::Episode,
+) -> Result<Vec<f64>, String> {
+    let r = problem.config().order();
+    let m = episode.envs.len();
+    let mut ws: Vec<_> = (0..m).map(|_| net.workspace()).collect();
+    let mut p = vec![0.0; m * r];
+    trainer::problem::net_poles(problem, net, episode, &mut ws, &mut p)
+        .map_err(|e| format!("--model {}: {e}", model.display()))?;
+    for (j, row) in p.chunks_exact(r).enumerate() {
+        let finite = ecbf::k_alpha(row).is_ok_and(|k| k[..r].iter().all(|v| v.is_finite()));
+        if !finite {
+            return Err(format!(
+                "--model {}: its poles {row:?} for obstacle #{} give ECBF gains beyond the range of f64",
+                model.display(),
+                j + 1
+            ));
+        }
+    }
+    Ok(p)
 }

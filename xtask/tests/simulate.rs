@@ -434,7 +434,7 @@ fn simulate_rejects_bad_input_and_writes_nothing() {
         (
             &di,
             &["--p=1e300,1e300", env, x0],
-            &["--p: the poles `1e300,1e300` give an ECBF gain k1 = inf beyond the range of f64"],
+            &["--p: `1e300` is beyond 1e12 in absolute value (in `1e300,1e300`)"],
         ),
         (
             &di,

@@ -132,6 +132,8 @@ fn yes() -> bool {
 pub struct BenchmarkConfig {
     raw: RawBenchmarkConfig,
     scenarios: Vec<(trainer::Config, Option<trainer::Config>)>,
+    /// The directory of the scenario paths (`None`: the embedded configs).
+    base: Option<PathBuf>,
 }
 
 fn load_scenario(base: Option<&Path>, path: &Path, what: &str) -> Result<trainer::Config> {
@@ -230,7 +232,28 @@ impl BenchmarkConfig {
             };
             scenarios.push((cfg, reference));
         }
-        Ok(Self { raw, scenarios })
+        Ok(Self {
+            raw,
+            scenarios,
+            base: base.map(Path::to_path_buf),
+        })
+    }
+
+    /// The files the protocol read besides itself: every scenario's config and reference
+    /// config, each with the field that names it (none for the embedded protocol). An
+    /// output directory must not contain them.
+    pub fn input_files(&self) -> Vec<(String, PathBuf)> {
+        let Some(base) = &self.base else {
+            return Vec::new();
+        };
+        let mut out = Vec::new();
+        for (i, s) in self.raw.scenarios.iter().enumerate() {
+            out.push((format!("scenarios[{i}].config"), base.join(&s.config)));
+            if let Some(r) = &s.reference {
+                out.push((format!("scenarios[{i}].reference"), base.join(r)));
+            }
+        }
+        out
     }
 
     /// The document as parsed.

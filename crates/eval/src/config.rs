@@ -260,11 +260,19 @@ fn invalid(field: &str, value: impl std::fmt::Display, reason: &str) -> Error {
 /// # Errors
 /// [`Error::Config`] naming the field.
 pub fn validate_search(o: &OptimumConfig, c: &ConstantConfig) -> Result<()> {
+    // Poles, step sizes and learning rates: positive and at most the configs' magnitude
+    // bound (beyond it the gains `K_alpha`, products of the poles, leave the range of f64).
     let positive = |field: &str, v: f64| {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
+        if !(v.is_finite() && v > 0.0) {
             Err(invalid(field, v, "must be finite and positive"))
+        } else if v > trainer::config::MAX_MAGNITUDE {
+            Err(invalid(
+                field,
+                v,
+                &format!("must be at most {:e}", trainer::config::MAX_MAGNITUDE),
+            ))
+        } else {
+            Ok(())
         }
     };
     let at_most = |field: &str, v: usize, max: usize| {
@@ -494,6 +502,21 @@ impl Table1Config {
     /// The document as parsed.
     pub fn raw(&self) -> &RawTable1Config {
         &self.raw
+    }
+
+    /// The scenario config files the protocol read besides itself, each with the field that
+    /// names it (`scenarios.NAME`; embedded scenarios read none). An output directory must
+    /// not contain them.
+    pub fn input_files(&self) -> Vec<(String, PathBuf)> {
+        Scenario::ALL
+            .iter()
+            .filter_map(|&s| {
+                self.raw
+                    .scenarios
+                    .get(s)
+                    .map(|p| (format!("scenarios.{}", s.name()), self.base_dir.join(p)))
+            })
+            .collect()
     }
 
     /// The resolved config of a scenario (overrides applied, validated).

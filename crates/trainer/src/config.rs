@@ -19,7 +19,13 @@
 //! * `[ecbf]`, `[net]`, `[train]`, `[eval]`.
 //!
 //! Sizes are bounded (documented constants below) so that no file can make the programs
-//! allocate without limit or loop forever.
+//! allocate without limit or loop forever. Magnitudes are bounded too, so that no accepted
+//! value overflows the filter's arithmetic later (squares of positions, products of gains):
+//! positions, velocities, lengths, angles, margins and controller gains are at most
+//! [`MAX_MAGNITUDE`] in absolute value, the ellipse weights `l` are in
+//! `[MIN_WEIGHT, MAX_PARAMETER]`, and weights and scales (LQR and loss weights, `zeta`,
+//! `lambda_delta`, `dt_ref`, the drag's `sigma`) are 0 where allowed or in
+//! `[MIN_WEIGHT, MAX_WEIGHT]`.
 
 use std::path::Path;
 
@@ -44,6 +50,19 @@ pub const MAX_ENVS: usize = 100_000;
 pub const MAX_EXPERIMENTS: usize = 1_000_000;
 /// Largest `env.max_rejections`.
 pub const MAX_REJECTIONS: usize = 1_000_000;
+/// Largest absolute value of a position, velocity, length, angle, margin or gain.
+pub const MAX_MAGNITUDE: f64 = 1e6;
+/// Largest ellipse or ellipsoid weight `l = 1 / a^2` (semi-axes down to 1e-6), and the
+/// bound on every number of a command-line list (`--env`, `--x0`, `--p`).
+pub const MAX_PARAMETER: f64 = 1e12;
+/// Smallest positive weight or scale.
+pub const MIN_WEIGHT: f64 = 1e-9;
+/// Largest weight or scale.
+pub const MAX_WEIGHT: f64 = 1e9;
+/// Largest `net.init_scale`.
+pub const MAX_INIT_SCALE: f64 = 1e3;
+/// Shortest half-plane normal.
+pub const MIN_NORMAL: f64 = 1e-6;
 
 /// Which system.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -556,6 +575,75 @@ fn finite(field: &str, v: f64) -> Result<f64> {
     }
 }
 
+/// `v` for a message: scientific notation when plain digits would be long (`1e308`, not
+/// 309 digits).
+fn num(v: f64) -> String {
+    if v != 0.0 && !(1e-5..1e7).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
+/// Finite with `|v| <= max`.
+fn bounded(field: &str, v: f64, max: f64) -> Result<f64> {
+    finite(field, v)?;
+    if v.abs() <= max {
+        Ok(v)
+    } else {
+        Err(invalid(
+            field,
+            num(v),
+            &format!("must be at most {max:e} in absolute value"),
+        ))
+    }
+}
+
+/// Finite with `|v| <= MAX_MAGNITUDE`.
+fn magnitude(field: &str, v: f64) -> Result<f64> {
+    bounded(field, v, MAX_MAGNITUDE)
+}
+
+fn magnitude_all(field: &str, v: &[f64]) -> Result<()> {
+    for (i, &x) in v.iter().enumerate() {
+        magnitude(&format!("{field}[{i}]"), x)?;
+    }
+    Ok(())
+}
+
+/// In `[lo, hi]`.
+fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
+    finite(field, v)?;
+    if (lo..=hi).contains(&v) {
+        Ok(v)
+    } else {
+        Err(invalid(
+            field,
+            num(v),
+            &format!("must be in [{lo:e}, {hi:e}]"),
+        ))
+    }
+}
+
+/// In `[MIN_WEIGHT, MAX_WEIGHT]`, or 0 when `allow_zero`.
+fn weight(field: &str, v: f64, allow_zero: bool) -> Result<f64> {
+    finite(field, v)?;
+    if (allow_zero && v == 0.0) || (MIN_WEIGHT..=MAX_WEIGHT).contains(&v) {
+        Ok(v)
+    } else {
+        let range = format!("[{MIN_WEIGHT:e}, {MAX_WEIGHT:e}]");
+        Err(invalid(
+            field,
+            num(v),
+            &if allow_zero {
+                format!("must be 0 or in {range}")
+            } else {
+                format!("must be in {range}")
+            },
+        ))
+    }
+}
+
 fn positive(field: &str, v: f64) -> Result<f64> {
     finite(field, v)?;
     if v > 0.0 {
@@ -594,13 +682,6 @@ fn exact_len(field: &str, v: &[f64], len: usize) -> Result<()> {
     }
 }
 
-fn finite_all(field: &str, v: &[f64]) -> Result<()> {
-    for (i, &x) in v.iter().enumerate() {
-        finite(&format!("{field}[{i}]"), x)?;
-    }
-    Ok(())
-}
-
 fn diag(field: &str, v: &[f64], len: usize, allow_zero: bool) -> Result<Vec<f64>> {
     let out = match v.len() {
         1 => vec![v[0]; len],
@@ -614,12 +695,7 @@ fn diag(field: &str, v: &[f64], len: usize, allow_zero: bool) -> Result<Vec<f64>
         }
     };
     for (i, &x) in out.iter().enumerate() {
-        let name = format!("{field}[{i}]");
-        if allow_zero {
-            non_negative(&name, x)?;
-        } else {
-            positive(&name, x)?;
-        }
+        weight(&format!("{field}[{i}]"), x, allow_zero)?;
     }
     Ok(out)
 }
@@ -715,14 +791,18 @@ fn check_obstacle(j: usize, o: &ObstacleConfig, pos_dim: usize) -> Result<ShapeK
         ));
     }
     exact_len(&f("center_mean"), &o.center_mean, pos_dim)?;
-    finite_all(&f("center_mean"), &o.center_mean)?;
+    magnitude_all(&f("center_mean"), &o.center_mean)?;
     non_negative(&f("center_std"), o.center_std)?;
+    magnitude(&f("center_std"), o.center_std)?;
     match kind {
         ShapeKind::Ellipse | ShapeKind::Ellipsoid => {
-            finite(&f("l_mean"), o.l_mean)?;
+            // The weights `l = 1 / a^2`: semi-axes from 1e-6 (l = MAX_PARAMETER, the bound
+            // of `--env` values too) to about 3e4 (l = MIN_WEIGHT).
+            bounded(&f("l_mean"), o.l_mean, MAX_PARAMETER)?;
             non_negative(&f("l_std"), o.l_std)?;
-            positive(&f("l_min"), o.l_min)?;
-            positive(&f("l_max"), o.l_max)?;
+            bounded(&f("l_std"), o.l_std, MAX_PARAMETER)?;
+            in_range(&f("l_min"), o.l_min, MIN_WEIGHT, MAX_PARAMETER)?;
+            in_range(&f("l_max"), o.l_max, MIN_WEIGHT, MAX_PARAMETER)?;
             if o.l_min > o.l_max {
                 return Err(invalid(
                     &f("l_max"),
@@ -730,14 +810,16 @@ fn check_obstacle(j: usize, o: &ObstacleConfig, pos_dim: usize) -> Result<ShapeK
                     &format!("must be >= l_min = {}", o.l_min),
                 ));
             }
-            finite(&f("theta_mean"), o.theta_mean)?;
+            magnitude(&f("theta_mean"), o.theta_mean)?;
             non_negative(&f("theta_std"), o.theta_std)?;
+            magnitude(&f("theta_std"), o.theta_std)?;
         }
         ShapeKind::Circle | ShapeKind::Sphere => {
-            finite(&f("radius_mean"), o.radius_mean)?;
+            magnitude(&f("radius_mean"), o.radius_mean)?;
             non_negative(&f("radius_std"), o.radius_std)?;
+            magnitude(&f("radius_std"), o.radius_std)?;
             positive(&f("radius_min"), o.radius_min)?;
-            positive(&f("radius_max"), o.radius_max)?;
+            magnitude(&f("radius_max"), o.radius_max)?;
             if o.radius_min > o.radius_max {
                 return Err(invalid(
                     &f("radius_max"),
@@ -748,19 +830,21 @@ fn check_obstacle(j: usize, o: &ObstacleConfig, pos_dim: usize) -> Result<ShapeK
         }
         ShapeKind::HalfPlane | ShapeKind::HalfSpace => {
             exact_len(&f("normal"), &o.normal, pos_dim)?;
-            finite_all(&f("normal"), &o.normal)?;
-            if o.normal.iter().all(|v| *v == 0.0) {
+            magnitude_all(&f("normal"), &o.normal)?;
+            let norm = o.normal.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if norm < MIN_NORMAL {
                 return Err(invalid(
                     &f("normal"),
                     format!("{:?}", o.normal),
-                    "must not be zero",
+                    &format!("its length must be at least {MIN_NORMAL:e}"),
                 ));
             }
-            finite(&f("offset_mean"), o.offset_mean)?;
+            magnitude(&f("offset_mean"), o.offset_mean)?;
             non_negative(&f("offset_std"), o.offset_std)?;
+            magnitude(&f("offset_std"), o.offset_std)?;
         }
         ShapeKind::Polygon => {
-            finite_all(&f("vertices"), &o.vertices)?;
+            magnitude_all(&f("vertices"), &o.vertices)?;
             ecbf::ConvexPolygon::new(&o.vertices, ecbf::DEFAULT_KAPPA).map_err(|e| {
                 invalid(&f("vertices"), format!("{:?}", o.vertices), &e.to_string())
             })?;
@@ -839,6 +923,11 @@ impl Config {
                     if hi[i].is_nan() || hi[i] == f64::NEG_INFINITY {
                         return Err(invalid(&format!("system.u_max[{i}]"), hi[i], numbers));
                     }
+                    for (name, v) in [("u_min", lo[i]), ("u_max", hi[i])] {
+                        if v.is_finite() {
+                            magnitude(&format!("system.{name}[{i}]"), v)?;
+                        }
+                    }
                     if lo[i] > hi[i] {
                         return Err(invalid(
                             &format!("system.u_max[{i}]"),
@@ -853,8 +942,10 @@ impl Config {
         let d = &raw.system.drag;
         if spec == (SystemSpec::Drag { dim: s.dim }) {
             non_negative("system.drag.c_lin", d.c_lin)?;
+            magnitude("system.drag.c_lin", d.c_lin)?;
             non_negative("system.drag.c_quad", d.c_quad)?;
-            positive("system.drag.sigma", d.sigma)?;
+            magnitude("system.drag.c_quad", d.c_quad)?;
+            weight("system.drag.sigma", d.sigma, false)?;
         }
         let controller = match (raw.controller.kind, spec) {
             (None, SystemSpec::Unicycle)
@@ -882,12 +973,13 @@ impl Config {
                 ("rho", c.rho),
             ] {
                 positive(&format!("controller.{name}"), v)?;
+                magnitude(&format!("controller.{name}"), v)?;
             }
         }
 
         let t = &raw.task;
         exact_len("task.goal", &t.goal, k)?;
-        finite_all("task.goal", &t.goal)?;
+        magnitude_all("task.goal", &t.goal)?;
         let box_len = t.start_low.len();
         if box_len != k && box_len != n {
             return Err(invalid(
@@ -898,8 +990,8 @@ impl Config {
         }
         exact_len("task.start_high", &t.start_high, box_len)?;
         for i in 0..box_len {
-            finite(&format!("task.start_low[{i}]"), t.start_low[i])?;
-            finite(&format!("task.start_high[{i}]"), t.start_high[i])?;
+            magnitude(&format!("task.start_low[{i}]"), t.start_low[i])?;
+            magnitude(&format!("task.start_high[{i}]"), t.start_high[i])?;
             if t.start_low[i] > t.start_high[i] {
                 return Err(invalid(
                     &format!("task.start_high[{i}]"),
@@ -914,7 +1006,7 @@ impl Config {
         start_high[..box_len].copy_from_slice(&t.start_high);
         positive("task.dt", t.dt)?;
         positive("task.horizon", t.horizon)?;
-        positive("task.dt_ref", t.dt_ref)?;
+        weight("task.dt_ref", t.dt_ref, false)?;
         let steps_f = (t.horizon / t.dt).round();
         if !(1.0..=MAX_STEPS as f64).contains(&steps_f) {
             return Err(invalid(
@@ -928,6 +1020,13 @@ impl Config {
         }
         let steps = steps_f as usize;
         let q_lqr = diag("task.q_lqr", &t.q_lqr, n, true)?;
+        if q_lqr.iter().all(|&q| q == 0.0) {
+            return Err(invalid(
+                "task.q_lqr",
+                format!("{:?}", t.q_lqr),
+                "needs a positive entry (with Q = 0 the LQR has no stabilising solution)",
+            ));
+        }
         let r_lqr = diag("task.r_lqr", &t.r_lqr, m, false)?;
         let loss_weights = diag("task.loss_weights", &t.loss_weights, n, true)?;
 
@@ -971,7 +1070,9 @@ impl Config {
 
         let c = &raw.ecbf;
         positive("ecbf.eps", c.eps)?;
+        magnitude("ecbf.eps", c.eps)?;
         non_negative("ecbf.h_margin", c.h_margin)?;
+        magnitude("ecbf.h_margin", c.h_margin)?;
         if c.h_margin >= e.min_h_start_goal && e.min_h_start_goal > 0.0 {
             return Err(invalid(
                 "ecbf.h_margin",
@@ -982,9 +1083,21 @@ impl Config {
                 ),
             ));
         }
-        positive("ecbf.zeta", c.zeta)?;
+        weight("ecbf.zeta", c.zeta, false)?;
         positive("ecbf.pole_cap_dt", c.pole_cap_dt)?;
-        non_negative("ecbf.lambda_delta", c.lambda_delta)?;
+        magnitude("ecbf.pole_cap_dt", c.pole_cap_dt)?;
+        if !matches!(spec, SystemSpec::Integrator { .. }) && c.pole_cap_dt / t.dt <= c.eps {
+            return Err(invalid(
+                "ecbf.pole_cap_dt",
+                num(c.pole_cap_dt),
+                &format!(
+                    "caps the poles at pole_cap_dt / dt = {}, not above the validity margin ecbf.eps = {}: no pole vector would be admissible",
+                    num(c.pole_cap_dt / t.dt),
+                    num(c.eps)
+                ),
+            ));
+        }
+        weight("ecbf.lambda_delta", c.lambda_delta, true)?;
 
         let net = &raw.net;
         if let Some(i) = net.hidden.iter().position(|&h| h == 0) {
@@ -999,6 +1112,13 @@ impl Config {
             at_most(&format!("net.hidden[{i}]"), h, alphanet::MAX_LAYER_SIZE)?;
         }
         positive("net.init_scale", net.init_scale)?;
+        if net.init_scale > MAX_INIT_SCALE {
+            return Err(invalid(
+                "net.init_scale",
+                num(net.init_scale),
+                &format!("must be at most {MAX_INIT_SCALE:e}"),
+            ));
+        }
 
         let tr = &raw.train;
         if tr.envs == 0 {
@@ -1037,6 +1157,7 @@ impl Config {
             ));
         }
         non_negative("eval.random_width", ev.random_width)?;
+        magnitude("eval.random_width", ev.random_width)?;
 
         Ok(Self {
             raw,

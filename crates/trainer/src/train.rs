@@ -543,6 +543,7 @@ pub fn train(
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         cleanup_stale_temps(dir)?;
         write_atomic(&f.config, cfg.to_toml().as_bytes())?;
+        check_log(&f.log, state.iteration)?;
         trim_log(&f.log, state.iteration)?;
         log = Some(
             OpenOptions::new()
@@ -571,6 +572,57 @@ pub fn train(
         state.net.save_json(&f.model)?;
     }
     Ok((state, reports))
+}
+
+/// Checks that the log of a run resumed at `iteration` holds every iteration before it:
+/// one report per line for iterations `0, 1, ..., iteration - 1`, in order, followed by any
+/// lines of later iterations (written after the checkpoint; the resumed run rewrites them)
+/// and at most one incomplete last line (a kill in the middle of a write).
+///
+/// # Errors
+/// [`Error::Io`] naming the log for a missing file (`iteration > 0`), a gap, a line out
+/// of order or an unreadable line before the last.
+pub fn check_log(path: &Path, iteration: usize) -> Result<()> {
+    let bad = |message: String| Error::Io {
+        path: path.display().to_string(),
+        message,
+    };
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(_) if iteration == 0 => return Ok(()),
+        Err(e) => {
+            return Err(bad(format!(
+                "{e}: the checkpoint is at iteration {iteration}, so the log of iterations 0..{iteration} is lost (start the run again with --force)"
+            )));
+        }
+    };
+    let lines: Vec<&str> = text.lines().collect();
+    let mut next = 0;
+    for (k, line) in lines.iter().enumerate() {
+        let Ok(rep) = serde_json::from_str::<IterationReport>(line) else {
+            if k + 1 == lines.len() && !text.ends_with('\n') {
+                break; // the incomplete last line of a killed write
+            }
+            return Err(bad(format!("line {} is not an iteration report", k + 1)));
+        };
+        if rep.iteration >= iteration {
+            continue;
+        }
+        if rep.iteration != next {
+            return Err(bad(format!(
+                "line {} holds iteration {} where iteration {next} was expected: the log was truncated or edited (the checkpoint is at iteration {iteration}; start the run again with --force)",
+                k + 1,
+                rep.iteration
+            )));
+        }
+        next += 1;
+    }
+    if next != iteration {
+        return Err(bad(format!(
+            "the log ends at iteration {next}, the checkpoint is at iteration {iteration}: the log was truncated (start the run again with --force)"
+        )));
+    }
+    Ok(())
 }
 
 /// Keeps only the log lines of iterations before `iteration` (a resumed run rewrites the

@@ -422,7 +422,7 @@ fn unicycle_and_drag_fields() {
         "[system]\nkind = \"drag\"\n[system.drag]\nsigma = 0.0\n",
         "system.drag.sigma",
         "0",
-        "must be positive",
+        "must be in [1e-9, 1e9]",
     );
     refuses(
         "[system]\nkind = \"drag\"\n[system.drag]\nc_lin = -0.5\n",
@@ -710,7 +710,7 @@ fn obstacle_fields() {
         &format!("{BASE}[[env.obstacles]]\nl_min = -1.0\n"),
         "env.obstacles[0].l_min",
         "-1",
-        "must be positive",
+        "must be in [1e-9, 1e12]",
     );
     refuses(
         &format!("{BASE}[[env.obstacles]]\ncenter_std = -0.1\n"),
@@ -742,7 +742,7 @@ fn obstacle_fields() {
         &format!("{BASE}[[env.obstacles]]\nshape = \"half_plane\"\nnormal = [0.0, 0.0]\n"),
         "env.obstacles[0].normal",
         "[0.0, 0.0]",
-        "must not be zero",
+        "its length must be at least 1e-6",
     );
     refuses(
         &format!("{BASE}[[env.obstacles]]\nshape = \"half_plane\"\nnormal = [0.0, 1.0, 0.0]\n"),
@@ -852,13 +852,13 @@ fn lqr_and_loss_weights() {
         &format!("{BASE}[task]\nr_lqr = [0.0]\n"),
         "task.r_lqr[0]",
         "0",
-        "must be positive",
+        "must be in [1e-9, 1e9]",
     );
     refuses(
         &format!("{BASE}[task]\nq_lqr = [-1.0]\n"),
         "task.q_lqr[0]",
         "-1",
-        "must be non-negative",
+        "must be 0 or in [1e-9, 1e9]",
     );
     refuses(
         &format!("{BASE}[task]\nloss_weights = [1.0, 2.0]\n"),
@@ -870,7 +870,7 @@ fn lqr_and_loss_weights() {
         &format!("{BASE}[task]\nloss_weights = [1.0, 1.0, -2.0, 1.0]\n"),
         "task.loss_weights[2]",
         "-2",
-        "must be non-negative",
+        "must be 0 or in [1e-9, 1e9]",
     );
     let broadcast = common::toml(&format!("{BASE}[task]\nloss_weights = [0.5]\n"));
     assert_eq!(broadcast.loss_weights(), [0.5; 4]);
@@ -1107,4 +1107,157 @@ fn plant_settings_of_the_wrong_dimension_are_refused() {
     );
     let ok = trainer::problem::plant_settings::<4>(&cfg).unwrap();
     assert_eq!((ok.steps, ok.r, ok.limits), (400, 2, None));
+}
+
+#[test]
+fn magnitudes_beyond_the_documented_bounds() {
+    // Values that passed "finite" before, and then overflowed the filter's arithmetic (a
+    // start box of width inf panicked in the sampler; the others failed mid-training with
+    // an internal name): each is refused by its field.
+    let mag = "must be at most 1e6 in absolute value";
+    let weights = "must be in [1e-9, 1e9]";
+    let weights0 = "must be 0 or in [1e-9, 1e9]";
+    for (toml, field, value, reason) in [
+        (
+            "[task]\nstart_low = [-1e308, -1e308]\nstart_high = [1e308, 1e308]\n",
+            "task.start_low[0]",
+            "-1e308",
+            mag,
+        ),
+        (
+            "[task]\nstart_high = [1e7, 0.2]\n",
+            "task.start_high[0]",
+            "1e7",
+            mag,
+        ),
+        (
+            "[task]\ngoal = [1e308, 0.0]\n",
+            "task.goal[0]",
+            "1e308",
+            mag,
+        ),
+        (
+            "[task]\ndt_ref = 5e-324\n",
+            "task.dt_ref",
+            "5e-324",
+            weights,
+        ),
+        (
+            "[task]\nloss_weights = [1e308]\n",
+            "task.loss_weights[0]",
+            "1e308",
+            weights0,
+        ),
+        (
+            "[task]\nq_lqr = [1e-308]\n",
+            "task.q_lqr[0]",
+            "1e-308",
+            weights0,
+        ),
+        (
+            "[task]\nr_lqr = [1e300]\n",
+            "task.r_lqr[0]",
+            "1e300",
+            weights,
+        ),
+        ("[ecbf]\neps = 1e308\n", "ecbf.eps", "1e308", mag),
+        ("[ecbf]\nzeta = 5e-324\n", "ecbf.zeta", "5e-324", weights),
+        (
+            "[ecbf]\nlambda_delta = 1e308\n",
+            "ecbf.lambda_delta",
+            "1e308",
+            weights0,
+        ),
+        ("[ecbf]\nh_margin = 1e7\n", "ecbf.h_margin", "1e7", mag),
+        (
+            "[net]\ninit_scale = 1e308\n",
+            "net.init_scale",
+            "1e308",
+            "must be at most 1e3",
+        ),
+        (
+            "[eval]\nrandom_width = 1e308\n",
+            "eval.random_width",
+            "1e308",
+            mag,
+        ),
+        (
+            "[[env.obstacles]]\ncenter_mean = [1e308, 0.0]\n",
+            "env.obstacles[0].center_mean[0]",
+            "1e308",
+            mag,
+        ),
+        (
+            "[[env.obstacles]]\ncenter_std = 1e308\n",
+            "env.obstacles[0].center_std",
+            "1e308",
+            mag,
+        ),
+        (
+            "[[env.obstacles]]\ntheta_mean = 1e308\n",
+            "env.obstacles[0].theta_mean",
+            "1e308",
+            mag,
+        ),
+        (
+            "[[env.obstacles]]\nl_mean = 1e300\n",
+            "env.obstacles[0].l_mean",
+            "1e300",
+            "must be at most 1e12 in absolute value",
+        ),
+        (
+            "[[env.obstacles]]\nl_max = 1e308\n",
+            "env.obstacles[0].l_max",
+            "1e308",
+            "must be in [1e-9, 1e12]",
+        ),
+        (
+            "[[env.obstacles]]\nshape = \"circle\"\nradius_max = 1e200\n",
+            "env.obstacles[0].radius_max",
+            "1e200",
+            mag,
+        ),
+        (
+            "[system]\nu_min = [-3.0, -3.0]\nu_max = [1e308, 3.0]\n",
+            "system.u_max[0]",
+            "1e308",
+            mag,
+        ),
+    ] {
+        // `[system]` sections replace the base's.
+        let doc = if toml.starts_with("[system]") {
+            format!("[system]\norder = 2\n{}", &toml["[system]\n".len()..])
+        } else {
+            format!("{BASE}{toml}")
+        };
+        refuses(&doc, field, value, reason);
+    }
+    // Infinite limits still mean "no limit on that side".
+    let one_sided = "[system]\norder = 2\nu_min = [-3.0, -inf]\nu_max = [inf, 3.0]\n";
+    assert!(common::toml(one_sided).limits().is_some());
+    // At the bounds: accepted.
+    let edge = common::toml(&format!(
+        "{BASE}[task]\ngoal = [1e6, -1e6]\nq_lqr = [1e9, 1e-9, 0.0, 1.0]\n[ecbf]\nzeta = 1e-9\nlambda_delta = 1e9\n"
+    ));
+    assert_eq!(edge.task().goal, vec![1e6, -1e6]);
+    refuses(
+        &format!("{BASE}[task]\nq_lqr = [0.0]\n"),
+        "task.q_lqr",
+        "[0.0]",
+        "needs a positive entry (with Q = 0 the LQR has no stabilising solution)",
+    );
+    refuses(
+        &format!("{BASE}[[env.obstacles]]\nshape = \"half_plane\"\nnormal = [1e-308, 0.0]\n"),
+        "env.obstacles[0].normal",
+        "[1e-308, 0.0]",
+        "its length must be at least 1e-6",
+    );
+    // A pole cap at or below the validity margin admits no pole vector (the sampler gave
+    // up and blamed env.min_h_start_goal).
+    refuses(
+        &format!("{}[ecbf]\npole_cap_dt = 1e-9\n", common::UNICYCLE),
+        "ecbf.pole_cap_dt",
+        "1e-9",
+        "caps the poles at pole_cap_dt / dt = 5.0000000000000004e-8, not above the validity margin ecbf.eps = 0.1: no pole vector would be admissible",
+    );
 }
