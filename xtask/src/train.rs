@@ -53,6 +53,14 @@ fn normalised(cfg: &Config, n: usize) -> Result<String, String> {
 }
 
 fn prepare(args: &TrainArgs) -> Result<(Config, TrainState, PathBuf), String> {
+    let (cfg, state, out) = prepare_files(args)?;
+    // The plant and its LQR, built once before anything is written: a config whose LQR
+    // has no solution (weights of wildly different scales) is bad input.
+    trainer::problem::problem(&cfg).map_err(|e| format!("the config's plant: {e}"))?;
+    Ok((cfg, state, out))
+}
+
+fn prepare_files(args: &TrainArgs) -> Result<(Config, TrainState, PathBuf), String> {
     if let Some(dir) = &args.resume {
         if args.envs.is_some() || args.seed.is_some() {
             return Err("--envs and --seed cannot change a run being resumed".to_owned());
@@ -174,6 +182,13 @@ pub fn run(args: &TrainArgs) -> ExitCode {
                 );
             }
             ExitCode::SUCCESS
+        }
+        // The sampler giving up is a property of the config (its field is named).
+        Err(e @ trainer::Error::Config { .. }) => fail(e),
+        Err(trainer::Error::Iteration { source, .. })
+            if matches!(*source, trainer::Error::Config { .. }) =>
+        {
+            fail(source)
         }
         Err(e) => {
             eprintln!("error: {e}");

@@ -131,6 +131,16 @@ pub fn check_new_file(flag: &str, out: &std::path::Path, force: bool) -> Result<
             out.display()
         ));
     }
+    // Outputs are written to a temporary file and renamed over the target: a device, pipe
+    // or socket there would be replaced by a regular file, not written into.
+    if let Ok(meta) = std::fs::metadata(out)
+        && !meta.is_file()
+    {
+        return Err(format!(
+            "{flag} {} is not a regular file (a device, pipe or socket is not replaced)",
+            out.display()
+        ));
+    }
     Ok(())
 }
 

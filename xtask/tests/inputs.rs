@@ -97,7 +97,11 @@ fn protocols_may_not_name_a_scenario_file_inside_out() {
     assert_eq!(std::fs::read(&scenario).expect("still there"), original);
     let mut left: Vec<_> = walk(&out);
     left.sort();
-    assert_eq!(left, std::slice::from_ref(&scenario), "nothing else was written");
+    assert_eq!(
+        left,
+        std::slice::from_ref(&scenario),
+        "nothing else was written"
+    );
 }
 
 fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
@@ -287,4 +291,60 @@ fn a_run_whose_log_lost_iterations_is_not_resumed() {
     let after = std::fs::read_to_string(&log).expect("a log");
     assert_eq!(after.lines().count(), 5);
     assert!(after.starts_with(&full), "the first three lines are kept");
+}
+
+#[test]
+fn a_sampler_that_gives_up_is_bad_input() {
+    let dir = tmp("inputs-sampler-gives-up");
+    let cfg = dir.join("c.toml");
+    write(
+        &cfg,
+        "[system]\norder = 2\n[env]\nmin_h_start_goal = 100000.0\nmax_rejections = 10\n[train]\niterations = 1\nenvs = 2\n",
+    );
+    let o = xtask(&["train", "--config", s(&cfg), "--out", s(&dir.join("run"))]);
+    assert_bad(
+        &o,
+        &[
+            "error: config field `env.min_h_start_goal` = 100000: 10 environment draws in a row put the start or the goal within it of an obstacle",
+        ],
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn an_output_that_is_not_a_regular_file_is_not_replaced() {
+    let fifo = tmp("inputs-fifo");
+    let status = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .expect("mkfifo runs");
+    assert!(status.success());
+    let o = xtask(&[
+        "simulate",
+        "--config",
+        s(&config("double_integrator.toml")),
+        "--env",
+        "0,0,6,6,0",
+        "--x0",
+        "-1,0,0,0",
+        "--p",
+        "4,4",
+        "--out",
+        s(&fifo),
+        "--force",
+    ]);
+    assert_bad(
+        &o,
+        &[&format!(
+            "--out {} is not a regular file (a device, pipe or socket is not replaced)",
+            fifo.display()
+        )],
+    );
+    use std::os::unix::fs::FileTypeExt;
+    assert!(
+        std::fs::metadata(&fifo)
+            .expect("still there")
+            .file_type()
+            .is_fifo()
+    );
 }

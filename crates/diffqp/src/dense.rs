@@ -778,7 +778,7 @@ impl DenseSolver {
             Ok(())
         } else {
             Err(QpError::Numerical(
-                "the backward overflowed (input magnitudes too large)",
+                "the backward overflowed (beyond the range of f64: the data are too large, or P too small against q)",
             ))
         }
     }

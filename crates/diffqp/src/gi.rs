@@ -418,7 +418,7 @@ pub(crate) fn solve(
     w.primal_dual(pb, q);
     if !(w.z[..n].iter().all(|v| v.is_finite()) && w.u[..q].iter().all(|v| v.is_finite())) {
         return Err(QpError::Numerical(
-            "the active-set solution overflowed (input magnitudes too large)",
+            "the active-set solution overflowed (beyond the range of f64: the data are too large, or P too small against q)",
         ));
     }
     Ok(Outcome { q, iterations })

@@ -304,7 +304,7 @@ fn check_output(parts: &[&mut [f64]]) -> Result<()> {
         Ok(())
     } else {
         Err(QpError::Numerical(
-            "the ECBF-QP backward overflowed (input magnitudes too large)",
+            "the ECBF-QP backward overflowed (beyond the range of f64: the data are too large)",
         ))
     }
 }

@@ -144,7 +144,7 @@ impl EcbfQp {
         if !(all_finite(&sol.u[..d]) && all_finite(sol.lambda()) && sol.delta().all(f64::is_finite))
         {
             return Err(QpError::Numerical(
-                "the ECBF-QP solution overflowed (input magnitudes too large)",
+                "the ECBF-QP solution overflowed (beyond the range of f64: the data are too large)",
             ));
         }
         self.classify_rows(sol, u_perf, a, b, inv2z)?;
@@ -242,7 +242,7 @@ impl EcbfQp {
         let (active, weak) = self.settings.classify(pull, -value, row_magnitude);
         if !(all_finite(&sol.u[..d]) && lambda.is_finite() && delta.is_finite()) {
             return Err(QpError::Numerical(
-                "the ECBF-QP solution overflowed (input magnitudes too large)",
+                "the ECBF-QP solution overflowed (beyond the range of f64: the data are too large)",
             ));
         }
         sol.rows_mut(1)[0] = lambda;
