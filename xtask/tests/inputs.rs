@@ -348,3 +348,31 @@ fn an_output_that_is_not_a_regular_file_is_not_replaced() {
             .is_fifo()
     );
 }
+
+#[cfg(unix)]
+#[test]
+fn a_run_directory_in_use_is_refused() {
+    let dir = tmp("inputs-run-in-use");
+    std::fs::create_dir_all(&dir).expect("writable");
+    let held = trainer::train::lock_run_dir(&dir).expect("lockable");
+    let o = xtask(&[
+        "train",
+        "--config",
+        s(&config("double_integrator.toml")),
+        "--iterations",
+        "1",
+        "--envs",
+        "2",
+        "--out",
+        s(&dir),
+    ]);
+    assert_bad(
+        &o,
+        &[&format!(
+            "error: {} is in use by another training process (one run directory, one process)",
+            dir.display()
+        )],
+    );
+    assert_eq!(std::fs::read_dir(&dir).expect("readable").count(), 0);
+    drop(held);
+}

@@ -66,6 +66,12 @@ pub enum Error {
         /// What failed.
         source: Box<Error>,
     },
+    /// Another process is training into the run directory.
+    #[error("{path} is in use by another training process (one run directory, one process)")]
+    Busy {
+        /// The run directory.
+        path: String,
+    },
     /// A file could not be read or written.
     #[error("{path}: {message}")]
     Io {

@@ -527,6 +527,14 @@ pub fn train(
     state.check_fits(cfg)?;
     let problem = problem(cfg)?;
     let files = out.map(RunFiles::in_dir);
+    // One process per run directory: held until this function returns.
+    let _lock = match out {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+            lock_run_dir(dir)?
+        }
+        None => None,
+    };
     if state.iteration > 0 && state.iteration >= cfg.train().iterations {
         // Nothing to train (a finished run resumed, or resumed with fewer iterations than
         // it has done): the run's files stay exactly as they are. Only a missing model (a
@@ -540,7 +548,6 @@ pub fn train(
     }
     let mut log = None;
     if let (Some(dir), Some(f)) = (out, &files) {
-        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         cleanup_stale_temps(dir)?;
         write_atomic(&f.config, cfg.to_toml().as_bytes())?;
         check_log(&f.log, state.iteration)?;
@@ -572,6 +579,31 @@ pub fn train(
         state.net.save_json(&f.model)?;
     }
     Ok((state, reports))
+}
+
+/// An exclusive advisory lock on the run directory `dir` (on Unix: `flock` of the
+/// directory itself, released when the returned handle is dropped or the process dies, so
+/// a killed run leaves no stale lock), so that two processes never train into one run.
+///
+/// # Errors
+/// [`Error::Busy`] if another process holds it, [`Error::Io`] if `dir` cannot be opened.
+pub fn lock_run_dir(dir: &Path) -> Result<Option<std::fs::File>> {
+    #[cfg(unix)]
+    {
+        let handle = std::fs::File::open(dir).map_err(|e| io_err(dir, e))?;
+        match handle.try_lock() {
+            Ok(()) => Ok(Some(handle)),
+            Err(std::fs::TryLockError::WouldBlock) => Err(Error::Busy {
+                path: dir.display().to_string(),
+            }),
+            Err(std::fs::TryLockError::Error(e)) => Err(io_err(dir, e)),
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = dir;
+        Ok(None)
+    }
 }
 
 /// Checks that the log of a run resumed at `iteration` holds every iteration before it:

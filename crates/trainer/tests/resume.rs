@@ -606,3 +606,41 @@ fn an_inconclusive_output_bound_falls_back_to_the_forwards() {
     assert_eq!(state.net.params()[w_out], 1e305);
     assert_eq!(state.net.params()[b_in.start], -1e6);
 }
+
+#[test]
+fn one_process_per_run_directory() {
+    let dir = TempDir::new("locked");
+    let held = trainer::train::lock_run_dir(dir.path()).unwrap();
+    let err = train(
+        &small(2),
+        TrainState::new(&small(2)).unwrap(),
+        Some(dir.path()),
+        |_| {},
+    )
+    .expect_err("the directory is locked");
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "{} is in use by another training process (one run directory, one process)",
+            dir.path().display()
+        )
+    );
+    assert_eq!(dir.entries(), Vec::<String>::new(), "nothing written");
+    // A second lock in the same process is refused too (flock is per open file).
+    assert!(matches!(
+        trainer::train::lock_run_dir(dir.path()),
+        Err(trainer::Error::Busy { .. })
+    ));
+    drop(held);
+    train(
+        &small(2),
+        TrainState::new(&small(2)).unwrap(),
+        Some(dir.path()),
+        |_| {},
+    )
+    .unwrap();
+    assert_eq!(
+        dir.entries(),
+        ["checkpoint.json", "config.toml", "log.jsonl", "model.json"]
+    );
+}
