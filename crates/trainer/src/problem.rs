@@ -384,8 +384,90 @@ where
     q.copy_from_slice(cfg.q_lqr());
     let mut r = [0.0; M];
     r.copy_from_slice(cfg.r_lqr());
-    let (k, _): (LinearFeedback<N, M>, _) = lqr_feedback(&sys, &x_goal, &[0.0; M], &q, &r)?;
+    let (k, design): (LinearFeedback<N, M>, _) = lqr_feedback(&sys, &x_goal, &[0.0; M], &q, &r)?;
+    if sys.chain_order().is_some() {
+        check_sampled_lqr(cfg, &sys, design.k_row_major())?;
+    }
     typed(cfg, sys, k)
+}
+
+/// Largest growth (as a power of ten) of the nominal sampled loop over a horizon.
+pub const MAX_LQR_GROWTH_LOG10: f64 = 50.0;
+
+/// Refuses a continuous-time LQR gain `K` that is too fast for the control period: the
+/// sampled nominal loop `x+ = Phi x - Gamma K x` (exact on a chain, whose `step` is the
+/// zero-order hold) has spectral radius `rho`, and over the horizon's `T` steps it may
+/// amplify the state by `rho^T`; beyond `10^MAX_LQR_GROWTH_LOG10` the rollout's squares and
+/// products overflow. Without the check, weights such as `q_lqr = 1e9`, `r_lqr = 1e-9`
+/// pass validation and the first rollout fails with an internal message. (A loop that
+/// diverges more slowly, or over a short horizon, is computed as it is.)
+fn check_sampled_lqr<Sys, const N: usize, const M: usize>(
+    cfg: &Config,
+    sys: &Sys,
+    k: &[f64],
+) -> Result<()>
+where
+    Sys: System<N, M>,
+{
+    // Column j of Phi - Gamma K is the step of e_j under u = -K e_j.
+    let mut a = vec![0.0; N * N];
+    for j in 0..N {
+        let mut e = [0.0; N];
+        e[j] = 1.0;
+        let mut u = [0.0; M];
+        for (i, u) in u.iter_mut().enumerate() {
+            *u = -k[i * N + j];
+        }
+        for (i, v) in sys.step(&e, &u).iter().enumerate() {
+            a[i * N + j] = *v;
+        }
+    }
+    let rho = spectral_radius(N, a);
+    let growth = cfg.steps() as f64 * rho.log10();
+    if growth.is_nan() || growth > MAX_LQR_GROWTH_LOG10 {
+        let k_max = k.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        return Err(Error::Config {
+            field: "task.q_lqr".to_owned(),
+            value: format!("{:?}", cfg.raw().task.q_lqr),
+            reason: format!(
+                "with task.r_lqr = {:?} the LQR gain (largest entry {k_max:.3e}) is too fast for task.dt = {}: the sampled closed loop Phi - Gamma K has spectral radius {rho:.6}, which amplifies the state by about 1e{growth:.0} over the {} steps (at most 1e{MAX_LQR_GROWTH_LOG10:.0}; lower q_lqr, raise r_lqr, or shorten dt)",
+                cfg.raw().task.r_lqr,
+                cfg.dt(),
+                cfg.steps()
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The spectral radius of the `n x n` row-major matrix `a`, as `lim ||A^k||^(1/k)` over
+/// `k = 2^40` by repeated squaring (normalised at every step, so nothing overflows): the
+/// estimate is exact to a relative 1e-10 or so for any Jordan structure of size up to `n`.
+fn spectral_radius(n: usize, mut a: Vec<f64>) -> f64 {
+    let norm = |m: &[f64]| m.iter().fold(0.0_f64, |s, v| s.max(v.abs()));
+    let mut log_scale = 0.0;
+    let mut weight = 1.0;
+    let mut next = vec![0.0; n * n];
+    for _ in 0..40 {
+        let s = norm(&a);
+        if !(s > 0.0 && s.is_finite()) {
+            return if s == 0.0 { 0.0 } else { f64::NAN };
+        }
+        a.iter_mut().for_each(|v| *v /= s);
+        log_scale += weight * s.ln();
+        weight *= 0.5;
+        for i in 0..n {
+            for j in 0..n {
+                next[i * n + j] = (0..n).map(|l| a[i * n + l] * a[l * n + j]).sum();
+            }
+        }
+        std::mem::swap(&mut a, &mut next);
+    }
+    let s = norm(&a);
+    if s == 0.0 {
+        return 0.0;
+    }
+    (log_scale + weight * s.ln()).exp()
 }
 
 macro_rules! chains {
@@ -447,5 +529,29 @@ pub fn problem(cfg: &Config) -> Result<Arc<dyn Problem>> {
                 _ => lqr::<_, 6, 3>(cfg, PointMassDrag::<6, 3>::new(drag, cfg.dt(), substeps)?),
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod sampled_lqr_tests {
+    use super::spectral_radius;
+
+    #[test]
+    fn spectral_radius_of_known_matrices() {
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.max(1.0);
+        // Diagonal: the largest modulus, whatever its sign.
+        assert!(close(spectral_radius(2, vec![0.5, 0.0, 0.0, -0.9]), 0.9));
+        // A rotation scaled by 0.7: a complex pair of modulus 0.7.
+        let (c, s) = (0.7 * 0.3_f64.cos(), 0.7 * 0.3_f64.sin());
+        assert!(close(spectral_radius(2, vec![c, -s, s, c]), 0.7));
+        // A Jordan block at 1: ||J^k|| = k grows, the radius is still 1.
+        let j = spectral_radius(2, vec![1.0, 1.0, 0.0, 1.0]);
+        assert!((1.0..1.0 + 1e-9).contains(&j), "{j}");
+        // Nilpotent, zero and slightly unstable.
+        assert_eq!(spectral_radius(2, vec![0.0, 1.0, 0.0, 0.0]), 0.0);
+        assert_eq!(spectral_radius(1, vec![0.0]), 0.0);
+        assert!(close(spectral_radius(1, vec![-1.01]), 1.01));
+        // A non-normal matrix whose norm is far above its radius.
+        assert!(close(spectral_radius(2, vec![0.5, 1e6, 0.0, 0.25]), 0.5));
     }
 }

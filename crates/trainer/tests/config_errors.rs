@@ -1261,3 +1261,53 @@ fn magnitudes_beyond_the_documented_bounds() {
         "caps the poles at pole_cap_dt / dt = 5.0000000000000004e-8, not above the validity margin ecbf.eps = 0.1: no pole vector would be admissible",
     );
 }
+
+#[test]
+fn an_lqr_too_fast_for_dt_is_refused_when_the_problem_is_built() {
+    // Within every bound, but K = (122.5, 123.5) per axis against dt = 0.02: the sampled
+    // loop diverges (spectral radius 1.474) and would amplify the state by 1e67 over the
+    // 400 steps; rollouts of such configs overflowed with an internal message before.
+    let cfg = common::toml(&format!("{BASE}[task]\nq_lqr = [1.5e4]\n"));
+    match trainer::problem::problem(&cfg).err() {
+        Some(Error::Config {
+            field,
+            value,
+            reason,
+        }) => {
+            assert_eq!(
+                (field.as_str(), value.as_str()),
+                ("task.q_lqr", "[15000.0]")
+            );
+            assert_eq!(
+                reason,
+                "with task.r_lqr = [1.0] the LQR gain (largest entry 1.235e2) is too fast for task.dt = 0.02: the sampled closed loop Phi - Gamma K has spectral radius 1.474103, which amplifies the state by about 1e67 over the 400 steps (at most 1e50; lower q_lqr, raise r_lqr, or shorten dt)"
+            );
+        }
+        other => panic!("expected a config error, got {other:?}"),
+    }
+    let huge = common::toml(&format!("{BASE}[task]\nq_lqr = [1e9]\nr_lqr = [1e-9]\n"));
+    assert!(matches!(
+        trainer::problem::problem(&huge).err(),
+        Some(Error::Config { .. })
+    ));
+    // Diverging, but within the bound over the horizon (1.2129^400 = 1e33): computed as it
+    // is; so is a one-step horizon at dt = 10 (radius 64.8), an issue-8 reproducer.
+    for ok in [
+        format!("{BASE}[task]\nq_lqr = [1.2e4]\n"),
+        format!("{BASE}[task]\ndt = 10.0\nhorizon = 8.0\n"),
+    ] {
+        assert!(
+            trainer::problem::problem(&common::toml(&ok)).is_ok(),
+            "{ok}"
+        );
+    }
+    // Every shipped chain config passes.
+    for name in [
+        "double_integrator.toml",
+        "quadruple_integrator.toml",
+        "double_integrator_3d.toml",
+    ] {
+        let cfg = Config::load(&configs_dir().join(name)).unwrap();
+        assert!(trainer::problem::problem(&cfg).is_ok(), "{name}");
+    }
+}
