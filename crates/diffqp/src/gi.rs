@@ -77,6 +77,7 @@ pub(crate) struct Work<'w> {
 }
 
 /// Result of [`solve`].
+#[derive(Debug)]
 pub(crate) struct Outcome {
     /// Size of the working set.
     pub q: usize,
@@ -96,8 +97,8 @@ fn pythag(a: f64, b: f64) -> f64 {
 
 impl Work<'_> {
     /// `np <- n_id` (the row's normal in `>=` form).
-    fn set_normal(&mut self, pb: &Problem<'_>, id: usize) {
-        let n = pb.n;
+    #[inline(always)]
+    fn set_normal(&mut self, n: usize, pb: &Problem<'_>, id: usize) {
         if id < pb.m {
             for (o, gi) in self.np[..n].iter_mut().zip(&pb.g[id * n..(id + 1) * n]) {
                 *o = -gi;
@@ -118,6 +119,7 @@ impl Work<'_> {
     }
 
     /// `d <- J^T np`.
+    #[inline(always)]
     fn compute_d(&mut self, n: usize) {
         for k in 0..n {
             self.d[k] = dot(&self.j[k * n..(k + 1) * n], &self.np[..n]);
@@ -126,6 +128,7 @@ impl Work<'_> {
 
     /// Whether `np` has a component outside the span of the working rows (in the metric of
     /// `P^{-1}`) larger than `tol` times its norm.
+    #[inline(always)]
     fn independent(&self, n: usize, q: usize, tol: f64) -> bool {
         let tail = dot(&self.d[q..n], &self.d[q..n]);
         let full = tail + dot(&self.d[..q], &self.d[..q]);
@@ -133,6 +136,7 @@ impl Work<'_> {
     }
 
     /// `step <- J_2 d_2` (primal direction), `rv <- R^{-1} d_1` (dual direction).
+    #[inline(always)]
     fn step_and_dual(&mut self, n: usize, q: usize, dependent: bool) {
         self.step[..n].fill(0.0);
         if !dependent {
@@ -155,6 +159,7 @@ impl Work<'_> {
     /// Append row `id` (whose `d = J^T n_id` is current) to the working set: a Householder
     /// reflection `H` maps `d[q..]` to `(alpha, 0, ..., 0)` and `J_2 <- J_2 H`, so that
     /// `J^T n_id = [d_1; alpha; 0]` becomes the new column of `R`.
+    #[inline(always)]
     fn add(&mut self, n: usize, q: &mut usize, id: usize, u_new: f64) {
         let q0 = *q;
         let sigma = norm(&self.d[q0..n]);
@@ -187,6 +192,7 @@ impl Work<'_> {
     }
 
     /// Remove position `l` from the working set and restore the triangular `R`.
+    #[inline(always)]
     fn drop_row(&mut self, n: usize, q: &mut usize, l: usize) {
         for k in l..*q - 1 {
             self.act[k] = self.act[k + 1];
@@ -220,8 +226,8 @@ impl Work<'_> {
 
     /// Recompute `z` and `u` of the equality-constrained problem on the working set:
     /// `z = J_1 R^{-T} b_A - J_2 J_2^T c`, `u = R^{-1} (R^{-T} b_A + J_1^T c)`.
-    fn primal_dual(&mut self, pb: &Problem<'_>, q: usize) {
-        let n = pb.n;
+    #[inline(always)]
+    fn primal_dual(&mut self, n: usize, pb: &Problem<'_>, q: usize) {
         for jj in 0..q {
             let mut s = Self::rhs(pb, self.act[jj]);
             for i in 0..jj {
@@ -254,6 +260,13 @@ impl Work<'_> {
     }
 }
 
+/// Largest `n` with a size-specialised copy of [`solve`]: up to this size the number of
+/// variables is a compile-time constant in the whole active-set loop (Cholesky, the
+/// triangular solves, the Householder and Givens updates), so its short loops unroll and
+/// lose their bounds checks. The copies run the same floating-point operations in the same
+/// order as the general one, so their results are bitwise equal.
+pub(crate) const MAX_FIXED_N: usize = 12;
+
 /// Solve the QP; `warm` lists inequality rows to start from (any order, duplicates and
 /// dependent rows are skipped).
 pub(crate) fn solve(
@@ -262,7 +275,46 @@ pub(crate) fn solve(
     warm: &[usize],
     settings: &Settings,
 ) -> Result<Outcome> {
-    let (n, m) = (pb.n, pb.m);
+    // Keep the arms in step with MAX_FIXED_N (a unit test checks every size).
+    match pb.n {
+        1 => solve_fixed::<1>(pb, w, warm, settings),
+        2 => solve_fixed::<2>(pb, w, warm, settings),
+        3 => solve_fixed::<3>(pb, w, warm, settings),
+        4 => solve_fixed::<4>(pb, w, warm, settings),
+        5 => solve_fixed::<5>(pb, w, warm, settings),
+        6 => solve_fixed::<6>(pb, w, warm, settings),
+        7 => solve_fixed::<7>(pb, w, warm, settings),
+        8 => solve_fixed::<8>(pb, w, warm, settings),
+        9 => solve_fixed::<9>(pb, w, warm, settings),
+        10 => solve_fixed::<10>(pb, w, warm, settings),
+        11 => solve_fixed::<11>(pb, w, warm, settings),
+        12 => solve_fixed::<12>(pb, w, warm, settings),
+        n => solve_impl(n, pb, w, warm, settings),
+    }
+}
+
+/// [`solve`] for `pb.n == N`, a constant after inlining.
+#[inline(never)]
+fn solve_fixed<const N: usize>(
+    pb: &Problem<'_>,
+    w: &mut Work<'_>,
+    warm: &[usize],
+    settings: &Settings,
+) -> Result<Outcome> {
+    debug_assert_eq!(pb.n, N);
+    solve_impl(N, pb, w, warm, settings)
+}
+
+/// The body of [`solve`] with `n = pb.n` passed in, so that a constant `n` propagates.
+#[inline(always)]
+fn solve_impl(
+    n: usize,
+    pb: &Problem<'_>,
+    w: &mut Work<'_>,
+    warm: &[usize],
+    settings: &Settings,
+) -> Result<Outcome> {
+    let m = pb.m;
     let dep_tol = settings.dependence_tol;
     let cap = settings.iteration_cap(n, m, pb.n_eq);
     cholesky(n, pb.p, w.l)?;
@@ -279,14 +331,14 @@ pub(crate) fn solve(
     }
     let mut q = 0;
     for k in 0..pb.n_eq {
-        w.set_normal(pb, m + k);
+        w.set_normal(n, pb, m + k);
         w.compute_d(n);
         if w.independent(n, q, dep_tol) {
             w.add(n, &mut q, m + k, 0.0);
         }
     }
     if pb.n_eq > 0 {
-        w.primal_dual(pb, q);
+        w.primal_dual(n, pb, q);
         for k in 0..pb.n_eq {
             let row = &pb.a[k * n..(k + 1) * n];
             let (res, scale) = residual(row, pb.b[k], &w.z[..n], &w.zhat[..n]);
@@ -303,14 +355,14 @@ pub(crate) fn solve(
         if w.in_act[i] {
             continue;
         }
-        w.set_normal(pb, i);
+        w.set_normal(n, pb, i);
         w.compute_d(n);
         if w.independent(n, q, dep_tol) {
             w.add(n, &mut q, i, 0.0);
             w.in_act[i] = true;
         }
     }
-    w.primal_dual(pb, q);
+    w.primal_dual(n, pb, q);
     let mut iterations = 0;
     while q > q_eq {
         let mut worst = None;
@@ -324,7 +376,7 @@ pub(crate) fn solve(
         let Some(l) = worst else { break };
         w.in_act[w.act[l]] = false;
         w.drop_row(n, &mut q, l);
-        w.primal_dual(pb, q);
+        w.primal_dual(n, pb, q);
         iterations += 1;
     }
 
@@ -363,7 +415,7 @@ pub(crate) fn solve(
             if iterations > cap {
                 return Err(QpError::IterationLimit(cap));
             }
-            w.set_normal(pb, p);
+            w.set_normal(n, pb, p);
             w.compute_d(n);
             let dependent = !w.independent(n, q, dep_tol);
             w.step_and_dual(n, q, dependent);
@@ -415,11 +467,139 @@ pub(crate) fn solve(
             w.drop_row(n, &mut q, l);
         }
     }
-    w.primal_dual(pb, q);
+    w.primal_dual(n, pb, q);
     if !(w.z[..n].iter().all(|v| v.is_finite()) && w.u[..q].iter().all(|v| v.is_finite())) {
         return Err(QpError::Numerical(
             "the active-set solution overflowed (beyond the range of f64: the data are too large, or P too small against q)",
         ));
     }
     Ok(Outcome { q, iterations })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Owned buffers of one [`Work`].
+    struct Buffers {
+        f: Vec<Vec<f64>>,
+        act: Vec<usize>,
+        in_act: Vec<bool>,
+    }
+
+    impl Buffers {
+        fn new(n: usize, m: usize) -> Self {
+            let mut f = vec![vec![0.0; n * n]; 3];
+            f.extend((0..7).map(|_| vec![0.0; n]));
+            f.push(vec![0.0; m]);
+            Self {
+                f,
+                act: vec![0; n],
+                in_act: vec![false; m],
+            }
+        }
+
+        fn work(&mut self) -> Work<'_> {
+            let [l, j, r, z, d, step, rv, u, np, zhat, norms] = &mut self.f[..] else {
+                unreachable!("eleven buffers")
+            };
+            Work {
+                l,
+                j,
+                r,
+                z,
+                d,
+                step,
+                rv,
+                u,
+                np,
+                act: &mut self.act,
+                norms,
+                in_act: &mut self.in_act,
+                zhat,
+            }
+        }
+    }
+
+    /// A deterministic pseudo-random number in `[-1, 1)` (splitmix64).
+    fn draw(state: &mut u64) -> f64 {
+        *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut x = *state;
+        x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        x ^= x >> 31;
+        (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    /// Every size-specialised copy runs exactly the operations of the general loop: the
+    /// same solution, multipliers, working set and iteration count, bit for bit (or the
+    /// same error), on random problems with inequalities, equalities, warm starts and
+    /// infeasible ones, for every `n` up to one past [`MAX_FIXED_N`].
+    #[test]
+    fn size_specialised_copies_equal_the_general_loop_bitwise() {
+        let settings = Settings::default();
+        let mut state = 7;
+        let mut outcomes = [0usize; 3];
+        for n in 1..=MAX_FIXED_N + 1 {
+            for trial in 0..24 {
+                let m = 1 + trial % (2 * n + 1);
+                let n_eq = if trial % 3 == 0 { (trial / 3) % n } else { 0 };
+                let mut p = vec![0.0; n * n];
+                let b: Vec<f64> = (0..n * n).map(|_| draw(&mut state)).collect();
+                for i in 0..n {
+                    for j in 0..n {
+                        p[i * n + j] = (0..n).map(|k| b[i * n + k] * b[j * n + k]).sum();
+                    }
+                    p[i * n + i] += 0.1;
+                }
+                let mut v = |len: usize, s: f64| -> Vec<f64> {
+                    (0..len).map(|_| s * draw(&mut state)).collect()
+                };
+                let c = v(n, 3.0);
+                let g = v(m * n, 1.0);
+                // Mostly feasible (h > 0 at z = 0); every fourth trial may be infeasible.
+                let shift = if trial % 4 == 3 { -1.5 } else { 0.2 };
+                let h: Vec<f64> = v(m, 1.0).iter().map(|x| x.abs() + shift).collect();
+                let a = v(n_eq * n, 1.0);
+                let beq = v(n_eq, 0.1);
+                let warm: Vec<usize> = (0..m).filter(|i| (i + trial) % 3 == 0).collect();
+                let pb = Problem {
+                    n,
+                    m,
+                    n_eq,
+                    p: &p,
+                    c: &c,
+                    g: &g,
+                    h: &h,
+                    a: &a,
+                    b: &beq,
+                };
+                let warm = if trial % 2 == 0 { &warm[..] } else { &[] };
+                let (mut fixed, mut general) = (Buffers::new(n, m), Buffers::new(n, m));
+                let got = solve(&pb, &mut fixed.work(), warm, &settings);
+                let want = solve_impl(n, &pb, &mut general.work(), warm, &settings);
+                let ctx = format!("n {n}, m {m}, n_eq {n_eq}, trial {trial}");
+                match (got, want) {
+                    (Ok(x), Ok(y)) => {
+                        assert_eq!((x.q, x.iterations), (y.q, y.iterations), "{ctx}");
+                        let bits = |b: &Buffers, k: usize, len: usize| -> Vec<u64> {
+                            b.f[k][..len].iter().map(|v| v.to_bits()).collect()
+                        };
+                        assert_eq!(bits(&fixed, 3, n), bits(&general, 3, n), "z, {ctx}");
+                        assert_eq!(bits(&fixed, 7, x.q), bits(&general, 7, y.q), "u, {ctx}");
+                        assert_eq!(fixed.act[..x.q], general.act[..y.q], "{ctx}");
+                        outcomes[usize::from(x.q > n_eq)] += 1;
+                    }
+                    (Err(x), Err(y)) => {
+                        assert_eq!(x, y, "{ctx}");
+                        assert_eq!(fixed.in_act, general.in_act, "certificate, {ctx}");
+                        outcomes[2] += 1;
+                    }
+                    (x, y) => panic!("{ctx}: {x:?} against {y:?}"),
+                }
+            }
+        }
+        // The draw covers unconstrained optima, binding rows and infeasible problems.
+        assert!(outcomes.iter().all(|&k| k >= 10), "{outcomes:?}");
+    }
 }

@@ -51,6 +51,7 @@ pub(crate) fn norm(x: &[f64]) -> f64 {
 /// (or below) means "not positive definite to working precision"
 /// ([`QpError::NotPositiveDefinite`]); a positive one at most [`PD_TOL`] means positive
 /// definite but too ill-conditioned ([`QpError::IllConditioned`]).
+#[inline(always)]
 pub(crate) fn cholesky(n: usize, p: &[f64], l: &mut [f64]) -> Result<()> {
     if n == 0 {
         return Ok(());
@@ -113,6 +114,7 @@ pub(crate) fn solve_lower_t(n: usize, l: &[f64], x: &mut [f64]) {
 }
 
 /// `L^{-1}` (row-major lower triangular, upper part zeroed) of the lower factor `l`.
+#[inline(always)]
 pub(crate) fn lower_inverse(n: usize, l: &[f64], inv: &mut [f64]) {
     inv[..n * n].fill(0.0);
     for i in 0..n {
