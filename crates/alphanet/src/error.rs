@@ -149,6 +149,24 @@ pub enum AlphaNetError {
         /// The error raised by `ecbf`.
         source: ecbf::Error,
     },
+    /// The previous pole sits at its validity bound, so `v_{i-1}(x_0) = eps v_{i-2}(x_0) > 0`
+    /// in exact arithmetic, yet it evaluates to `value <= 0`: the bound is a difference of
+    /// terms so large that f64 cannot resolve it. The start state needs poles beyond what
+    /// f64 represents usefully (typically a start close to the obstacle, moving fast
+    /// toward it, for a system of high relative degree).
+    #[error(
+        "validity bound b_{i}: with p_{prev} at its validity bound {pole:e}, v_{prev}(x_0) is positive in exact arithmetic but evaluates to {value} in f64: the start state needs poles beyond what f64 resolves (it is too close to the obstacle for its speed)"
+    )]
+    BoundUnresolved {
+        /// 1-based index of the bound that could not be evaluated.
+        i: usize,
+        /// `i - 1`: the index of the pole at its bound and of `v`.
+        prev: usize,
+        /// That pole (its bound).
+        pole: f64,
+        /// The computed `v_{i-1}(x_0)`.
+        value: f64,
+    },
     /// The upper cap of the poles is not positive.
     #[error("the pole cap must be positive, got {0}")]
     InvalidCap(f64),

@@ -183,7 +183,8 @@ impl HeadTape {
 /// # Errors
 /// [`AlphaNetError::LengthMismatch`], [`AlphaNetError::NonFinite`] (`o`, `eta0`),
 /// [`AlphaNetError::InvalidEps`], and [`AlphaNetError::Bound`] when a bound cannot be
-/// evaluated (for example `h(x_0) <= 0`: a start inside or on the obstacle).
+/// evaluated (for example `h(x_0) <= 0`: a start inside or on the obstacle), or
+/// [`AlphaNetError::BoundUnresolved`] when the bounds grow beyond what f64 resolves.
 pub fn head_forward(
     o: &[f64],
     eta0: &[f64],
@@ -204,8 +205,21 @@ pub fn head_forward(
     tape.eps = eps;
     tape.eta0.copy_from_slice(eta0);
     for i in 1..=r {
-        let b = ecbf::validity_bound(i, eta0, &tape.p[..i - 1], eps)
-            .map_err(|source| AlphaNetError::Bound { i, source })?;
+        let b = ecbf::validity_bound(i, eta0, &tape.p[..i - 1], eps).map_err(|source| {
+            match source {
+                // The previous pole is its own bound: v_{i-1} = eps v_{i-2} > 0 up to
+                // rounding, so a non-positive value is rounding, not a pole too small.
+                ecbf::Error::NonPositiveV { value, .. } if i > 1 && tape.bound_active[i - 2] => {
+                    AlphaNetError::BoundUnresolved {
+                        i,
+                        prev: i - 1,
+                        pole: tape.p[i - 2],
+                        value,
+                    }
+                }
+                source => AlphaNetError::Bound { i, source },
+            }
+        })?;
         let k = i - 1;
         if b > tape.cap {
             return Err(AlphaNetError::BoundAboveCap {

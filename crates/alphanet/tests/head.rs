@@ -303,3 +303,44 @@ fn errors_are_typed() {
     ));
     assert_eq!(o_bar, [0.0, 0.0]);
 }
+
+/// A quadruple-integrator start 2.6 ms from a small obstacle (the `eta0` of a fuzzed
+/// `simulate` run): clamping each pole to its bound needs `p = (3.8e3, 1.4e8, 2.0e17)`, and
+/// `v_3 = eps v_2 > 0` cancels to zero in f64. The error says that the bounds are beyond
+/// f64, not that the poles are below them.
+#[test]
+fn bounds_beyond_f64_are_told_apart_from_poles_below_them() {
+    let eta0 = [
+        0.022_292_609_452_246_87,
+        -84.377_402_972_446_89,
+        3_651.194_858_834_182_5,
+        -12_796.121_158_767_437,
+    ];
+    let mut tape = HeadTape::new(4).unwrap();
+    let mut p = [0.0; 4];
+    for o in [[0.0; 4], [1.0, 1.0, 1.0, 50.0]] {
+        let err = head_forward(&o, &eta0, 0.1, &mut p, &mut tape).unwrap_err();
+        let AlphaNetError::BoundUnresolved {
+            i,
+            prev,
+            pole,
+            value,
+        } = err
+        else {
+            panic!("{o:?}: {err}");
+        };
+        assert_eq!((i, prev, value), (4, 3, 0.0), "{o:?}");
+        assert!((pole / 2.005_842_352_427e17 - 1.0).abs() < 1e-9, "{pole:e}");
+        let text = err.to_string();
+        assert!(
+            text.contains("b_4") && text.contains("p_3 at its validity bound 2.00584235"),
+            "{text}"
+        );
+        assert!(!tape.has_forward());
+    }
+    // Poles above the bounds leave v_i well above rounding: accepted as they are.
+    let o = [1e4, 1e9, 1e18, 1.0];
+    head_forward(&o, &eta0, 0.1, &mut p, &mut tape).unwrap();
+    assert_eq!(p, o);
+    assert_eq!(tape.bound_active(), &[false; 4]);
+}

@@ -260,22 +260,21 @@ impl Work<'_> {
     }
 }
 
-/// Largest `n` with a size-specialised copy of [`solve`]: up to this size the number of
-/// variables is a compile-time constant in the whole active-set loop (Cholesky, the
-/// triangular solves, the Householder and Givens updates), so its short loops unroll and
-/// lose their bounds checks. The copies run the same floating-point operations in the same
-/// order as the general one, so their results are bitwise equal.
-pub(crate) const MAX_FIXED_N: usize = 12;
-
 /// Solve the QP; `warm` lists inequality rows to start from (any order, duplicates and
 /// dependent rows are skipped).
+///
+/// Up to `n = 12` a size-specialised copy runs: the number of variables is a compile-time
+/// constant in the whole active-set loop (Cholesky, the triangular solves, the Householder
+/// and Givens updates), so its short loops unroll and lose their bounds checks. The copies
+/// run the same floating-point operations in the same order as the general loop, so their
+/// results are bitwise equal to it.
 pub(crate) fn solve(
     pb: &Problem<'_>,
     w: &mut Work<'_>,
     warm: &[usize],
     settings: &Settings,
 ) -> Result<Outcome> {
-    // Keep the arms in step with MAX_FIXED_N (a unit test checks every size).
+    // A unit test checks every arm against the general loop, up to MAX_FIXED_N + 1.
     match pb.n {
         1 => solve_fixed::<1>(pb, w, warm, settings),
         2 => solve_fixed::<2>(pb, w, warm, settings),
@@ -479,6 +478,9 @@ fn solve_impl(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The largest `n` with a size-specialised arm in [`solve`].
+    const MAX_FIXED_N: usize = 12;
 
     /// Owned buffers of one [`Work`].
     struct Buffers {
