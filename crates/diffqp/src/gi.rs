@@ -33,7 +33,7 @@
 //! all the dual method needs; it then continues as from a cold start.
 
 use crate::error::{Infeasibility, QpError, Result};
-use crate::linalg::{cholesky, dot, lower_inverse, norm, residual, solve_lower, solve_lower_t};
+use crate::linalg::{cholesky, dot, lower_inverse, norm, residual};
 use crate::settings::Settings;
 
 /// Relative tolerance (of the row's magnitude, see `crate::linalg::residual`) of the
@@ -317,13 +317,21 @@ fn solve_impl(
     let dep_tol = settings.dependence_tol;
     let cap = settings.iteration_cap(n, m, pb.n_eq);
     cholesky(n, pb.p, w.l)?;
-    for (zh, c) in w.zhat[..n].iter_mut().zip(pb.c) {
-        *zh = -c;
-    }
-    solve_lower(n, w.l, &mut w.zhat[..n]);
-    solve_lower_t(n, w.l, &mut w.zhat[..n]);
     // Row k of L^{-1} is column k of J = L^{-T}.
     lower_inverse(n, w.l, w.j);
+    // zhat = -P^{-1} c = -J (J^T c): two products whose sums are independent of each
+    // other, a much shorter dependency chain than two triangular solves. Column k of J is
+    // zero below entry k (`d` is scratch here).
+    for k in 0..n {
+        w.d[k] = dot(&w.j[k * n..=k * n + k], &pb.c[..=k]);
+    }
+    w.zhat[..n].fill(0.0);
+    for k in 0..n {
+        let t = w.d[k];
+        for (zh, jk) in w.zhat[..=k].iter_mut().zip(&w.j[k * n..=k * n + k]) {
+            *zh -= jk * t;
+        }
+    }
     for i in 0..m {
         w.norms[i] = norm(&pb.g[i * n..(i + 1) * n]);
         w.in_act[i] = false;
