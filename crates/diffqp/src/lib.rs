@@ -76,7 +76,11 @@
 //! | `ecbf_qp/fwd_bwd_in_place/m1` (the same with `solve_in_place` into a reused solution) | 32.9 ns |
 //! | `ecbf_qp/fwd_bwd/m1_box` (one row and box limits on both inputs) | 104.9 ns |
 //! | `ecbf_qp/fwd_bwd/m32` (32 rows) | 4.46 us |
-//! | `dense_qp/fwd_bwd/n3_m3` | 509 ns |
+//! | `dense_qp/fwd_bwd/n3_m3` (measured before the size-specialised loop below, which takes 31 % off side by side) | 509 ns |
+//!
+//! The dense solver's active-set loop has size-specialised copies for up to 12 variables
+//! (the number of variables a compile-time constant, so its short loops unroll); they
+//! compute the same bits as the general loop, which larger problems run.
 
 mod adjoint;
 pub mod dense;
