@@ -513,7 +513,10 @@ impl RunFiles {
 /// `train.checkpoint_every` iterations and at the end, and writes the model (all
 /// atomically but the append-only log, which is trimmed to the state's iteration). A
 /// resumed state with nothing left to train (`state.iteration >= train.iterations`)
-/// changes no file: only a missing `model.json` is written.
+/// changes no file: only a missing `model.json` is written. A fresh state (iteration 0)
+/// replaces the run in `out`: its `model.json` and `checkpoint.json` are removed before the
+/// first iteration, so that a run that fails before its first checkpoint leaves only its
+/// own `config.toml` and `log.jsonl`.
 ///
 /// # Errors
 /// Those of [`train_iteration`] and of the files; what was written before an error stays
@@ -549,6 +552,19 @@ pub fn train(
     let mut log = None;
     if let (Some(dir), Some(f)) = (out, &files) {
         cleanup_stale_temps(dir)?;
+        if state.iteration == 0 {
+            // A fresh run replaces the one in `dir`: its model and checkpoint go first, so
+            // a failure before this run's first checkpoint never leaves them beside this
+            // run's config and log (a directory that would claim the old model is the
+            // new run's).
+            for path in [&f.model, &f.checkpoint] {
+                match std::fs::remove_file(path) {
+                    Ok(()) => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                    Err(e) => return Err(io_err(path, e)),
+                }
+            }
+        }
         write_atomic(&f.config, cfg.to_toml().as_bytes())?;
         check_log(&f.log, state.iteration)?;
         trim_log(&f.log, state.iteration)?;

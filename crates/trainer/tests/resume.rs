@@ -644,3 +644,37 @@ fn one_process_per_run_directory() {
         ["checkpoint.json", "config.toml", "log.jsonl", "model.json"]
     );
 }
+
+/// A fresh run into the directory of a finished one replaces it (`train --force`). When it
+/// fails before its first checkpoint (here the sampler gives up at iteration 0), the old
+/// run's model and checkpoint must not stay beside the new run's config, which would claim
+/// the old model as the new run's.
+#[test]
+fn a_replacing_run_that_fails_leaves_no_model_of_the_old_one() {
+    let dir = TempDir::new("replaced");
+    good_run(&dir);
+    let files = RunFiles::in_dir(dir.path());
+    assert!(files.model.exists() && files.checkpoint.exists());
+    // Every obstacle covers every start: the rejection sampler gives up.
+    let hopeless = small(2)
+        .with(|r| {
+            r.env.max_rejections = 20;
+            r.env.obstacles[0].center_mean = vec![-1.0, 0.0];
+            r.env.obstacles[0].center_std = 0.0;
+        })
+        .unwrap();
+    let err = train(
+        &hopeless,
+        TrainState::new(&hopeless).unwrap(),
+        Some(dir.path()),
+        |_| {},
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("env.min_h_start_goal"), "{err}");
+    assert_eq!(dir.entries(), ["config.toml", "log.jsonl"]);
+    assert_eq!(
+        std::fs::read_to_string(&files.config).unwrap(),
+        hopeless.to_toml()
+    );
+    assert_eq!(std::fs::read_to_string(&files.log).unwrap(), "");
+}
