@@ -51,7 +51,7 @@ pub fn run(args: &EvalArgs) -> ExitCode {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }
-    let cfg = match trainer::Config::load(&args.config) {
+    let cfg = match crate::util::load_config(&args.config) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("error: {e}");

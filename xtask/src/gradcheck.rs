@@ -10,7 +10,6 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use alphanet::AlphaNet;
-use trainer::Config;
 use trainer::gradcheck::{GradcheckOptions, gradcheck};
 use trainer::rollout::QpKind;
 use trainer::train::TrainState;
@@ -70,7 +69,7 @@ pub fn run(args: &GradcheckArgs) -> ExitCode {
     if args.episodes > 10_000 || args.directions > 10_000 {
         return fail("--episodes and --directions must be at most 10000");
     }
-    let cfg = match Config::load(&args.config) {
+    let cfg = match crate::util::load_config(&args.config) {
         Ok(c) => c,
         Err(e) => return fail(e),
     };

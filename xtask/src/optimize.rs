@@ -16,7 +16,6 @@ use alphanet::AlphaNet;
 use eval::methods::{ours_poles, run_episode};
 use eval::optimum::{Incumbent, global_optimum};
 use serde::Serialize;
-use trainer::Config;
 use trainer::problem::problem;
 use trainer::sampler::Episode;
 
@@ -87,7 +86,7 @@ fn optimize(args: &OptimizeArgs) -> Result<(String, bool), String> {
     }
     check_out("--out", &args.out, false, &inputs)?;
     check_new_file("--out", &args.out, args.force)?;
-    let base = Config::load(&args.config).map_err(|e| e.to_string())?;
+    let base = crate::util::load_config(&args.config)?;
     let m = args.envs.len();
     let cfg = if m == base.env().obstacles.len() {
         base

@@ -166,7 +166,7 @@ fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
     }
     check_out("--out", &args.out, false, &inputs)?;
     check_new_file("--out", &args.out, args.force)?;
-    let cfg = Config::load(&args.config).map_err(|e| e.to_string())?;
+    let cfg = crate::util::load_config(&args.config)?;
     let cfg = with_obstacles(&cfg, args.envs.len())?;
     let (n, r) = (cfg.state_dim(), cfg.order());
     let problem = problem(&cfg).map_err(|e| e.to_string())?;
@@ -263,14 +263,19 @@ fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
     } else {
         "sampled estimate"
     };
+    // The training QP (`--slack`) is always feasible: no hard QP runs to count.
+    let infeasible = if args.slack {
+        String::new()
+    } else {
+        format!(", infeasible hard-QP steps {}", out.infeasible_steps)
+    };
     let summary = format!(
-        "wrote {} ({} samples): loss {:.4}, poles {}, min h over continuous time {:.4e} ({method}), infeasible hard-QP steps {}",
+        "wrote {} ({} samples): loss {:.4}, poles {}, min h over continuous time {:.4e} ({method}){infeasible}",
         args.out.display(),
         steps + 1,
         out.loss,
         p_text.join(" "),
         audit.min_h,
-        out.infeasible_steps
     );
     if audit.min_h < 0.0 {
         return Err(Failure::Violation(

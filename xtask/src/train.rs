@@ -66,9 +66,10 @@ fn prepare_files(args: &TrainArgs) -> Result<(Config, TrainState, PathBuf), Stri
             return Err("--envs and --seed cannot change a run being resumed".to_owned());
         }
         let files = RunFiles::in_dir(dir);
-        let (state, ck_cfg) = Checkpoint::load(&files.checkpoint).map_err(|e| e.to_string())?;
+        let (state, ck_cfg) = Checkpoint::load(&files.checkpoint)
+            .map_err(|e| format!("--resume {}: {e}", dir.display()))?;
         if let Some(path) = &args.config {
-            let given = Config::load(path).map_err(|e| e.to_string())?;
+            let given = crate::util::load_config(path)?;
             if normalised(&given, 0)? != normalised(&ck_cfg, 0)? {
                 return Err(format!(
                     "--config {} is not the configuration of the run in {} (only --iterations may change on resume; start a new run with --out to train another configuration)",
@@ -121,19 +122,17 @@ fn prepare_files(args: &TrainArgs) -> Result<(Config, TrainState, PathBuf), Stri
             out.display()
         ));
     }
-    let cfg = Config::load(config)
-        .and_then(|c| {
-            c.with(|r| {
-                if let Some(n) = args.iterations {
-                    r.train.iterations = n;
-                }
-                if let Some(n) = args.envs {
-                    r.train.envs = n;
-                }
-                if let Some(s) = args.seed {
-                    r.train.seed = s;
-                }
-            })
+    let cfg = crate::util::load_config(config)?
+        .with(|r| {
+            if let Some(n) = args.iterations {
+                r.train.iterations = n;
+            }
+            if let Some(n) = args.envs {
+                r.train.envs = n;
+            }
+            if let Some(s) = args.seed {
+                r.train.seed = s;
+            }
         })
         .map_err(|e| e.to_string())?;
     let state = TrainState::new(&cfg).map_err(|e| e.to_string())?;

@@ -197,3 +197,13 @@ pub fn model_poles(
     }
     Ok(p)
 }
+
+/// `trainer::Config::load` for the `--config` flag: a file that cannot be read says which
+/// flag named it (`--config PATH: No such file or directory`); a bad value keeps its own
+/// message, which names the field.
+pub fn load_config(path: &std::path::Path) -> Result<trainer::Config, String> {
+    trainer::Config::load(path).map_err(|e| match e {
+        trainer::Error::Io { .. } => format!("--config {e}"),
+        e => e.to_string(),
+    })
+}

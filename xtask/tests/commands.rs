@@ -881,7 +881,7 @@ fn eval_writes_its_reports() {
 /// `needs` (layout, order and what the net would have to be trained for).
 fn foreign_model_message(model: &Path, needs: &str) -> String {
     format!(
-        "error: {}: network (InputLayout {{ env_dim: 5, state_dim: 4, context_dim: 0 }}, order 2, \
+        "error: {}: network (inputs (obstacle 5, state 4, context 0), order 2, \
          trained for `system Integrator {{ order: 2, dim: 2 }}; relative degree 2; obstacle shapes \
          ellipse; context None`) cannot run a config that needs ({needs})\n",
         model.display()
@@ -937,12 +937,12 @@ fn eval_refuses_an_out_holding_its_inputs_and_a_model_for_another_system() {
     let cases = [
         (
             "quadruple_integrator.toml",
-            "InputLayout { env_dim: 5, state_dim: 8, context_dim: 0 }, order 4, \
+            "inputs (obstacle 5, state 8, context 0), order 4, \
              `system Integrator { order: 4, dim: 2 }; relative degree 4; obstacle shapes ellipse; context None`",
         ),
         (
             "double_integrator_3d.toml",
-            "InputLayout { env_dim: 6, state_dim: 6, context_dim: 0 }, order 2, \
+            "inputs (obstacle 6, state 6, context 0), order 2, \
              `system Integrator { order: 2, dim: 3 }; relative degree 2; obstacle shapes ellipsoid; context None`",
         ),
     ];
@@ -975,7 +975,7 @@ fn eval_refused_for_a_model_mismatch_creates_nothing() {
     let missing = dir.join("eval");
     let empty = dir.join("empty");
     std::fs::create_dir_all(&empty).expect("writable");
-    let needs = "InputLayout { env_dim: 5, state_dim: 8, context_dim: 0 }, order 4, \
+    let needs = "inputs (obstacle 5, state 8, context 0), order 4, \
                  `system Integrator { order: 4, dim: 2 }; relative degree 4; obstacle shapes \
                  ellipse; context None`";
     for out in [&missing, &empty] {
@@ -1032,7 +1032,7 @@ fn eval_rejects_a_double_integrator_model_on_the_unicycle() {
         stderr(&o),
         foreign_model_message(
             &model,
-            "InputLayout { env_dim: 5, state_dim: 4, context_dim: 0 }, order 2, \
+            "inputs (obstacle 5, state 4, context 0), order 2, \
              `system Unicycle; relative degree 2; obstacle shapes ellipse; context None`"
         )
     );

@@ -376,3 +376,64 @@ fn a_run_directory_in_use_is_refused() {
     assert_eq!(std::fs::read_dir(&dir).expect("readable").count(), 0);
     drop(held);
 }
+
+/// A `--config` file or a `--resume` directory that does not exist is bad input that
+/// names its flag, in every command that reads one.
+#[test]
+fn a_missing_config_or_run_names_its_flag() {
+    let dir = tmp("inputs-missing");
+    let missing = dir.join("nope.toml");
+    let m = s(&missing);
+    let expected = format!("error: --config {m}: ");
+    let out = dir.join("out");
+    let csv = dir.join("out.csv");
+    let commands: [&[&str]; 5] = [
+        &["train", "--config", m, "--out", s(&out)],
+        &[
+            "simulate",
+            "--config",
+            m,
+            "--env",
+            "0,0,6,6,0",
+            "--x0",
+            "-1,0,0,0",
+            "--p",
+            "6,6",
+            "--out",
+            s(&csv),
+        ],
+        &["eval", "--config", m, "--model", m, "--out", s(&out)],
+        &["gradcheck", "--config", m],
+        &[
+            "optimize-poles",
+            "--config",
+            m,
+            "--env",
+            "0,0,6,6,0",
+            "--x0",
+            "-1,0,0,0",
+            "--out",
+            s(&csv),
+        ],
+    ];
+    for args in commands {
+        let o = xtask(args);
+        assert_bad(&o, &[&expected]);
+        assert!(
+            stderr(&o).starts_with(&expected),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
+    let run = dir.join("no-run");
+    let o = xtask(&["train", "--resume", s(&run)]);
+    assert_bad(
+        &o,
+        &[&format!(
+            "error: --resume {}: cannot read {}",
+            run.display(),
+            run.join("checkpoint.json").display()
+        )],
+    );
+    assert!(!out.exists() && !csv.exists() && !run.exists());
+}

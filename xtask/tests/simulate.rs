@@ -709,3 +709,40 @@ fn simulate_refuses_an_existing_out_file_unless_forced() {
     let o = args(&dir, true);
     assert_bad(&o, &["is a directory, not a file"]);
 }
+
+/// With `--slack` (the always-feasible training QP) the summary has no count of infeasible
+/// hard-QP steps: no hard QP runs.
+#[test]
+fn simulate_with_slack_reports_no_hard_qp_count() {
+    let di = config("double_integrator.toml");
+    let out = tmp("simulate-slack").join("slack.csv");
+    let args = [
+        "simulate",
+        "--config",
+        s(&di),
+        "--p=6,6",
+        "--env=0,0,6,6,0",
+        "--x0=-1,0,0,0",
+        "--slack",
+        "--out",
+        s(&out),
+    ];
+    let o = xtask(&args);
+    assert_ok(&o);
+    let summary = stdout(&o);
+    assert!(summary.ends_with("(exact)\n"), "{summary}");
+    assert!(!summary.contains("infeasible"), "{summary}");
+    let hard = xtask(
+        &args[..args.len() - 3]
+            .iter()
+            .chain(&["--force", "--out", s(&out)])
+            .copied()
+            .collect::<Vec<_>>(),
+    );
+    assert_ok(&hard);
+    assert!(
+        stdout(&hard).ends_with("(exact), infeasible hard-QP steps 0\n"),
+        "{}",
+        stdout(&hard)
+    );
+}

@@ -64,13 +64,14 @@ pub fn check_net(cfg: &trainer::Config, net: &AlphaNet) -> Result<()> {
     let want = trainer::train::layout(cfg);
     trainer::train::check_net(cfg, net).map_err(|_| Error::NetMismatch {
         net: format!(
-            "{:?}, order {}, trained for `{}`",
-            net.layout(),
+            "{}, order {}, trained for `{}`",
+            trainer::train::describe_layout(net.layout()),
             net.order(),
             net.task()
         ),
         config: format!(
-            "{want:?}, order {}, `{}`",
+            "{}, order {}, `{}`",
+            trainer::train::describe_layout(want),
             cfg.order(),
             trainer::train::task_of(cfg)
         ),

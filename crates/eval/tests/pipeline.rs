@@ -335,8 +335,8 @@ fn evaluate_writes_its_report_for_a_trained_net() {
         matches!(
             err,
             eval::Error::NetMismatch { ref net, ref config }
-                if net.contains("state_dim: 8") && net.contains("order 4")
-                    && config.contains("state_dim: 4") && config.contains("order 2")
+                if net.starts_with("inputs (obstacle 5, state 8, context 0), order 4")
+                    && config.starts_with("inputs (obstacle 5, state 4, context 0), order 2")
         ),
         "{err}"
     );

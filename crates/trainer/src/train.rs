@@ -116,6 +116,14 @@ pub fn task_of(cfg: &Config) -> String {
     )
 }
 
+/// The input sizes of a network in words: `inputs (obstacle 5, state 4, context 0)`.
+pub fn describe_layout(l: InputLayout) -> String {
+    format!(
+        "inputs (obstacle {}, state {}, context {})",
+        l.env_dim, l.state_dim, l.context_dim
+    )
+}
+
 /// Checks that `net` fits `cfg`: the input layout, the order and, when the net records one
 /// (every net this crate trains does), the task ([`task_of`]; the shapes part compares the
 /// first obstacle's shape, since one net serves every obstacle).
@@ -124,17 +132,11 @@ pub fn task_of(cfg: &Config) -> String {
 /// [`Error::Shape`] naming the mismatch.
 pub fn check_net(cfg: &Config, net: &AlphaNet) -> Result<()> {
     if net.layout() != layout(cfg) || net.order() != cfg.order() {
-        let inputs = |l: InputLayout| {
-            format!(
-                "inputs (obstacle {}, state {}, context {})",
-                l.env_dim, l.state_dim, l.context_dim
-            )
-        };
         return Err(Error::Shape(format!(
             "network with {} and order {} cannot run a config with {} and order {}",
-            inputs(net.layout()),
+            describe_layout(net.layout()),
             net.order(),
-            inputs(layout(cfg)),
+            describe_layout(layout(cfg)),
             cfg.order()
         )));
     }
