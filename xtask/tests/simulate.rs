@@ -716,33 +716,28 @@ fn simulate_refuses_an_existing_out_file_unless_forced() {
 fn simulate_with_slack_reports_no_hard_qp_count() {
     let di = config("double_integrator.toml");
     let out = tmp("simulate-slack").join("slack.csv");
-    let args = [
-        "simulate",
-        "--config",
-        s(&di),
-        "--p=6,6",
-        "--env=0,0,6,6,0",
-        "--x0=-1,0,0,0",
-        "--slack",
-        "--out",
-        s(&out),
-    ];
-    let o = xtask(&args);
-    assert_ok(&o);
-    let summary = stdout(&o);
-    assert!(summary.ends_with("(exact)\n"), "{summary}");
-    assert!(!summary.contains("infeasible"), "{summary}");
-    let hard = xtask(
-        &args[..args.len() - 3]
-            .iter()
-            .chain(&["--force", "--out", s(&out)])
-            .copied()
-            .collect::<Vec<_>>(),
-    );
-    assert_ok(&hard);
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "simulate",
+            "--config",
+            s(&di),
+            "--p=6,6",
+            "--env=0,0,6,6,0",
+            "--x0=-1,0,0,0",
+            "--out",
+            s(&out),
+        ];
+        args.extend(extra);
+        let o = xtask(&args);
+        assert_ok(&o);
+        stdout(&o)
+    };
+    let slack = run(&["--slack"]);
+    assert!(slack.ends_with("(exact)\n"), "{slack}");
+    assert!(!slack.contains("infeasible"), "{slack}");
+    let hard = run(&["--force"]);
     assert!(
-        stdout(&hard).ends_with("(exact), infeasible hard-QP steps 0\n"),
-        "{}",
-        stdout(&hard)
+        hard.ends_with("(exact), infeasible hard-QP steps 0\n"),
+        "{hard}"
     );
 }
