@@ -4,7 +4,11 @@
 //! A function `p(e, x_0)` can only beat the best constant poles if the best constant
 //! differs between parts of the input space. This measures that directly, one feature at
 //! a time: the training episodes are split into `BINS` quantile bins of one feature (an
-//! obstacle parameter or an entry of `x_0`), each bin gets its own best constant, and the
+//! obstacle parameter, an entry of `x_0`, or, for a planar ellipse and a planar goal, where
+//! the obstacle sits relative to the straight path from the start position to the goal:
+//! its signed distance `offset` from that line (positive to the left), `|offset|`, and
+//! `|offset|` over the mean semi-axis, below about 1 for an obstacle that blocks the path
+//! head-on), each bin gets its own best constant, and the
 //! piecewise-constant poles are scored on the test set against the single best constant.
 //! Every choice is made on training episodes only; the test set (the config's
 //! `eval.experiments` episodes of its evaluation seed, the set Table I and the benchmark
@@ -145,6 +149,36 @@ fn features(cfg: &trainer::Config, ep: &Episode) -> (Vec<f64>, Vec<String>) {
     for (k, v) in ep.x0.iter().enumerate() {
         f.push(*v);
         names.push(format!("x0[{k}]"));
+    }
+    // Interactions no single raw feature shows: where a planar ellipse sits relative to
+    // the straight path from the start to the goal (its signed distance from that line,
+    // the distance's size, and the size in units of the mean semi-axis: below about 1 the
+    // obstacle blocks the path head-on).
+    let goal = &cfg.task().goal;
+    if goal.len() == 2 && ep.x0.len() >= 2 {
+        let (sx, sy) = (ep.x0[0], ep.x0[1]);
+        let (dx, dy) = (goal[0] - sx, goal[1] - sy);
+        let len = dx.hypot(dy);
+        for (j, e) in ep.envs.iter().enumerate() {
+            let ellipse = cfg
+                .env()
+                .obstacles
+                .get(j)
+                .is_some_and(|o| o.shape == "ellipse" && e.len() == ELLIPSE.len());
+            if !ellipse || len == 0.0 {
+                continue;
+            }
+            let off = (dx * (e[1] - sy) - dy * (e[0] - sx)) / len;
+            let semi = 0.5 * (1.0 / e[2].sqrt() + 1.0 / e[3].sqrt());
+            for (v, what) in [
+                (off, "offset"),
+                (off.abs(), "|offset|"),
+                (off.abs() / semi, "|offset|/semi"),
+            ] {
+                f.push(v);
+                names.push(format!("obstacle {j} {what}"));
+            }
+        }
     }
     (f, names)
 }
