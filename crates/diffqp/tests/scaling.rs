@@ -5,7 +5,9 @@
 //! Checked on 500 random QPs built from their KKT conditions (strictly complementary by
 //! construction): the relative KKT conditions of both problems, the same active set, and
 //! the predicted transformation of the solution and of the gradients. The same for the
-//! ECBF-QP in hard mode (rows scaled, with and without input limits).
+//! ECBF-QP in hard mode, whose rows are scaled by factors in `1e-300..1e300` (with and
+//! without input limits; below about `1e-154` the normalisation factor's square
+//! overflows).
 
 // Index loops mirror the formulas they check.
 #![allow(clippy::needless_range_loop)]
@@ -251,7 +253,7 @@ fn ecbf_case() -> impl Strategy<Value = EcbfCase> {
             vec(-2.0..2.0f64, d),
             vec(-3.0..3.0f64, m * d),
             vec(-2.0..2.0f64, m),
-            vec(-100.0..100.0f64, m),
+            vec(-300.0..300.0f64, m),
             any::<bool>(),
             vec(-1.0..1.0f64, d),
         )
@@ -259,7 +261,7 @@ fn ecbf_case() -> impl Strategy<Value = EcbfCase> {
 }
 
 #[test]
-fn ecbf_hard_rows_scaled_by_1e100() {
+fn ecbf_hard_rows_scaled_by_1e300() {
     proptest!(proptest_config(500, "proptest-regressions/scaling_ecbf.txt"),
         |((d, u_perf, a, offset, exps, limited, u_bar) in ecbf_case())| {
         let m = offset.len();
@@ -312,4 +314,60 @@ fn ecbf_hard_rows_scaled_by_1e100() {
         let ab_back: Vec<f64> = ab_s.iter().enumerate().map(|(k, x)| x * factors[k / d]).collect();
         assert_close("a_bar", &ab_back, &ab, 1e-8, g_floor)?;
     });
+}
+
+/// The fuzzed reproducer of a feasible one-row hard QP with a row near `1e-154`, with and
+/// without box limits: `u_perf = (-1, 2)` against `u_0 >= 0.5` (the row `(1, 0) u - 0.5`
+/// times the scale). Its normalisation factor is above `2^512`, and the hard mode's slack
+/// weight `c^2 / (2 zeta)` was `inf * 0 = NaN`, reported as infeasible (with limits: as a
+/// violated row). Also the gradients of `l = u_bar . u` (`u_0 = -b / a_0` on the active
+/// row): `dl/db = -u_bar_0 / a_0` and `dl/du_perf = (0, u_bar_1)`.
+#[test]
+fn a_one_row_hard_qp_near_1e_minus_154_is_solved_and_differentiated() {
+    for scale in [1e-150, 1e-154, 1e-160, 1e-300] {
+        for limited in [false, true] {
+            let mut qp = EcbfQp::new(2, 1).unwrap();
+            if limited {
+                let lim = InputLimits::new(&[-2.0, -2.0], &[2.0, 3.0]).unwrap();
+                qp = qp.with_limits(lim).unwrap();
+            }
+            let (u_perf, a, b) = ([-1.0, 2.0], [scale, 0.0], [-0.5 * scale]);
+            let sol = qp
+                .solve(&u_perf, &a, &b, Mode::Hard, None)
+                .unwrap_or_else(|e| panic!("scale {scale:e}, limits {limited}: {e}"));
+            let u = sol.u();
+            assert!(
+                (u[0] - 0.5).abs() <= 4.0 * f64::EPSILON,
+                "scale {scale:e}: u = {u:?}"
+            );
+            assert_eq!(u[1], 2.0, "scale {scale:e}");
+            assert_eq!(
+                sol.active().iter().collect::<Vec<_>>(),
+                [0],
+                "scale {scale:e}"
+            );
+            // lambda = 2 (u_0 - u_perf_0) / a_0 = 3 / scale.
+            let lam = sol.lambda()[0] * scale;
+            assert!(
+                (lam - 3.0).abs() <= 1e-14,
+                "scale {scale:e}: lambda * scale = {lam}"
+            );
+            let (mut up, mut ab, mut bb, mut lo, mut hi) =
+                ([0.0; 2], [0.0; 2], [0.0; 1], [0.0; 2], [0.0; 2]);
+            let grads = EcbfGrads {
+                u_perf: &mut up,
+                a: &mut ab,
+                b: &mut bb,
+                u_min: &mut lo,
+                u_max: &mut hi,
+            };
+            qp.backward_full(&sol, &a, &[1.0, 1.0], &[], grads).unwrap();
+            assert_eq!(up, [0.0, 1.0], "scale {scale:e}");
+            let db = bb[0] * scale;
+            assert!(
+                (db + 1.0).abs() <= 1e-14,
+                "scale {scale:e}: db * scale = {db}"
+            );
+        }
+    }
 }

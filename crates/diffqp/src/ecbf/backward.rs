@@ -5,13 +5,14 @@
 // formulas do; iterator chains would hide them.
 #![allow(clippy::needless_range_loop)]
 
-use super::forward::all_finite;
+use super::forward::{SAFE_HI, SAFE_LO, all_finite};
 use super::stack::with_rows;
 use super::types::{ActiveBounds, EcbfGrads, EcbfSolution};
 use super::{D_MAX, EcbfQp, Mode};
 use crate::adjoint::{Adjoint, kkt_adjoint};
 use crate::error::{QpError, Result, check_len, check_slice};
 use crate::linalg::{cholesky, dot, solve_lower, solve_lower_t};
+use crate::scaling::row_normaliser;
 
 /// Where the gradients go: `u_perf` (`d`), `a` (`m x d`), `b` (`m`), and, if wanted, the
 /// limits (`u_min`, `u_max`, `d` each).
@@ -256,11 +257,31 @@ fn one_row_adjoint<const LIMITS: bool>(
                     true,
                 )
             }
-            Mode::Hard => (
+            Mode::Hard if aa > SAFE_LO && aa < SAFE_HI => (
                 0.5 * af_u,
                 0.5 * af_af,
                 af_af > dependence_tol * dependence_tol * aa,
             ),
+            // `|a|^2` near or beyond the ends of f64 (rows below about 1e-154 or above
+            // 1e154): the same ratio on the row normalised by a power of two `c`,
+            // `d_lam = c (c a_F . u_bar) / |c a_F|^2`, exact in the scaling.
+            Mode::Hard => {
+                let c = row_normaliser(&a_row[..d], 0.0);
+                let (mut cf_u, mut cf_cf, mut cc) = (0.0, 0.0, 0.0);
+                for i in 0..d {
+                    let v = c * a_row[i];
+                    cc += v * v;
+                    if !bounds.fixed(i) {
+                        cf_u += v * u_bar[i];
+                        cf_cf += v * v;
+                    }
+                }
+                (
+                    0.5 * c * cf_u,
+                    0.5 * cf_cf,
+                    cf_cf > dependence_tol * dependence_tol * cc,
+                )
+            }
         };
         if kept && den > 0.0 {
             d_lam = num / den;
@@ -394,14 +415,23 @@ fn hard_adjoint<const K: usize>(
             nb += 1;
         }
     }
+    // A row whose `|a_j|^2` leaves the safe range (below about 1e-154 or above 1e154)
+    // enters normalised by a power of two `c_j` (exact): the row `c_j a_j` has the
+    // multiplier `lambda_j / c_j`, and its adjoint multipliers come back times `c_j`.
+    let mut scale = [1.0; K];
     for s in 0..k {
-        for (o, aj) in rows[(nb + s) * d..(nb + s + 1) * d]
-            .iter_mut()
-            .zip(&a[rows_of[s] * d..])
-        {
-            *o = -aj;
+        let aj = &a[rows_of[s] * d..(rows_of[s] + 1) * d];
+        let aa = dot(aj, aj);
+        let c = if aa > SAFE_LO && aa < SAFE_HI {
+            1.0
+        } else {
+            row_normaliser(aj, 0.0)
+        };
+        scale[s] = c;
+        for (o, v) in rows[(nb + s) * d..(nb + s + 1) * d].iter_mut().zip(aj) {
+            *o = -(c * v);
         }
-        mult_in[nb + s] = lambda[rows_of[s]];
+        mult_in[nb + s] = lambda[rows_of[s]] / c;
     }
     let total = nb + k;
     let mut d_all = [0.0; K];
@@ -434,6 +464,8 @@ fn hard_adjoint<const K: usize>(
     for t in 0..nb {
         d_bound[coord[t]] = d_all[t];
     }
-    d_lam[..k].copy_from_slice(&d_all[nb..total]);
-    mult[..k].copy_from_slice(&mult_all[nb..total]);
+    for s in 0..k {
+        d_lam[s] = scale[s] * d_all[nb + s];
+        mult[s] = scale[s] * mult_all[nb + s];
+    }
 }

@@ -19,8 +19,8 @@ use crate::settings::Settings;
 /// Range of `|a|^2` in which a row is used as given (squares and products of its entries
 /// stay far from overflow and underflow); outside it the row is first normalised by a
 /// power of two, which changes no result (the scaling is exact).
-const SAFE_LO: f64 = 1e-250;
-const SAFE_HI: f64 = 1e250;
+pub(super) const SAFE_LO: f64 = 1e-250;
+pub(super) const SAFE_HI: f64 = 1e250;
 
 /// The power of two that normalises ECBF row `j` as the dense form writes it: the row
 /// `-[a_j, 1]` in slack mode (`inv2z > 0`), `-a_j` with right-hand side `b_j` in hard mode.
@@ -31,6 +31,15 @@ pub(super) fn row_factor(a: &[f64], b: f64, inv2z: f64) -> f64 {
     } else {
         row_normaliser(a, b)
     }
+}
+
+/// `c^2 / (2 zeta)`, the slack's share of the mass of a row normalised by `c`: `0` in hard
+/// mode (`inv2z = 0`). There `c` normalises the row by its own size and exceeds `2^512`
+/// for rows below about `1e-154`, where `c^2 inv2z` would be `inf * 0 = NaN`. (In slack
+/// mode `c <= 1`.)
+#[inline(always)]
+fn slack_weight(c: f64, inv2z: f64) -> f64 {
+    if inv2z > 0.0 { c * c * inv2z } else { 0.0 }
 }
 
 /// `ActiveSet` holding row 0 only.
@@ -211,7 +220,7 @@ impl EcbfQp {
                 value: if r.is_nan() { magnitude } else { r },
             });
         }
-        let mass = 0.5 * aa + c * c * inv2z;
+        let mass = 0.5 * aa + slack_weight(c, inv2z);
         let (mut lambda, mut delta, mut pull) = (0.0, 0.0, 0.0);
         if -r > self.settings.feasibility_tol * magnitude {
             if mass.is_nan() || mass <= 0.0 {
@@ -286,7 +295,7 @@ impl EcbfQp {
             ap[i] = c * a[i];
         }
         let bp = c * b;
-        let w = c * c * inv2z;
+        let w = slack_weight(c, inv2z);
         // g(t) and the magnitude of its terms.
         let g = |t: f64| {
             let mut s = bp + t * w;
@@ -760,7 +769,7 @@ fn normalised_terms(
         aa += v * v;
     }
     let pull = if lambda > 0.0 {
-        (lambda / c) * (0.5 * aa + c * c * inv2z)
+        (lambda / c) * (0.5 * aa + slack_weight(c, inv2z))
     } else {
         0.0
     };
