@@ -247,13 +247,15 @@ impl<const N: usize, const D: usize> System<N, D> for IntegratorChain<N, D> {
         let mut x_bar = [0.0; N];
         let mut u_bar = [0.0; D];
         for a in 0..D {
-            let mut ub = 0.0;
+            // Sums start at -0.0, the additive identity (`0.0 + x` is not `x` for
+            // `x = -0.0`, so a `0.0` start costs an add).
+            let mut ub = -0.0;
             for i in 0..r {
                 ub += c[r - i] * x_next_bar[i * D + a];
             }
             u_bar[a] = ub;
             for j in 0..r {
-                let mut acc = 0.0;
+                let mut acc = -0.0;
                 for i in 0..=j {
                     acc += c[j - i] * x_next_bar[i * D + a];
                 }

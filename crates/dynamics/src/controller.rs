@@ -80,7 +80,8 @@ impl<const N: usize, const M: usize> Controller<N, M> for LinearFeedback<N, M> {
         // rollout's step.
         let mut u = [S::zero(); M];
         for (i, ui) in u.iter_mut().enumerate() {
-            let mut acc = S::zero();
+            // -0.0, the additive identity: the first add folds away.
+            let mut acc = S::from_f64(-0.0);
             for ((xk, rk), gk) in x.iter().zip(&self.x_ref).zip(&self.gain[i]) {
                 acc += (*xk - *rk) * *gk;
             }
@@ -92,7 +93,8 @@ impl<const N: usize, const M: usize> Controller<N, M> for LinearFeedback<N, M> {
     /// `-K^T u_bar`.
     #[inline]
     fn control_vjp(&self, _x: &[f64; N], u_bar: &[f64; M]) -> [f64; N] {
-        let mut x_bar = [0.0; N];
+        // From -0.0 the first subtraction is a negation.
+        let mut x_bar = [-0.0; N];
         for (row, ub) in self.gain.iter().zip(u_bar) {
             for (xb, k) in x_bar.iter_mut().zip(row) {
                 *xb -= k * ub;

@@ -230,7 +230,7 @@ where
 #[inline]
 fn qv<const M: usize>(q: &Quadric, v: &[f64; M]) -> [f64; M] {
     std::array::from_fn(|i| {
-        let mut acc = 0.0;
+        let mut acc = -0.0;
         for j in 0..M {
             acc += q.q[i][j] * v[j];
         }
@@ -240,7 +240,7 @@ fn qv<const M: usize>(q: &Quadric, v: &[f64; M]) -> [f64; M] {
 
 #[inline]
 fn dot<const M: usize>(a: &[f64; M], b: &[f64; M]) -> f64 {
-    let mut acc = 0.0;
+    let mut acc = -0.0;
     for i in 0..M {
         acc += a[i] * b[i];
     }
@@ -284,14 +284,14 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
     };
     // Plain loops, not iterator sums: the sums' folds were left out of line.
     for k in 0..r {
-        let mut acc = 0.0;
+        let mut acc = -0.0;
         for j in 0..=k {
             acc += BINOM[k][j] * dot(&w[j], &qw[k - j]);
         }
         lie.eta[k] = acc + dot(&g, &w[k]);
     }
     lie.eta[0] += q.k - margin;
-    let mut lf = 0.0;
+    let mut lf = -0.0;
     for j in 1..r {
         lf += BINOM[r][j] * dot(&w[j], &qw[r - j]);
     }
@@ -313,7 +313,7 @@ fn chain_lie_vjp_x<const N: usize, const M: usize>(
     let ql = qv(q, &bar.lg);
     let mut x_bar = [0.0; N];
     for m in 0..r {
-        let mut g = [0.0; M];
+        let mut g = [-0.0; M];
         for k in m..r {
             let s = 2.0 * bar.eta[k] * BINOM[k][m];
             for a in 0..M {

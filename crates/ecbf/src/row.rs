@@ -170,11 +170,19 @@ where
         Some(q) => closed_lie(q, x, opts.margin)?,
         None => prepared_lie(sys, bar, x, k.len(), opts.margin)?,
     };
-    let lie = &tape.lie;
-    let mut kb = 0.0;
-    for i in 0..k.len() {
-        kb += k[i] * lie.eta[i];
+    let mut kb = -0.0;
+    if prep.closed.is_some() && k.len() == N / M {
+        // The chain closed form's order `N / M`: the same sum in the same order, in a loop
+        // of constant length.
+        for i in 0..N / M {
+            kb += k[i] * tape.lie.eta[i];
+        }
+    } else {
+        for i in 0..k.len() {
+            kb += k[i] * tape.lie.eta[i];
+        }
     }
+    let lie = &tape.lie;
     a.copy_from_slice(&lie.lg);
     *b = lie.lf_r + kb;
     tape.sampled = None;

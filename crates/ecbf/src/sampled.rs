@@ -140,7 +140,7 @@ where
     let mut pc = [0.0; MAX_ORDER + 1];
     pc[0] = h0;
     for j in 1..r {
-        let mut gj = 0.0;
+        let mut gj = -0.0;
         for a in 0..M {
             gj += grad[a] * x[j * M + a];
         }

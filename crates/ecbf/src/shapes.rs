@@ -735,7 +735,7 @@ impl<const N: usize> Barrier<N> for Shape {
         delegate!(self, b => b.h_param(x, theta))
     }
 
-    #[inline]
+    #[inline(always)]
     fn h<S: Scalar>(&self, x: &[S; N]) -> S {
         delegate!(self, b => Barrier::<N>::h(b, x))
     }
