@@ -124,7 +124,32 @@ def train(config, out_dir, iterations=None):
     }
 
 
-def evaluate(config, model_path, out_dir=None, *, name=None):
+def _check_out_dir(out_dir, inputs, force):
+    """Refuses, as ``cargo xtask eval --out`` does: an ``out_dir`` that is a file, or that
+    is or contains one of the ``inputs`` (``(name, path)``; writing there could overwrite
+    what was read, even with ``force``), and one that already holds files unless
+    ``force``."""
+    out = Path(out_dir)
+    if out.is_file():
+        raise ValueError(f"out_dir {out} is a file, not a directory")
+    resolved = out.resolve()
+    for what, path in inputs:
+        p = Path(path).resolve()
+        if p == resolved or resolved in p.parents:
+            raise ValueError(
+                f"out_dir {out} contains the input {what} {path}, which the evaluation could "
+                "overwrite (choose an output directory that holds no input)"
+            )
+    if not force and out.is_dir():
+        first = next(iter(sorted(out.iterdir())), None)
+        if first is not None:
+            raise ValueError(
+                f"out_dir {out} already holds files (e.g. {first.name}): choose another "
+                "directory, or pass force=True to replace what evaluate writes there"
+            )
+
+
+def evaluate(config, model_path, out_dir=None, *, name=None, force=False):
     """The evaluation of ``cargo xtask eval --config CONFIG --model MODEL --out OUT_DIR``:
     Ours, the best constant poles, random valid gains and the per-environment optimum on the
     config's test set, with the continuous-time safety audit. Writes ``eval.json``,
@@ -136,10 +161,13 @@ def evaluate(config, model_path, out_dir=None, *, name=None):
     scenario row: ``ours``, ``constant``, ``random``, ``optimal`` statistics, ``safety``,
     ...) and of ``episodes.json`` (every method's result on every test episode). ``name``
     is the scenario name in the report (default: the config file's stem, or
-    ``"scenario"``).
+    ``"scenario"``). As with the CLI's ``--out``, an ``out_dir`` that already holds files
+    (a training run, an earlier evaluation) is refused unless ``force=True``, and one that
+    contains the config file or the model is refused always.
 
     Raises :class:`SafetyViolation` (with the dict as ``.result``) when any method's episode
-    has ``h < 0`` over continuous time, ``ValueError`` for a bad config or model.
+    has ``h < 0`` over continuous time, ``ValueError`` for a bad config, model or
+    ``out_dir``.
     """
     source, is_path = _config(config)
     if name is None:
@@ -149,6 +177,8 @@ def evaluate(config, model_path, out_dir=None, *, name=None):
         with tempfile.TemporaryDirectory() as tmp:
             report, episodes = _diffcbf._evaluate(source, is_path, model, tmp, name)
     else:
+        inputs = [("model_path", model)] + ([("config", source)] if is_path else [])
+        _check_out_dir(out_dir, inputs, force)
         report, episodes = _diffcbf._evaluate(source, is_path, model, os.fspath(out_dir), name)
     result = {"report": json.loads(report), "episodes": json.loads(episodes)}
     safety = result["report"]["safety"]

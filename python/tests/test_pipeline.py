@@ -193,6 +193,31 @@ def test_evaluate_returns_the_cli_json(run, tmp_path):
     assert diffcbf.evaluate(SMALL, out / "model.json")["report"] == report
 
 
+def test_evaluate_writes_only_into_a_fresh_directory_unless_forced(run, tmp_path):
+    out, _ = run
+    model = out / "model.json"
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    # The run directory holds the model (and the run's config.toml, which an evaluation
+    # would replace): refused even with force.
+    for force in (False, True):
+        with pytest.raises(ValueError, match=re.escape(f"out_dir {out} contains the input model_path {model}")):
+            diffcbf.evaluate(SMALL, model, out, force=force)
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    config = tmp_path / "small.toml"
+    config.write_text(SMALL)
+    with pytest.raises(ValueError, match=re.escape(f"contains the input config {config}")):
+        diffcbf.evaluate(config, model, tmp_path, force=True)
+    target = tmp_path / "eval"
+    first = diffcbf.evaluate(SMALL, model, target)["report"]
+    written = (target / "eval.json").read_bytes()
+    with pytest.raises(ValueError, match=re.escape(f"out_dir {target} already holds files (e.g. ")):
+        diffcbf.evaluate(SMALL, model, target)
+    assert (target / "eval.json").read_bytes() == written
+    assert diffcbf.evaluate(SMALL, model, target, force=True)["report"] == first
+    with pytest.raises(ValueError, match=re.escape(f"out_dir {config} is a file, not a directory")):
+        diffcbf.evaluate(SMALL, model, config)
+
+
 def test_evaluate_raises_on_a_violation_with_the_report(run, tmp_path):
     # Random valid poles up to 200 above their bounds: the random baseline's large poles
     # leave h < 0 between samples in some test episodes.
