@@ -82,7 +82,7 @@ class SafetyFilter:
         h_margin: float = 0.0,
         sampled_data: bool = True,
         eps: float = 0.1,
-        pole_cap: float = ...,
+        pole_cap: float | None = None,
     ) -> None: ...
     def filter(self, x: Sequence[float], u_perf: Sequence[float]) -> tuple[Array, FilterInfo]: ...
     def backward(

@@ -108,7 +108,10 @@ def train(config, out_dir, iterations=None):
     Returns ``{"iterations": N, "log": [...], "model": path, "checkpoint": path}`` where
     ``log`` holds the per-iteration reports, the records of ``log.jsonl`` (``iteration``,
     ``loss``, ``state_cost``, ``slack_cost``, ``grad_norm``, ``p_min``, ``p_max``).
-    Raises ``ValueError`` for a bad config or an ``out_dir`` that already holds a run,
+    Raises ``ValueError`` for a bad config (among them one whose fresh net gets an exactly
+    zero gradient at iteration 0: every output below its validity bound, so the net could
+    never move; a wider ``net.hidden``, a larger ``net.init_scale`` or another
+    ``train.seed`` starts elsewhere) or an ``out_dir`` that already holds a run,
     ``RuntimeError`` if training fails.
     """
     source, is_path = _config(config)

@@ -155,7 +155,7 @@ macro_rules! chains {
 
 /// SafetyFilter(shapes, params, poles, *, system="integrator", order=2, dim=2, dt=0.02,
 /// substeps=1, u_min=None, u_max=None, zeta=None, fallback_zeta=1000.0, h_margin=0.0,
-/// sampled_data=True, eps=0.1, pole_cap=inf)
+/// sampled_data=True, eps=0.1, pole_cap=None)
 ///
 /// The ECBF safety filter of one system and a set of barriers. For `x' = f(x) + g(x) u`
 /// and barriers `h_j` of relative degree `r`, barrier `j`'s row at a state `x` is
@@ -173,7 +173,8 @@ macro_rules! chains {
 ///   `l = 1 / semi-axis^2`), `"circle"` (`[cx, cy, R]`), `"ellipsoid"`, `"sphere"`,
 ///   `"half_plane"`, `"half_space"`, `"polygon"`; `params`: one vector per barrier.
 /// - `poles`: one row of `r` poles per barrier or one row for all (finite, positive, at
-///   most `pole_cap`).
+///   most `pole_cap`; `None`: `0.5 / dt` for the unicycle, which has no sampled-data
+///   guarantee, no cap for integrator chains).
 /// - `.filter(x, u_perf) -> (u, info)`, `.backward(x, u_perf, u_bar) -> dict` (gradients
 ///   of `u_bar . u` in `u_perf`, `x`, `poles`, `params`, `u_min`, `u_max`),
 ///   `.check_start(x)` (`ValueError` unless `x` is strictly safe and every pole is at or
@@ -202,7 +203,7 @@ fn check_len(name: &str, v: &[f64], expected: usize, what: &str) -> PyResult<()>
 #[pymethods]
 impl PySafetyFilter {
     #[new]
-    #[pyo3(signature = (shapes, params, poles, *, system = "integrator", order = 2, dim = 2, dt = 0.02, substeps = 1, u_min = None, u_max = None, zeta = None, fallback_zeta = 1000.0, h_margin = 0.0, sampled_data = true, eps = 0.1, pole_cap = f64::INFINITY))]
+    #[pyo3(signature = (shapes, params, poles, *, system = "integrator", order = 2, dim = 2, dt = 0.02, substeps = 1, u_min = None, u_max = None, zeta = None, fallback_zeta = 1000.0, h_margin = 0.0, sampled_data = true, eps = 0.1, pole_cap = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shapes: Vec<String>,
@@ -220,8 +221,27 @@ impl PySafetyFilter {
         h_margin: f64,
         sampled_data: bool,
         eps: f64,
-        pole_cap: f64,
+        pole_cap: Option<f64>,
     ) -> PyResult<Self> {
+        // Without the sampled-data guarantee (the unicycle) poles are capped at 0.5 / dt by
+        // default, as the config's `ecbf.pole_cap_dt` caps them; chains need no cap.
+        let pole_cap = match (pole_cap, system) {
+            (Some(cap), _) => cap,
+            (None, "unicycle") if dt.is_finite() && dt > 0.0 => {
+                trainer::config::EcbfConfig::default().pole_cap_dt / dt
+            }
+            (None, _) => f64::INFINITY,
+        };
+        if pole_cap.is_nan() || pole_cap <= 0.0 {
+            return Err(bad(format!(
+                "pole_cap = {pole_cap} is invalid: a positive number (1/s), or inf for no cap"
+            )));
+        }
+        if !(fallback_zeta.is_finite() && fallback_zeta > 0.0) {
+            return Err(bad(format!(
+                "fallback_zeta = {fallback_zeta} is invalid: the slack weight of the infeasibility fallback must be finite and positive"
+            )));
+        }
         let m = params.len();
         if m == 0 {
             return Err(bad(

@@ -65,6 +65,20 @@ fn with_obstacles(cfg: &Config, m: usize) -> PyResult<Config> {
     .map_err(|e| bad(format!("env: {m} obstacles: {e}")))
 }
 
+/// Refuses an entry of `values` (the argument `name`) beyond the command line's bound
+/// `trainer::config::MAX_PARAMETER` (1e12) in absolute value, as `--env`, `--x0` and `--p`
+/// are refused: beyond it the filter's squares and products of states, parameters and poles
+/// leave the range of f64. Non-finite entries are left to the checks that name them.
+fn check_bounded(name: &str, values: &[f64]) -> PyResult<()> {
+    let max = trainer::config::MAX_PARAMETER;
+    match values.iter().find(|v| v.is_finite() && v.abs() > max) {
+        Some(v) => Err(bad(format!(
+            "{name}: {v:e} is beyond {max:e} in absolute value (in {values:?})"
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// The poles of the episode, `m x r`: from the net, or `p` for every obstacle after the
 /// checks of the command line (length `r`, positive, at or above the validity bounds at
 /// the start).
@@ -87,6 +101,7 @@ fn episode_poles(
             Ok(p)
         }
         (None, Some(p)) => {
+            check_bounded("poles", &p)?;
             if p.len() != r {
                 return Err(bad(format!(
                     "poles: the system has relative degree r = {r}, got {} poles {p:?}",
@@ -167,6 +182,10 @@ fn _simulate<'py>(
     if envs.is_empty() {
         return Err(bad("env: give at least one obstacle"));
     }
+    for (j, v) in envs.iter().enumerate() {
+        check_bounded(&format!("env[{j}]"), v)?;
+    }
+    check_bounded("x0", &x0)?;
     let cfg = with_obstacles(&cfg, envs.len())?;
     let n = cfg.state_dim();
     let problem = problem(&cfg).map_err(bad)?;
@@ -187,7 +206,9 @@ fn _simulate<'py>(
     }
     let margin = cfg.ecbf().h_margin;
     for (j, e) in envs.iter().enumerate() {
-        let eta0 = problem.eta0(j, e, &x0).map_err(bad)?;
+        let eta0 = problem
+            .eta0(j, e, &x0)
+            .map_err(|err| bad(format!("x0 = {x0:?} with obstacle #{}: {err}", j + 1)))?;
         if eta0[0] <= 0.0 {
             return Err(bad(format!(
                 "x0 starts inside or on obstacle #{} (h = {:.6} <= margin {margin})",
@@ -261,7 +282,11 @@ fn _train(
     let state = TrainState::new(&cfg).map_err(bad)?;
     let (state, reports) = py
         .detach(|| train(&cfg, state, Some(&out), |_| {}))
-        .map_err(failed)?;
+        .map_err(|e| match e {
+            // Properties of the config (the fields are named), as the CLI's exit 2.
+            trainer::Error::Config { .. } | trainer::Error::NoGradient { .. } => bad(e),
+            other => failed(other),
+        })?;
     let json = serde_json::to_string(&reports).map_err(failed)?;
     Ok((json, state.iteration))
 }

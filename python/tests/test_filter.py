@@ -121,6 +121,17 @@ def test_unicycle_and_higher_chains_build():
     quad.check_start([-1.0, 0.05] + [0.0] * 6)
 
 
+def test_the_unicycle_caps_its_poles_at_half_over_dt_by_default():
+    # No sampled-data guarantee: poles above ecbf.pole_cap_dt / dt = 0.5 / 0.02 = 25 are
+    # refused unless the cap is lifted explicitly; chains need no cap.
+    args = (["circle"], [[0.0, 0.0, 0.3]])
+    with pytest.raises(ValueError, match=re.escape("exceeds the filter's pole cap 25")):
+        diffcbf.SafetyFilter(*args, [[1000.0, 1000.0]], system="unicycle")
+    diffcbf.SafetyFilter(*args, [[25.0, 25.0]], system="unicycle")
+    diffcbf.SafetyFilter(*args, [[1000.0, 1000.0]], system="unicycle", pole_cap=float("inf"))
+    diffcbf.SafetyFilter(*args, [[1000.0, 1000.0]])
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
@@ -135,6 +146,9 @@ def test_unicycle_and_higher_chains_build():
         ({"u_min": [0.0]}, "u_min has 1 entries, expected 2 (one per input)"),
         ({"zeta": -1.0}, "zeta"),
         ({"dt": 0.0}, "dt"),
+        ({"pole_cap": -1.0}, "pole_cap = -1 is invalid: a positive number (1/s), or inf for no cap"),
+        ({"pole_cap": float("nan")}, "pole_cap = NaN is invalid"),
+        ({"fallback_zeta": 0.0}, "fallback_zeta = 0 is invalid: the slack weight of the infeasibility fallback"),
     ],
 )
 def test_bad_construction_is_a_value_error_naming_the_argument(kwargs, message):

@@ -33,7 +33,7 @@ horizon = 2.0
 h_margin = 0.0
 sampled_data = false
 [net]
-hidden = [8]
+hidden = [32]
 [train]
 iterations = 3
 envs = 4
@@ -101,6 +101,10 @@ def test_a_violation_between_samples_raises_with_step_time_and_min_h():
         ({"poles": [6.0, 6.0], "env": [[0.0, 0.0, -6.0, 6.0, 0.3]]}, "env[0] = [0.0, 0.0, -6.0, 6.0, 0.3]: "),
         ({}, "give poles=[p1, .., pr] or model_path=FILE"),
         ({"poles": [6.0, 6.0], "model_path": "model.json"}, "give either poles or model_path, not both"),
+        # The command line's bound on every number of --p, --x0 and --env (1e12).
+        ({"poles": [1e13, 1e13]}, "poles: 1e13 is beyond 1e12 in absolute value"),
+        ({"poles": [6.0, 6.0], "x0": [-1e300, 0.05, 0.0, 0.0]}, "x0: -1e300 is beyond 1e12 in absolute value"),
+        ({"poles": [6.0, 6.0], "env": [[0.0, 0.0, 1e13, 6.0, 0.3]]}, "env[0]: 1e13 is beyond 1e12 in absolute value"),
     ],
 )
 def test_bad_simulate_arguments_are_value_errors_naming_them(kwargs, message):
@@ -162,6 +166,16 @@ def test_simulate_with_the_trained_model(run):
     assert r["poles"].shape == (1, 2) and np.all(r["poles"] > 0.0)
     with pytest.raises(ValueError, match=re.escape(str(out / "model.json"))):
         diffcbf.simulate(ROOT / "configs" / "quadruple_integrator.toml", ENV, [-1.0, 0.05] + [0.0] * 6, model_path=out / "model.json")
+
+
+def test_train_refuses_a_fresh_net_without_a_gradient(tmp_path):
+    # Eight hidden units (seed 0): every output is below its validity bound eps = 0.1, so
+    # the head passes no gradient and the net could never move. As the CLI's exit 2.
+    dead = SMALL.replace("hidden = [32]", "hidden = [8]")
+    with pytest.raises(ValueError, match=re.escape("iteration 0: the batch gradient is exactly zero (poles in [0.1, 0.1])")) as caught:
+        diffcbf.train(dead, tmp_path / "dead")
+    assert "net.hidden" in str(caught.value)
+    assert not (tmp_path / "dead" / "model.json").exists()
 
 
 def test_evaluate_returns_the_cli_json(run, tmp_path):

@@ -182,9 +182,14 @@ pub fn run(args: &TrainArgs) -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        // The sampler giving up is a property of the config (its field is named); a run
-        // directory in use by another process is the user's to resolve.
-        Err(e @ (trainer::Error::Config { .. } | trainer::Error::Busy { .. })) => fail(e),
+        // The sampler giving up and a fresh net without a gradient are properties of the
+        // config (the fields are named); a run directory in use by another process is the
+        // user's to resolve.
+        Err(
+            e @ (trainer::Error::Config { .. }
+            | trainer::Error::Busy { .. }
+            | trainer::Error::NoGradient { .. }),
+        ) => fail(e),
         Err(trainer::Error::Iteration { source, .. })
             if matches!(*source, trainer::Error::Config { .. }) =>
         {

@@ -437,3 +437,36 @@ fn a_missing_config_or_run_names_its_flag() {
     );
     assert!(!out.exists() && !csv.exists() && !run.exists());
 }
+
+/// A fresh net that gets no gradient (every output below its validity bound: the
+/// eight-unit net of seed 0) is bad input: `train` exits 2 naming the settings, and leaves
+/// no model.
+#[test]
+fn train_refuses_a_fresh_net_without_a_gradient() {
+    let dir = tmp("inputs-no-gradient");
+    let cfg = dir.join("dead.toml");
+    edited_config(
+        "double_integrator.toml",
+        &cfg,
+        &[("hidden = [100, 100]", "hidden = [8]")],
+    );
+    let run = dir.join("run");
+    let o = xtask(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&run),
+        "--iterations",
+        "3",
+    ]);
+    assert_bad(
+        &o,
+        &[
+            "iteration 0: the batch gradient is exactly zero (poles in [0.1, 0.1])",
+            "net.hidden",
+        ],
+    );
+    assert!(!run.join("model.json").exists());
+    assert!(!run.join("checkpoint.json").exists());
+}

@@ -66,6 +66,19 @@ pub enum Error {
         /// What failed.
         source: Box<Error>,
     },
+    /// The first iteration of a fresh net has an exactly zero gradient: Adam cannot move
+    /// the net, and training would return it unchanged. Either every network output is at
+    /// or below its validity bound (the head `p = max(o, b)` passes no gradient there) or
+    /// no obstacle's row binds in any episode (the poles do not matter).
+    #[error(
+        "iteration 0: the batch gradient is exactly zero (poles in [{p_min}, {p_max}]), so Adam cannot move the fresh net and training would return it unchanged: either every network output is at or below its validity bound (the head p = max(o, b) passes no gradient there; a wider net.hidden, a larger net.init_scale or another train.seed starts elsewhere), or no obstacle's row binds in any episode (then the poles do not matter)"
+    )]
+    NoGradient {
+        /// Smallest pole of the iteration's episodes.
+        p_min: f64,
+        /// Largest pole of the iteration's episodes.
+        p_max: f64,
+    },
     /// Another process is training into the run directory.
     #[error("{path} is in use by another training process (one run directory, one process)")]
     Busy {

@@ -315,6 +315,12 @@ pub fn train_iteration(problem: &dyn Problem, state: &mut TrainState) -> Result<
             report.grad_norm
         )));
     }
+    if report.grad_norm == 0.0 && state.adam.steps() == 0 {
+        return Err(Error::NoGradient {
+            p_min: report.p_min,
+            p_max: report.p_max,
+        });
+    }
     // The step lands on copies; it is kept only if the stepped net's outputs stay
     // finite on this iteration's inputs (a finite but ruinous step, from a huge learning
     // rate, overflows the next forward and is refused like a non-finite one).

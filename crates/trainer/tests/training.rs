@@ -119,3 +119,35 @@ fn clipped_scales_to_the_threshold_exactly() {
     assert_eq!(clipped(vec![3.0, -4.0], 5.0, Some(10.0)), [3.0, -4.0]);
     assert_eq!(clipped(vec![3.0, -4.0], 5.0, None), [3.0, -4.0]);
 }
+
+/// A fresh net whose every output sits below its validity bound (here: the eight-unit net
+/// of seed 0, whose outputs are all below `eps = 0.1` at rest starts) gets an exactly zero
+/// gradient through the head `p = max(o, b)`; training refuses it at iteration 0, naming
+/// the settings that start elsewhere, instead of returning the net unchanged. The same
+/// settings with a wider net train.
+#[test]
+fn a_fresh_net_without_a_gradient_is_refused() {
+    let dead = common::config("double_integrator.toml")
+        .with(|r| {
+            r.net.hidden = vec![8];
+            r.train.iterations = 3;
+            r.train.envs = 4;
+        })
+        .unwrap();
+    let err = train(&dead, TrainState::new(&dead).unwrap(), None, |_| {}).unwrap_err();
+    assert!(
+        matches!(err, trainer::Error::NoGradient { p_min, p_max } if p_min == 0.1 && p_max == 0.1),
+        "{err}"
+    );
+    let msg = err.to_string();
+    assert!(
+        msg.starts_with("iteration 0: the batch gradient is exactly zero (poles in [0.1, 0.1])"),
+        "{msg}"
+    );
+    for field in ["net.hidden", "net.init_scale", "train.seed"] {
+        assert!(msg.contains(field), "{msg}");
+    }
+    let wide = dead.with(|r| r.net.hidden = vec![32]).unwrap();
+    let (_, reports) = train(&wide, TrainState::new(&wide).unwrap(), None, |_| {}).unwrap();
+    assert!(reports[0].grad_norm > 0.0, "{:?}", reports[0]);
+}
