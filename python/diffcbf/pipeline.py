@@ -10,6 +10,7 @@ held until ``t + 1``. The continuous-time audit computes the exact minimum of ev
 """
 
 import json
+import operator
 import os
 import tempfile
 from pathlib import Path
@@ -38,12 +39,14 @@ class SafetyViolation(RuntimeError):
 
 
 def _config(config):
-    """``(source, is_path)``: a ``pathlib.Path`` or a ``str`` without a newline or ``=`` is
-    a file name, any other ``str`` is the TOML text itself."""
+    """``(source, is_path)``: a ``pathlib.Path``, a ``str`` naming an existing file, or a
+    ``str`` without a newline or ``=`` is a file name; any other ``str`` is the TOML text
+    itself."""
     if isinstance(config, os.PathLike):
         return os.fspath(config), True
     if isinstance(config, str):
-        return config, not ("\n" in config or "=" in config)
+        text = "\n" in config or "=" in config
+        return config, not text or (config.strip() == config and Path(config).is_file())
     raise TypeError(f"config must be a path or TOML text (str), got {type(config).__name__}")
 
 
@@ -52,6 +55,20 @@ def _floats(name, value):
         return [float(v) for v in value]
     except (TypeError, ValueError):
         raise TypeError(f"{name} must be a sequence of numbers, got {value!r}") from None
+
+
+def _count(name, value):
+    """``value`` as a non-negative ``int`` (any integer type: ``int``, ``numpy.int64``, ...;
+    not ``bool``)."""
+    if not isinstance(value, bool):
+        try:
+            n = operator.index(value)
+        except TypeError:
+            pass
+        else:
+            if n >= 0:
+                return n
+    raise ValueError(f"{name} = {value!r} is invalid: a non-negative integer")
 
 
 def simulate(config, env=None, x0=None, *, poles=None, model_path=None, slack=False, test_episode=0):
@@ -84,8 +101,7 @@ def simulate(config, env=None, x0=None, *, poles=None, model_path=None, slack=Fa
     x0 = None if x0 is None else _floats("x0", x0)
     model = None if model_path is None else os.fspath(model_path)
     poles = None if poles is None else _floats("poles", poles)
-    if isinstance(test_episode, bool) or not isinstance(test_episode, int) or test_episode < 0:
-        raise ValueError(f"test_episode = {test_episode!r} is invalid: a non-negative integer")
+    test_episode = _count("test_episode", test_episode)
     result = _diffcbf._simulate(source, is_path, envs, x0, poles, model, bool(slack), test_episode)
     if result["violation"]:
         raise SafetyViolation(
@@ -115,9 +131,11 @@ def train(config, out_dir, iterations=None):
     ``RuntimeError`` if training fails.
     """
     source, is_path = _config(config)
-    if iterations is not None and (isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0):
-        raise ValueError(f"iterations = {iterations!r} is invalid: a non-negative integer")
+    if iterations is not None:
+        iterations = _count("iterations", iterations)
     out = Path(out_dir)
+    if out.is_file():
+        raise ValueError(f"out_dir {out} is an existing file, not a run directory")
     log, done = _diffcbf._train(source, is_path, os.fspath(out), iterations)
     return {
         "iterations": done,

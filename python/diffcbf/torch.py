@@ -3,7 +3,9 @@
 ``EcbfQpLayer.apply(u_perf, A, b, zeta=None, fallback_zeta=1000.0)`` returns ``u`` (B, d)
 of ``diffcbf.ecbf_qp`` and back-propagates into ``u_perf`` (B, d), ``A`` (B, m, d) and
 ``b`` (B, m) with ``diffcbf.ecbf_qp_vjp``: the exact KKT-adjoint gradients. ``zeta`` and
-``fallback_zeta`` are floats (not differentiated). The solve runs in Rust on the CPU in
+``fallback_zeta`` are floats (not differentiated). The backward runs in NumPy and is
+marked ``once_differentiable``: a second derivative through the layer (``create_graph=True``
+then another backward) raises instead of silently missing the QP's terms. The solve runs in Rust on the CPU in
 float64: inputs of another dtype or device are converted, ``u`` and the gradients come back
 in the dtype and on the device of ``u_perf`` (of each input for its gradient).
 
@@ -13,6 +15,7 @@ in the dtype and on the device of ``u_perf`` (of each input for its gradient).
 """
 
 import torch
+from torch.autograd.function import once_differentiable
 
 from ._diffcbf import FALLBACK_ZETA, ecbf_qp, ecbf_qp_vjp
 
@@ -42,6 +45,7 @@ class EcbfQpLayer(torch.autograd.Function):
         return _like(u, u_perf)
 
     @staticmethod
+    @once_differentiable
     def backward(ctx, u_grad):
         u_perf, A, b = ctx.saved_tensors
         du_perf, dA, db = ecbf_qp_vjp(

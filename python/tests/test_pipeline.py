@@ -74,6 +74,32 @@ def test_simulate_accepts_the_config_as_text_and_as_str_path():
     assert by_path["x"].tobytes() == by_text["x"].tobytes()
 
 
+def test_a_config_file_whose_name_holds_an_equals_sign_is_a_path(tmp_path):
+    sweep = tmp_path / "lr=1e-3"
+    sweep.mkdir()
+    path = sweep / "small.toml"
+    path.write_text(DI.read_text())
+    by_name = diffcbf.simulate(str(path), ENV, [-1.0, 0.05, 0, 0], poles=[6, 6])
+    by_path = diffcbf.simulate(DI, ENV, [-1.0, 0.05, 0, 0], poles=[6, 6])
+    assert by_name["x"].tobytes() == by_path["x"].tobytes()
+    # A missing file of that form is still TOML text (and fails to parse as such).
+    with pytest.raises(ValueError, match="config parse error"):
+        diffcbf.simulate(str(sweep / "missing.toml"), ENV, [-1.0, 0.05, 0, 0], poles=[6, 6])
+
+
+def test_counts_take_any_integer_type_and_train_names_a_file_out_dir(run, tmp_path):
+    out, _ = run
+    ep = diffcbf.simulate(SMALL, model_path=out / "model.json", test_episode=np.int64(1))
+    assert ep["loss"] == diffcbf.simulate(SMALL, model_path=out / "model.json", test_episode=1)["loss"]
+    for bad in (True, 1.0, -1, "1"):
+        with pytest.raises(ValueError, match=re.escape(f"test_episode = {bad!r} is invalid: a non-negative integer")):
+            diffcbf.simulate(SMALL, model_path=out / "model.json", test_episode=bad)
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    with pytest.raises(ValueError, match=re.escape(f"out_dir {afile} is an existing file, not a run directory")):
+        diffcbf.train(SMALL, afile, iterations=np.int32(1))
+
+
 def test_a_violation_between_samples_raises_with_step_time_and_min_h():
     safe = diffcbf.simulate(SMALL, ENV, X0, poles=[20.0, 20.0])
     assert safe["min_h"] > 0.0

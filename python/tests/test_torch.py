@@ -91,3 +91,13 @@ def test_training_recovers_the_gain_of_the_constraint():
         losses.append(loss.item())
     assert losses[-1] < 1e-6 * losses[0]
     assert abs(k.item() - 2.0) < 1e-3
+
+
+def test_a_second_derivative_through_the_layer_raises():
+    # The backward is NumPy: with create_graph=True its result has no graph through the QP,
+    # so differentiating it again must raise, not return zeros for the QP's terms.
+    u_perf, A, b = tensors(3, 5, 2, 2)
+    u = EcbfQpLayer.apply(u_perf, A, b, 1e3)
+    (g,) = torch.autograd.grad((u ** 2).sum(), u_perf, create_graph=True)
+    with pytest.raises(RuntimeError):
+        g.sum().backward()
