@@ -247,33 +247,35 @@ fn dot<const M: usize>(a: &[f64; M], b: &[f64; M]) -> f64 {
     acc
 }
 
-/// `w_m` (with `w_0 = y - c`) and `Q w_m` for `m < r` on the chain.
+/// `w_m`: the `m`-th block of the chain's state, less the centre for `m = 0`
+/// (`w_0 = y - c`), read from `x` where it is used. (Copied into an array first, the
+/// blocks were stored in pieces and reloaded whole, which stalls on store forwarding.)
 #[inline(always)]
-fn chain_blocks<const N: usize, const M: usize>(
-    q: &Quadric,
-    x: &[f64; N],
-) -> ([[f64; M]; MAX_ORDER], [[f64; M]; MAX_ORDER]) {
+fn block<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], m: usize) -> [f64; M] {
+    std::array::from_fn(|a| {
+        if m == 0 {
+            x[a] - q.c[a]
+        } else {
+            x[m * M + a]
+        }
+    })
+}
+
+/// `Q w_m` for `m < r` on the chain (the blocks [`block`]).
+#[inline(always)]
+fn chain_qw<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N]) -> [[f64; M]; MAX_ORDER] {
     let r = N / M;
-    let mut w = [[0.0; M]; MAX_ORDER];
     let mut qw = [[0.0; M]; MAX_ORDER];
     for m in 0..r {
-        for a in 0..M {
-            w[m][a] = x[m * M + a];
-        }
-        if m == 0 {
-            for a in 0..M {
-                w[0][a] -= q.c[a];
-            }
-        }
-        qw[m] = qv(q, &w[m]);
+        qw[m] = qv(q, &block(q, x, m));
     }
-    (w, qw)
+    qw
 }
 
 #[inline(always)]
 fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: f64) -> Lie<M> {
     let r = N / M;
-    let (w, qw) = chain_blocks::<N, M>(q, x);
+    let qw = chain_qw::<N, M>(q, x);
     let mut g = [0.0; M];
     g.copy_from_slice(&q.g[..M]);
     let mut lie = Lie {
@@ -286,14 +288,14 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
     for k in 0..r {
         let mut acc = -0.0;
         for j in 0..=k {
-            acc += BINOM[k][j] * dot(&w[j], &qw[k - j]);
+            acc += BINOM[k][j] * dot(&block(q, x, j), &qw[k - j]);
         }
-        lie.eta[k] = acc + dot(&g, &w[k]);
+        lie.eta[k] = acc + dot(&g, &block(q, x, k));
     }
     lie.eta[0] += q.k - margin;
     let mut lf = -0.0;
     for j in 1..r {
-        lf += BINOM[r][j] * dot(&w[j], &qw[r - j]);
+        lf += BINOM[r][j] * dot(&block(q, x, j), &qw[r - j]);
     }
     lie.lf_r = lf;
     for a in 0..M {
@@ -309,7 +311,7 @@ fn chain_lie_vjp_x<const N: usize, const M: usize>(
     bar: &Lie<M>,
 ) -> [f64; N] {
     let r = N / M;
-    let (_, qw) = chain_blocks::<N, M>(q, x);
+    let qw = chain_qw::<N, M>(q, x);
     let ql = qv(q, &bar.lg);
     let mut x_bar = [0.0; N];
     for m in 0..r {

@@ -344,17 +344,16 @@ where
         let mut warm: Option<ActiveSet> = None;
         let goal = &plant.x_goal;
         for t in 0..self.steps {
-            let x = self.xs[t];
+            let x = &self.xs[t];
             for k in 0..N {
                 let d = x[k] - goal[k];
                 state_cost += d * d * plant.weights[k];
             }
-            let u_perf = plant.controller.control(&x);
-            self.u_perf[t] = u_perf;
+            let u_perf = plant.controller.control(x);
             let a = &mut self.a[t * m * M..(t + 1) * m * M];
             let b = &mut self.b[t * m..(t + 1) * m];
             let tapes = &mut self.tapes[t * m..(t + 1) * m];
-            self.filter.rows_into(&x, a, b, tapes)?;
+            self.filter.rows_into(x, a, b, tapes)?;
             let sol = &mut self.sols[t];
             if self.filter.solve_into(&u_perf, a, b, warm, sol)? {
                 infeasible_steps += 1;
@@ -362,10 +361,14 @@ where
             for d in sol.delta() {
                 slack_sq += d * d;
             }
+            // Recorded after the solve: copied whole straight after the controller wrote it
+            // entry by entry, it was reloaded before the stores retired (a store-forwarding
+            // stall).
+            self.u_perf[t] = u_perf;
             warm = Some(sol.active());
             let mut u = [0.0; M];
             u.copy_from_slice(sol.u());
-            let x_next = plant.system.step(&x, &u);
+            let x_next = plant.system.step(x, &u);
             if !x_next.iter().all(|v| v.is_finite()) {
                 return Err(Error::NonFinite(format!(
                     "state at step {} overflowed",
