@@ -252,13 +252,7 @@ fn dot<const M: usize>(a: &[f64; M], b: &[f64; M]) -> f64 {
 /// blocks were stored in pieces and reloaded whole, which stalls on store forwarding.)
 #[inline(always)]
 fn block<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], m: usize) -> [f64; M] {
-    std::array::from_fn(|a| {
-        if m == 0 {
-            x[a] - q.c[a]
-        } else {
-            x[m * M + a]
-        }
-    })
+    std::array::from_fn(|a| if m == 0 { x[a] - q.c[a] } else { x[m * M + a] })
 }
 
 /// `Q w_m` for `m < r` on the chain (the blocks [`block`]).
