@@ -240,6 +240,8 @@ fn qv<const M: usize>(q: &Quadric, v: &[f64; M]) -> [f64; M] {
 
 #[inline]
 fn dot<const M: usize>(a: &[f64; M], b: &[f64; M]) -> f64 {
+    // -0.0 is the additive identity (`0.0 + x` is not `x` for `x = -0.0`), so the first
+    // add folds away; the sums here and in `qv` and `chain_lie` start there.
     let mut acc = -0.0;
     for i in 0..M {
         acc += a[i] * b[i];
