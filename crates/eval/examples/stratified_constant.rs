@@ -129,17 +129,18 @@ fn mean_se(xs: &[f64]) -> (f64, f64) {
 /// (an ellipse's parameters are `(cx, cy, l1, l2, theta)`; other shapes' are numbered).
 fn features(cfg: &trainer::Config, ep: &Episode) -> (Vec<f64>, Vec<String>) {
     const ELLIPSE: [&str; 5] = ["cx", "cy", "l1", "l2", "theta"];
+    let ellipse = |j: usize| {
+        cfg.env()
+            .obstacles
+            .get(j)
+            .is_some_and(|o| o.shape == "ellipse" && ep.envs[j].len() == ELLIPSE.len())
+    };
     let mut f = Vec::new();
     let mut names = Vec::new();
     for (j, e) in ep.envs.iter().enumerate() {
-        let ellipse = cfg
-            .env()
-            .obstacles
-            .get(j)
-            .is_some_and(|o| o.shape == "ellipse" && e.len() == ELLIPSE.len());
         for (k, v) in e.iter().enumerate() {
             f.push(*v);
-            names.push(if ellipse {
+            names.push(if ellipse(j) {
                 format!("obstacle {j} {}", ELLIPSE[k])
             } else {
                 format!("obstacle {j} parameter {k}")
@@ -160,12 +161,7 @@ fn features(cfg: &trainer::Config, ep: &Episode) -> (Vec<f64>, Vec<String>) {
         let (dx, dy) = (goal[0] - sx, goal[1] - sy);
         let len = dx.hypot(dy);
         for (j, e) in ep.envs.iter().enumerate() {
-            let ellipse = cfg
-                .env()
-                .obstacles
-                .get(j)
-                .is_some_and(|o| o.shape == "ellipse" && e.len() == ELLIPSE.len());
-            if !ellipse || len == 0.0 {
+            if !ellipse(j) || len == 0.0 {
                 continue;
             }
             let off = (dx * (e[1] - sy) - dy * (e[0] - sx)) / len;
