@@ -412,41 +412,27 @@ impl EcbfQp {
         inv2z: f64,
         warm: ActiveSet,
     ) -> Result<()> {
-        let (d, m) = (self.d, b.len());
+        let m = b.len();
         let mut c = [0.0; M];
         let mut r = [0.0; M];
         let mut rmag = [0.0; M];
-        let mut aa = [0.0; M];
-        for j in 0..m {
-            let aj = &a[j * d..(j + 1) * d];
-            aa[j] = dot(aj, aj);
-            // Normalised only where squares could overflow or underflow (exact either way).
-            c[j] = if aa[j] > SAFE_LO && aa[j] < SAFE_HI {
-                1.0
-            } else {
-                row_factor(aj, b[j], inv2z)
-            };
-            let mut rj = b[j];
-            let mut mag = b[j].abs();
-            for i in 0..d {
-                let t = aj[i] * u_perf[i];
-                rj += t;
-                mag += 2.0 * t.abs();
-            }
-            r[j] = c[j] * rj;
-            rmag[j] = c[j] * mag;
-        }
         let mut mm = [[0.0; M]; M];
         let mm = mm.as_flattened_mut();
-        for i in 0..m {
-            let ai = &a[i * d..(i + 1) * d];
-            for j in 0..i {
-                let v = (0.5 * c[i] * c[j]) * dot(ai, &a[j * d..(j + 1) * d]);
-                mm[i * m + j] = v;
-                mm[j * m + i] = v;
-            }
-            mm[i * m + i] = c[i] * c[i] * (0.5 * aa[i] + inv2z);
+        // With `d` a constant the short loops over `i < d` unroll and lose their bounds
+        // checks (measured: the fill was a third of an eight-row solve).
+        let dual = DualData {
+            c: &mut c,
+            r: &mut r,
+            rmag: &mut rmag,
+            mm,
+        };
+        match self.d {
+            1 => dual.fill::<M, 1>(u_perf, a, b, inv2z),
+            2 => dual.fill::<M, 2>(u_perf, a, b, inv2z),
+            3 => dual.fill::<M, 3>(u_perf, a, b, inv2z),
+            _ => dual.fill::<M, D_MAX>(u_perf, a, b, inv2z),
         }
+        let d = self.d;
         let mut x = [0.0; M];
         let solved = murty::<M>(
             m,
@@ -774,6 +760,61 @@ fn normalised_terms(
         0.0
     };
     (value, magnitude, pull)
+}
+
+/// The slack-mode dual LCP of `m` ECBF rows, to be filled: the rows' powers of two `c_j`,
+/// `r'_j = c_j (a_j . u_perf + b_j)`, the magnitudes `rmag_j = c_j (|b_j| + 2 sum_i
+/// |a_ji u_perf_i|)` of `r_j`'s terms, and `M'` (`m x m`, row-major with stride `m`).
+struct DualData<'a> {
+    c: &'a mut [f64],
+    r: &'a mut [f64],
+    rmag: &'a mut [f64],
+    mm: &'a mut [f64],
+}
+
+impl DualData<'_> {
+    /// Fill the data for `D = d` inputs (`D = D_MAX` also serves `d = D_MAX`).
+    #[inline(always)]
+    fn fill<const M: usize, const D: usize>(
+        self,
+        u_perf: &[f64],
+        a: &[f64],
+        b: &[f64],
+        inv2z: f64,
+    ) {
+        let m = b.len();
+        let u_perf: &[f64; D] = u_perf[..D].try_into().expect("d inputs");
+        let row = |j: usize| -> &[f64; D] { a[j * D..(j + 1) * D].try_into().expect("d entries") };
+        let mut aa = [0.0; M];
+        for j in 0..m {
+            let aj = row(j);
+            aa[j] = dot(aj, aj);
+            // Normalised only where squares could overflow or underflow (exact either way).
+            self.c[j] = if aa[j] > SAFE_LO && aa[j] < SAFE_HI {
+                1.0
+            } else {
+                row_factor(aj, b[j], inv2z)
+            };
+            let mut rj = b[j];
+            let mut mag = b[j].abs();
+            for i in 0..D {
+                let t = aj[i] * u_perf[i];
+                rj += t;
+                mag += 2.0 * t.abs();
+            }
+            self.r[j] = self.c[j] * rj;
+            self.rmag[j] = self.c[j] * mag;
+        }
+        for i in 0..m {
+            let ai = row(i);
+            for j in 0..i {
+                let v = (0.5 * self.c[i] * self.c[j]) * dot(ai, row(j));
+                self.mm[i * m + j] = v;
+                self.mm[j * m + i] = v;
+            }
+            self.mm[i * m + i] = self.c[i] * self.c[i] * (0.5 * aa[i] + inv2z);
+        }
+    }
 }
 
 /// Murty's least-index principal pivoting for the LCP `w = M x + r >= 0`, `x >= 0`,
