@@ -15,6 +15,8 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy
+
 from . import _diffcbf
 
 __all__ = ["SafetyViolation", "simulate", "train", "evaluate"]
@@ -55,6 +57,14 @@ def _floats(name, value):
         return [float(v) for v in value]
     except (TypeError, ValueError):
         raise TypeError(f"{name} must be a sequence of numbers, got {value!r}") from None
+
+
+def _flag(name, value):
+    """``value`` as a ``bool`` (``bool`` or ``numpy.bool_``; not a string or a number,
+    where ``"no"`` would silently mean ``True``)."""
+    if isinstance(value, (bool, numpy.bool_)):
+        return bool(value)
+    raise ValueError(f"{name} = {value!r} is invalid: True or False")
 
 
 def _count(name, value):
@@ -102,7 +112,7 @@ def simulate(config, env=None, x0=None, *, poles=None, model_path=None, slack=Fa
     model = None if model_path is None else os.fspath(model_path)
     poles = None if poles is None else _floats("poles", poles)
     test_episode = _count("test_episode", test_episode)
-    result = _diffcbf._simulate(source, is_path, envs, x0, poles, model, bool(slack), test_episode)
+    result = _diffcbf._simulate(source, is_path, envs, x0, poles, model, _flag("slack", slack), test_episode)
     if result["violation"]:
         raise SafetyViolation(
             f"safety violation: h = {result['min_h']:.6e} < 0 for obstacle #{result['min_h_obstacle'] + 1} "

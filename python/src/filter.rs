@@ -25,7 +25,7 @@ use ecbf::dynamics::{IntegratorChain, System, Unicycle};
 use ecbf::{FilterConfig, FilterMode, RowOptions, SafetyFilter, Shape, ShapeKind};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyString};
 
 use crate::args::output;
 
@@ -168,8 +168,11 @@ macro_rules! chains {
 /// - `system`: `"integrator"` (a chain of order `order` in `dim` dimensions, states
 ///   `[position, velocity, ...]`, `dim` inputs; the default is the planar double
 ///   integrator, `x = (px, py, vx, vy)`) or `"unicycle"` (`x = (px, py, heading, speed)`,
-///   inputs (acceleration, turn rate), `r = 2`, `substeps` RK4 steps per `dt`).
-/// - `shapes`: one name per barrier or one for all: `"ellipse"` (`[cx, cy, l1, l2, theta]`,
+///   inputs (acceleration, turn rate), `r = 2`, `substeps` RK4 steps per `dt`). `order`
+///   and `dim` other than 2 are refused for the unicycle, `substeps` other than 1 for the
+///   chains (their zero-order-hold map is exact).
+/// - `shapes`: one name per barrier (a list) or one for all (a list of one, or a `str`):
+///   `"ellipse"` (`[cx, cy, l1, l2, theta]`,
 ///   `l = 1 / semi-axis^2`), `"circle"` (`[cx, cy, R]`), `"ellipsoid"`, `"sphere"`,
 ///   `"half_plane"`, `"half_space"`, `"polygon"`; `params`: one vector per barrier.
 /// - `poles`: one row of `r` poles per barrier or one row for all (finite, positive, at
@@ -206,7 +209,7 @@ impl PySafetyFilter {
     #[pyo3(signature = (shapes, params, poles, *, system = "integrator", order = 2, dim = 2, dt = 0.02, substeps = 1, u_min = None, u_max = None, zeta = None, fallback_zeta = 1000.0, h_margin = 0.0, sampled_data = true, eps = 0.1, pole_cap = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        shapes: Vec<String>,
+        shapes: &Bound<'_, PyAny>,
         params: Vec<Vec<f64>>,
         poles: Vec<Vec<f64>>,
         system: &str,
@@ -223,6 +226,38 @@ impl PySafetyFilter {
         eps: f64,
         pole_cap: Option<f64>,
     ) -> PyResult<Self> {
+        // One name for all barriers may be a plain `str` (which pyo3 would refuse to read
+        // as a list of names).
+        let shapes: Vec<String> = match shapes.cast::<PyString>() {
+            Ok(name) => vec![name.to_str()?.to_owned()],
+            Err(_) => shapes.extract().map_err(|_| {
+                bad(format!(
+                    "shapes = {}: give a shape name (str) or a list of names, one per barrier",
+                    shapes.repr().map_or_else(|_| "?".into(), |r| r.to_string())
+                ))
+            })?,
+        };
+        // The unicycle has relative degree 2 and 2 inputs; the integrator chains are
+        // discretised exactly, with no sub-steps. A value given for the other system is
+        // refused rather than ignored.
+        match system {
+            "unicycle" if order != 2 => {
+                return Err(bad(format!(
+                    "order = {order} does not apply to system = \"unicycle\" (its barriers have relative degree 2)"
+                )));
+            }
+            "unicycle" if dim != 2 => {
+                return Err(bad(format!(
+                    "dim = {dim} does not apply to system = \"unicycle\" (it moves in the plane)"
+                )));
+            }
+            "integrator" if substeps != 1 => {
+                return Err(bad(format!(
+                    "substeps = {substeps} does not apply to system = \"integrator\" (its zero-order-hold map is exact; substeps are the unicycle's RK4 steps)"
+                )));
+            }
+            _ => {}
+        }
         // Without the sampled-data guarantee (the unicycle) poles are capped at 0.5 / dt by
         // default, as the config's `ecbf.pole_cap_dt` caps them; chains need no cap.
         let pole_cap = match (pole_cap, system) {

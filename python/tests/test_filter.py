@@ -132,6 +132,17 @@ def test_the_unicycle_caps_its_poles_at_half_over_dt_by_default():
     diffcbf.SafetyFilter(*args, [[1000.0, 1000.0]])
 
 
+def test_one_shape_name_may_be_a_plain_str():
+    as_list = diffcbf.SafetyFilter(**CIRCLE)
+    as_str = diffcbf.SafetyFilter(**{**CIRCLE, "shapes": "circle"})
+    u_list, _ = as_list.filter(X, [1.0, 0.0])
+    u_str, _ = as_str.filter(X, [1.0, 0.0])
+    assert u_list.tolist() == u_str.tolist()
+    # Two barriers, one name for both.
+    two = diffcbf.SafetyFilter("circle", [[1.0, 0.0, 0.5], [1.0, 2.0, 0.5]], [[2.0, 2.0]])
+    assert two.barriers == 2
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
@@ -149,6 +160,10 @@ def test_the_unicycle_caps_its_poles_at_half_over_dt_by_default():
         ({"pole_cap": -1.0}, "pole_cap = -1 is invalid: a positive number (1/s), or inf for no cap"),
         ({"pole_cap": float("nan")}, "pole_cap = NaN is invalid"),
         ({"fallback_zeta": 0.0}, "fallback_zeta = 0 is invalid: the slack weight of the infeasibility fallback"),
+        ({"shapes": 7}, "shapes = 7: give a shape name (str) or a list of names, one per barrier"),
+        ({"system": "unicycle", "order": 3}, 'order = 3 does not apply to system = "unicycle"'),
+        ({"system": "unicycle", "dim": 3}, 'dim = 3 does not apply to system = "unicycle"'),
+        ({"substeps": 4}, 'substeps = 4 does not apply to system = "integrator"'),
     ],
 )
 def test_bad_construction_is_a_value_error_naming_the_argument(kwargs, message):

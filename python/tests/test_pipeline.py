@@ -131,12 +131,22 @@ def test_a_violation_between_samples_raises_with_step_time_and_min_h():
         ({"poles": [1e13, 1e13]}, "poles: 1e13 is beyond 1e12 in absolute value"),
         ({"poles": [6.0, 6.0], "x0": [-1e300, 0.05, 0.0, 0.0]}, "x0: -1e300 is beyond 1e12 in absolute value"),
         ({"poles": [6.0, 6.0], "env": [[0.0, 0.0, 1e13, 6.0, 0.3]]}, "env[0]: 1e13 is beyond 1e12 in absolute value"),
+        # A string or a number is not a flag ("no" would be truthy).
+        ({"poles": [6.0, 6.0], "slack": "no"}, "slack = 'no' is invalid: True or False"),
+        ({"poles": [6.0, 6.0], "slack": 1}, "slack = 1 is invalid: True or False"),
     ],
 )
 def test_bad_simulate_arguments_are_value_errors_naming_them(kwargs, message):
     args = {"env": ENV, "x0": X0, **kwargs}
     with pytest.raises(ValueError, match=re.escape(message)):
         diffcbf.simulate(SMALL, **args)
+
+
+def test_slack_takes_numpy_bools():
+    hard = diffcbf.simulate(SMALL, env=ENV, x0=X0, poles=[6.0, 6.0], slack=np.bool_(False))
+    assert hard["loss"] == diffcbf.simulate(SMALL, env=ENV, x0=X0, poles=[6.0, 6.0])["loss"]
+    soft = diffcbf.simulate(SMALL, env=ENV, x0=X0, poles=[6.0, 6.0], slack=np.bool_(True))
+    assert soft["loss"] == diffcbf.simulate(SMALL, env=ENV, x0=X0, poles=[6.0, 6.0], slack=True)["loss"]
 
 
 def test_poles_above_the_cap_are_a_value_error_naming_them():
