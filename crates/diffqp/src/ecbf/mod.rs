@@ -261,16 +261,13 @@ impl EcbfQp {
         mode: Mode,
         warm_start: Option<ActiveSet>,
     ) -> Result<EcbfSolution> {
-        // Built inside the returned value and filled by reference, so that (inlined) the
-        // solution lives in the caller's frame from the start: a copy of the solution,
-        // whose row storage is mostly unused, would cost as much as a one-row solve.
-        let mut out = Ok(EcbfSolution::shell(self.d, mode));
-        if let Ok(sol) = &mut out
-            && let Err(e) = self.solve_core(u_perf, a, b, mode, warm_start, sol)
-        {
-            out = Err(e);
-        }
-        out
+        // A plain local, moved into the result. Built inside the `Result` instead and
+        // filled by reference, the inlined code copied the unused row storage once more
+        // (measured: 67 more instructions and 16 % more time for a one-row forward +
+        // backward).
+        let mut sol = EcbfSolution::shell(self.d, mode);
+        self.solve_core(u_perf, a, b, mode, warm_start, &mut sol)?;
+        Ok(sol)
     }
 
     /// [`EcbfQp::solve`] into an existing solution, which is overwritten: for callers that
