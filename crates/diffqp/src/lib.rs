@@ -72,7 +72,7 @@
 //!
 //! | bench id | median |
 //! |---|---|
-//! | `ecbf_qp/fwd_bwd/m1` (one row, 2 inputs, `solve` returning the solution; measured with a former 704-byte solution; the 384-byte one takes 14 % less by the medians and 17 % less by the fastest runs, measured side by side) | 55.7 ns |
+//! | `ecbf_qp/fwd_bwd/m1` (one row, 2 inputs, `solve` returning the solution; measured with a former 704-byte solution; today's 384-byte one, built as a plain local and moved out once, takes about a fifth less, measured side by side) | 55.7 ns |
 //! | `ecbf_qp/fwd_bwd_in_place/m1` (the same with `solve_in_place` into a reused solution) | 32.9 ns |
 //! | `ecbf_qp/fwd_bwd/m1_box` (one row and box limits on both inputs) | 104.9 ns |
 //! | `ecbf_qp/fwd_bwd/m32` (32 rows) | 4.46 us |
@@ -81,6 +81,8 @@
 //! The dense solver's active-set loop has size-specialised copies for up to 12 variables
 //! (the number of variables a compile-time constant, so its short loops unroll); they
 //! compute the same bits as the general loop, which larger problems run.
+//! The slack ECBF-QP with two or more rows fills its dual LCP with the input dimension a
+//! compile-time constant too (the same bits).
 
 mod adjoint;
 pub mod dense;
