@@ -41,6 +41,13 @@ impl InstanceError {
     }
 }
 
+/// `ValueError` unless the environment's `RAYON_NUM_THREADS` is unset or a thread count
+/// in `0..=1024`: called before a computation starts rayon's pool (a value rayon would
+/// ignore, or a pool of tens of thousands of threads that takes minutes to start).
+pub(crate) fn check_threads() -> pyo3::PyResult<()> {
+    trainer::threads::check_rayon_env().map_err(|e| value_error(e.to_string()))
+}
+
 /// The error of the lowest failing instance among the chunks' first errors.
 pub(crate) fn first_error(
     chunks: impl ParallelIterator<Item = Option<InstanceError>>,

@@ -264,6 +264,7 @@ fn _train(
     out: PathBuf,
     iterations: Option<usize>,
 ) -> PyResult<(String, usize)> {
+    crate::batch::check_threads()?;
     let cfg = config(config_source, config_is_path)?;
     let cfg = match iterations {
         Some(n) => cfg
@@ -304,6 +305,7 @@ fn _evaluate(
     out: PathBuf,
     name: &str,
 ) -> PyResult<(String, String)> {
+    crate::batch::check_threads()?;
     let cfg = config(config_source, config_is_path)?;
     let net = AlphaNet::load_json(&model).map_err(bad)?;
     eval::protocol::check_net(&cfg, &net).map_err(|e| bad(format!("{}: {e}", model.display())))?;

@@ -207,6 +207,7 @@ fn ecbf_qp<'py>(
     u_min: Option<&Bound<'py, PyAny>>,
     u_max: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyDict>)> {
+    crate::batch::check_threads()?;
     let batch = Batch::new(u_perf, A, b, u_min, u_max)?;
     let data = Data::new(&batch, zeta, fallback_zeta)?;
     let (n, d, m) = (batch.n, batch.d, batch.m);
@@ -306,6 +307,7 @@ fn ecbf_qp_vjp<'py>(
     u_min: Option<&Bound<'py, PyAny>>,
     u_max: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyTuple>> {
+    crate::batch::check_threads()?;
     let batch = Batch::new(u_perf, A, b, u_min, u_max)?;
     let (n, d, m) = (batch.n, batch.d, batch.m);
     let u_bar = Input::new(u_bar, "u_bar", &["B", "d"])?;

@@ -98,3 +98,24 @@ def test_repeated_calls_are_identical():
     first = hashlib.sha256(diffcbf.ecbf_qp(u_perf, A, b, 7.0)[0].tobytes()).hexdigest()
     for _ in range(3):
         assert hashlib.sha256(diffcbf.ecbf_qp(u_perf, A, b, 7.0)[0].tobytes()).hexdigest() == first
+
+
+@pytest.mark.parametrize(
+    "value, reason",
+    [
+        ("100000", "at most 1024 threads"),
+        ("all", "not a thread count"),
+    ],
+)
+def test_a_thread_count_rayon_would_ignore_or_take_minutes_to_start_is_a_value_error(monkeypatch, value, reason):
+    # Checked before the pool starts, so the bad value never reaches rayon.
+    monkeypatch.setenv("RAYON_NUM_THREADS", value)
+    u_perf, A, b = random_batch(1, 4, 2, 2)
+    message = f'environment variable RAYON_NUM_THREADS = "{value}": {reason}'
+    with pytest.raises(ValueError, match=message):
+        diffcbf.ecbf_qp(u_perf, A, b)
+    with pytest.raises(ValueError, match=message):
+        diffcbf.ecbf_qp_vjp(u_perf, A, b, np.ones_like(u_perf))
+    monkeypatch.setenv("RAYON_NUM_THREADS", "2")
+    u, _ = diffcbf.ecbf_qp(u_perf, A, b)
+    assert u.shape == u_perf.shape

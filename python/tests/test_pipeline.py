@@ -214,6 +214,18 @@ def test_train_refuses_a_fresh_net_without_a_gradient(tmp_path):
     assert not (tmp_path / "dead" / "model.json").exists()
 
 
+def test_train_and_evaluate_refuse_a_thread_count_too_large_to_start(run, tmp_path, monkeypatch):
+    out, _ = run
+    monkeypatch.setenv("RAYON_NUM_THREADS", "100000")
+    message = re.escape('environment variable RAYON_NUM_THREADS = "100000": at most 1024 threads')
+    with pytest.raises(ValueError, match=message):
+        diffcbf.train(SMALL, tmp_path / "t")
+    assert not (tmp_path / "t").exists()
+    with pytest.raises(ValueError, match=message):
+        diffcbf.evaluate(SMALL, out / "model.json", out_dir=tmp_path / "e")
+    assert not (tmp_path / "e").exists()
+
+
 def test_evaluate_returns_the_cli_json(run, tmp_path):
     out, _ = run
     result = diffcbf.evaluate(SMALL, out / "model.json", tmp_path / "eval")

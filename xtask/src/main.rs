@@ -61,6 +61,10 @@ fn main() -> ExitCode {
             };
         }
     };
+    // Before any parallel loop starts rayon's pool from the environment.
+    if let Err(e) = trainer::threads::check_rayon_env() {
+        return util::fail(e);
+    }
     match cli.command {
         Command::ReproduceTable1(args) => reproduce::run_table1(&args),
         Command::ReproducePaper(args) => reproduce::run_paper(&args),

@@ -2,7 +2,8 @@
 //! protocol names are inputs of `reproduce-table1`, `benchmark` and `optimize-poles` (an
 //! `--out` holding one is refused even with `--force`); `train --out` may not be a file;
 //! numbers of command-line lists beyond the documented bound (1e12) are refused by flag; a model whose
-//! poles overflow is refused (exit 2) before `eval` or `simulate` run anything.
+//! poles overflow is refused (exit 2) before `eval` or `simulate` run anything; so is a
+//! `RAYON_NUM_THREADS` that is not a thread count or above 1024.
 
 mod common;
 
@@ -469,4 +470,44 @@ fn train_refuses_a_fresh_net_without_a_gradient() {
     );
     assert!(!run.join("model.json").exists());
     assert!(!run.join("checkpoint.json").exists());
+}
+
+#[test]
+fn a_thread_count_rayon_would_ignore_or_take_minutes_to_start_is_bad_input() {
+    let out = tmp("inputs-threads.csv");
+    let sim = |threads: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_xtask"))
+            .args([
+                "simulate",
+                "--config",
+                s(&config("double_integrator.toml")),
+                "--env",
+                "0,0,6,6,0",
+                "--x0",
+                "-1,0,0,0",
+                "--p",
+                "4,4",
+                "--out",
+                s(&out),
+                "--force",
+            ])
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .expect("the xtask binary runs")
+    };
+    // A pool of 100,000 threads did not start within minutes; rayon ignores "all".
+    assert_bad(
+        &sim("100000"),
+        &["error: environment variable RAYON_NUM_THREADS = \"100000\": at most 1024 threads"],
+    );
+    assert_bad(
+        &sim("all"),
+        &["error: environment variable RAYON_NUM_THREADS = \"all\": not a thread count"],
+    );
+    assert!(!out.exists(), "nothing was written");
+    for ok in ["3", "0", ""] {
+        let o = sim(ok);
+        assert_eq!(o.status.code(), Some(0), "{ok:?}: {}", stderr(&o));
+    }
+    assert!(out.exists(), "the accepted runs wrote their CSV");
 }

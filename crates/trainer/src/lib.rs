@@ -11,6 +11,7 @@ pub mod gradcheck;
 pub mod problem;
 pub mod rollout;
 pub mod sampler;
+pub mod threads;
 pub mod train;
 
 pub use config::{Config, RawConfig};
@@ -78,6 +79,17 @@ pub enum Error {
         p_min: f64,
         /// Largest pole of the iteration's episodes.
         p_max: f64,
+    },
+    /// An environment variable that sizes the thread pool has a value that is not a
+    /// thread count, or one too large to start (see [`threads`]).
+    #[error("environment variable {name} = {value:?}: {reason}")]
+    Threads {
+        /// The variable.
+        name: &'static str,
+        /// Its value.
+        value: String,
+        /// What it must satisfy.
+        reason: &'static str,
     },
     /// Another process is training into the run directory.
     #[error("{path} is in use by another training process (one run directory, one process)")]
