@@ -155,31 +155,6 @@ def train(config, out_dir, iterations=None):
     }
 
 
-def _check_out_dir(out_dir, inputs, force):
-    """Refuses, as ``cargo xtask eval --out`` does: an ``out_dir`` that is a file, or that
-    is or contains one of the ``inputs`` (``(name, path)``; writing there could overwrite
-    what was read, even with ``force``), and one that already holds files unless
-    ``force``."""
-    out = Path(out_dir)
-    if out.is_file():
-        raise ValueError(f"out_dir {out} is a file, not a directory")
-    resolved = out.resolve()
-    for what, path in inputs:
-        p = Path(path).resolve()
-        if p == resolved or resolved in p.parents:
-            raise ValueError(
-                f"out_dir {out} contains the input {what} {path}, which the evaluation could "
-                "overwrite (choose an output directory that holds no input)"
-            )
-    if not force and out.is_dir():
-        first = next(iter(sorted(out.iterdir())), None)
-        if first is not None:
-            raise ValueError(
-                f"out_dir {out} already holds files (e.g. {first.name}): choose another "
-                "directory, or pass force=True to replace what evaluate writes there"
-            )
-
-
 def evaluate(config, model_path, out_dir=None, *, name=None, force=False):
     """The evaluation of ``cargo xtask eval --config CONFIG --model MODEL --out OUT_DIR``:
     Ours, the best constant poles, random valid gains and the per-environment optimum on the
@@ -206,11 +181,9 @@ def evaluate(config, model_path, out_dir=None, *, name=None, force=False):
     model = os.fspath(model_path)
     if out_dir is None:
         with tempfile.TemporaryDirectory() as tmp:
-            report, episodes = _diffcbf._evaluate(source, is_path, model, tmp, name)
+            report, episodes = _diffcbf._evaluate(source, is_path, model, tmp, name, False, False)
     else:
-        inputs = [("model_path", model)] + ([("config", source)] if is_path else [])
-        _check_out_dir(out_dir, inputs, force)
-        report, episodes = _diffcbf._evaluate(source, is_path, model, os.fspath(out_dir), name)
+        report, episodes = _diffcbf._evaluate(source, is_path, model, os.fspath(out_dir), name, True, _flag("force", force))
     result = {"report": json.loads(report), "episodes": json.loads(episodes)}
     safety = result["report"]["safety"]
     if safety["violations"] > 0:

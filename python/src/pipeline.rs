@@ -13,7 +13,7 @@
 //! `diffcbf.SafetyViolation`; these functions only convert arguments and results. Reports
 //! are the `serde` structs the command line writes as JSON, handed over as JSON text.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use alphanet::AlphaNet;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -296,7 +296,8 @@ fn _train(
 /// scenario report (`eval.json`) and of the per-episode records (`episodes.json`). See
 /// `diffcbf.evaluate`.
 #[pyfunction]
-#[pyo3(signature = (config_source, config_is_path, model, out, name))]
+#[pyo3(signature = (config_source, config_is_path, model, out, name, check_out, force))]
+#[allow(clippy::too_many_arguments)]
 fn _evaluate(
     py: Python<'_>,
     config_source: &str,
@@ -304,8 +305,21 @@ fn _evaluate(
     model: PathBuf,
     out: PathBuf,
     name: &str,
+    check_out: bool,
+    force: bool,
 ) -> PyResult<(String, String)> {
     crate::batch::check_threads()?;
+    if check_out {
+        // As `cargo xtask eval --out`: never into a file or over an input (even forced),
+        // and into a directory that holds files only when forced.
+        let mut inputs = vec![("model_path", model.as_path())];
+        if config_is_path {
+            inputs.push(("config", Path::new(config_source)));
+        }
+        eval::outputs::check_out("out_dir", &out, true, &inputs)
+            .and_then(|()| eval::outputs::check_fresh("out_dir", &out, force, "pass force=True"))
+            .map_err(bad)?;
+    }
     let cfg = config(config_source, config_is_path)?;
     let net = AlphaNet::load_json(&model).map_err(bad)?;
     eval::protocol::check_net(&cfg, &net).map_err(|e| bad(format!("{}: {e}", model.display())))?;

@@ -276,6 +276,8 @@ def test_evaluate_writes_only_into_a_fresh_directory_unless_forced(run, tmp_path
         diffcbf.evaluate(SMALL, model, target)
     assert (target / "eval.json").read_bytes() == written
     assert diffcbf.evaluate(SMALL, model, target, force=True)["report"] == first
+    with pytest.raises(ValueError, match=re.escape("force = 'yes' is invalid: True or False")):
+        diffcbf.evaluate(SMALL, model, target, force="yes")
     with pytest.raises(ValueError, match=re.escape(f"out_dir {config} is a file, not a directory")):
         diffcbf.evaluate(SMALL, model, config)
 

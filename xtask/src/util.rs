@@ -55,119 +55,24 @@ pub fn progress_bar(len: u64, prefix: &str) -> ProgressBar {
 /// Exit status of a run whose continuous-time safety audit found `h < 0`.
 pub const EXIT_VIOLATION: u8 = 3;
 
-/// An absolute, normalised form of `p` (symlinks resolved where the path exists), for
-/// comparing paths.
-fn normalise(p: &std::path::Path) -> std::path::PathBuf {
-    if let Ok(c) = p.canonicalize() {
-        return c;
-    }
-    // A path that does not exist yet: canonicalise its deepest existing ancestor.
-    let abs = if p.is_absolute() {
-        p.to_path_buf()
-    } else {
-        std::env::current_dir().map_or_else(|_| p.to_path_buf(), |d| d.join(p))
-    };
-    let mut tail = Vec::new();
-    let mut cur = abs.as_path();
-    loop {
-        if let Ok(c) = cur.canonicalize() {
-            let mut out = c;
-            for t in tail.iter().rev() {
-                out.push(t);
-            }
-            return out;
-        }
-        match (cur.parent(), cur.file_name()) {
-            (Some(parent), Some(name)) => {
-                tail.push(name.to_owned());
-                cur = parent;
-            }
-            _ => return abs,
-        }
-    }
-}
-
-/// Refuses an output path (`flag` names it) that equals one of the `inputs` (as files) or,
-/// when `out_is_dir`, contains one of them: writing there could overwrite what was read.
+/// [`eval::outputs::check_out`].
 pub fn check_out(
     flag: &str,
     out: &std::path::Path,
     out_is_dir: bool,
     inputs: &[(&str, &std::path::Path)],
 ) -> Result<(), String> {
-    let o = normalise(out);
-    for (name, input) in inputs {
-        let i = normalise(input);
-        if i == o {
-            return Err(format!(
-                "{flag} {} would overwrite the input {name} {} (choose another output)",
-                out.display(),
-                input.display()
-            ));
-        }
-        if out_is_dir && i.starts_with(&o) {
-            return Err(format!(
-                "{flag} {} contains the input {name} {}, which the run could overwrite (choose an output directory that holds no input)",
-                out.display(),
-                input.display()
-            ));
-        }
-    }
-    Ok(())
+    eval::outputs::check_out(flag, out, out_is_dir, inputs)
 }
 
-/// Refuses an output file (`flag` names it) that already exists unless `force` (a second
-/// run, or a mistyped path, would silently replace what is there), and a directory.
+/// [`eval::outputs::check_new_file`], forced by `--force`.
 pub fn check_new_file(flag: &str, out: &std::path::Path, force: bool) -> Result<(), String> {
-    if out.is_dir() {
-        return Err(format!(
-            "{flag} {} is a directory, not a file",
-            out.display()
-        ));
-    }
-    if out.exists() && !force {
-        return Err(format!(
-            "{flag} {} already exists: choose another file, or give --force to replace it",
-            out.display()
-        ));
-    }
-    // Outputs are written to a temporary file and renamed over the target: a device, pipe
-    // or socket there would be replaced by a regular file, not written into.
-    if let Ok(meta) = std::fs::metadata(out)
-        && !meta.is_file()
-    {
-        return Err(format!(
-            "{flag} {} is not a regular file (a device, pipe or socket is not replaced)",
-            out.display()
-        ));
-    }
-    Ok(())
+    eval::outputs::check_new_file(flag, out, force, "give --force")
 }
 
-/// Refuses an output directory (`flag` names it) that already holds files unless `force`:
-/// a second run would silently replace results (or another command's run) there.
+/// [`eval::outputs::check_fresh`], forced by `--force`.
 pub fn check_fresh(flag: &str, out: &std::path::Path, force: bool) -> Result<(), String> {
-    if out.is_file() {
-        return Err(format!(
-            "{flag} {} is a file, not a directory",
-            out.display()
-        ));
-    }
-    if force {
-        return Ok(());
-    }
-    let first = std::fs::read_dir(out)
-        .ok()
-        .and_then(|mut entries| entries.next())
-        .and_then(|e| e.ok())
-        .map(|e| e.file_name().to_string_lossy().into_owned());
-    match first {
-        Some(name) => Err(format!(
-            "{flag} {} already holds files (e.g. {name}): choose another directory, or give --force to replace what this command writes there",
-            out.display()
-        )),
-        None => Ok(()),
-    }
+    eval::outputs::check_fresh(flag, out, force, "give --force")
 }
 
 /// The alpha-net's poles for `episode` (`m x r`), refused (naming `model`) when they or

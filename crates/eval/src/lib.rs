@@ -34,6 +34,7 @@ pub mod figures;
 pub mod imitation;
 pub mod methods;
 pub mod optimum;
+pub mod outputs;
 pub mod paper_figures;
 pub mod progress;
 pub mod protocol;
