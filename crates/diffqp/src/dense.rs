@@ -81,7 +81,7 @@
 use crate::adjoint::{Adjoint, kkt_adjoint};
 use crate::error::{QpError, Result, check_finite, check_len, check_slice};
 use crate::gi;
-use crate::linalg::{cholesky, dot, residual, solve_lower, solve_lower_t};
+use crate::linalg::{cholesky, dot, residual, residual_scaled, solve_lower, solve_lower_t};
 use crate::scaling::Scaled;
 use crate::settings::Settings;
 
@@ -407,7 +407,14 @@ fn classify_rows(
     active.clear();
     let mut status = Status::Optimal;
     for (i, &pull) in pulls.iter().enumerate() {
-        let (resid, magnitude) = residual(&s.g[i * n..(i + 1) * n], s.h[i], z, zhat);
+        let (mut resid, mut magnitude) = residual(&s.g[i * n..(i + 1) * n], s.h[i], z, zhat);
+        let mut pull = pull;
+        if !(magnitude + pull).is_finite() {
+            // The same tests on the row's terms scaled by 2^-4 (they are homogeneous).
+            (resid, magnitude) = residual_scaled(&s.g[i * n..(i + 1) * n], s.h[i], z, zhat, SHRINK);
+            pull *= SHRINK;
+            check_measurable(magnitude + pull)?;
+        }
         if check && settings.violated(resid, magnitude) {
             return Err(QpError::Inaccurate {
                 kind: "inequality",
@@ -426,12 +433,33 @@ fn classify_rows(
     Ok(status)
 }
 
+/// The power of two by which a row's terms are scaled when its magnitude overflows.
+const SHRINK: f64 = 0.0625;
+
+/// [`QpError::Numerical`] unless a row's magnitude (the scale its residual and multiplier
+/// are measured against) is finite: beyond the range of f64 both tests would pass whatever
+/// the residual (`x > tol * inf` is false), and a violated row would pass as satisfied or
+/// a binding one as inactive.
+fn check_measurable(magnitude: f64) -> Result<()> {
+    if magnitude.is_finite() {
+        Ok(())
+    } else {
+        Err(QpError::Numerical(
+            "a row's scale overflowed in the feasibility and active-set tests (beyond the range of f64: the data, or q against P, are too large)",
+        ))
+    }
+}
+
 /// The final feasibility check of the equality rows of the equilibrated problem `s` at
 /// `z`, relative to each row's magnitude.
 fn check_equalities(s: &Scaled, z: &[f64], zhat: &[f64], settings: &Settings) -> Result<()> {
     let n = z.len();
     for (k, &b) in s.b.iter().enumerate() {
-        let (resid, magnitude) = residual(&s.a[k * n..(k + 1) * n], b, z, zhat);
+        let (mut resid, mut magnitude) = residual(&s.a[k * n..(k + 1) * n], b, z, zhat);
+        if !magnitude.is_finite() {
+            (resid, magnitude) = residual_scaled(&s.a[k * n..(k + 1) * n], b, z, zhat, SHRINK);
+            check_measurable(magnitude)?;
+        }
         if settings.violated(resid.abs(), magnitude) {
             return Err(QpError::Inaccurate {
                 kind: "equality",

@@ -33,7 +33,7 @@
 //! all the dual method needs; it then continues as from a cold start.
 
 use crate::error::{Infeasibility, QpError, Result};
-use crate::linalg::{cholesky, dot, lower_inverse, norm, residual};
+use crate::linalg::{cholesky, dot, lower_inverse, norm, residual, residual_scaled};
 use crate::settings::Settings;
 
 /// Relative tolerance (of the row's magnitude, see `crate::linalg::residual`) of the
@@ -401,8 +401,13 @@ fn solve_impl(
                 continue;
             }
             // The magnitude only for rows that are violated at all.
-            let (_, scale) = residual(row, pb.h[i], &w.z[..n], &w.zhat[..n]);
-            if resid > settings.feasibility_tol * scale {
+            let (_, mut scale) = residual(row, pb.h[i], &w.z[..n], &w.zhat[..n]);
+            let mut test = resid;
+            if !scale.is_finite() {
+                // The same test on the row's terms scaled by 2^-4 (it is homogeneous).
+                (test, scale) = residual_scaled(row, pb.h[i], &w.z[..n], &w.zhat[..n], 0.0625);
+            }
+            if test > settings.feasibility_tol * scale {
                 // Distance to the hyperplane.
                 let score = if w.norms[i] > 0.0 {
                     resid / w.norms[i]

@@ -36,6 +36,26 @@ pub(crate) fn residual(row: &[f64], rhs: f64, z: &[f64], zhat: &[f64]) -> (f64, 
     (rz - rhs, magnitude)
 }
 
+/// [`residual`] of the row with `z`, `zhat` and `rhs` scaled by the power of two `s`
+/// (exactly, away from subnormals): for a row whose magnitude overflows, a smaller `s`
+/// gives the same tests (they are homogeneous in the row's terms) within range.
+#[cold]
+pub(crate) fn residual_scaled(
+    row: &[f64],
+    rhs: f64,
+    z: &[f64],
+    zhat: &[f64],
+    s: f64,
+) -> (f64, f64) {
+    let mut rz = 0.0;
+    let mut magnitude = (s * rhs).abs();
+    for ((r, zj), hj) in row.iter().zip(z).zip(zhat) {
+        rz += r * (s * zj);
+        magnitude += r.abs() * ((s * zj).abs() + (s * hj).abs());
+    }
+    (rz - s * rhs, magnitude)
+}
+
 /// Euclidean norm.
 #[inline]
 pub(crate) fn norm(x: &[f64]) -> f64 {

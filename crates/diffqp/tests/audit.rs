@@ -132,6 +132,38 @@ fn regression_entries_of_1e308_give_the_answer_or_a_clean_error() {
 }
 
 #[test]
+fn regression_rows_whose_magnitude_overflows_are_tested_on_scaled_terms() {
+    // A row's magnitude |h| + |G| (|z| + |zhat|) overflowed to inf near 1e308, and both
+    // tests pass against an infinite scale. min 1/2 z^2 - 1e308 z s.t. z <= 1: the
+    // violated row was never picked, z = 1e308 came back with exit 0. Correct: z = 1,
+    // lambda = 1e308 - 1, active; for l = z = h / G: dq = 0, dh = 1, dG = -h / G^2 = -1.
+    let qp = Qp::new(&[1.0], &[-1e308], &[1.0], &[1.0]);
+    let sol = solve(&qp).unwrap();
+    assert_eq!(
+        (sol.z(), sol.lambda(), sol.active()),
+        (&[1.0][..], &[1e308][..], &[0usize][..])
+    );
+    let grads = backward(&qp, &sol, &[1.0]).unwrap();
+    assert_eq!(
+        (grads.dq(), grads.dh(), grads.dg()),
+        (&[0.0][..], &[1.0][..], &[-1.0][..])
+    );
+    // min 1/2 z^2 s.t. z <= -1e308: z = -1e308 and lambda = 1e308 were right, but the row
+    // counted as inactive (dq = -1, dh = 0). Correct: dq = 0, dh = 1, dG = -h / G^2 = 1e308.
+    let qp = Qp::new(&[1.0], &[0.0], &[1.0], &[-1e308]);
+    let sol = solve(&qp).unwrap();
+    assert_eq!(
+        (sol.z(), sol.lambda(), sol.active()),
+        (&[-1e308][..], &[1e308][..], &[0usize][..])
+    );
+    let grads = backward(&qp, &sol, &[1.0]).unwrap();
+    assert_eq!(
+        (grads.dq(), grads.dh(), grads.dg()),
+        (&[0.0][..], &[1.0][..], &[1e308][..])
+    );
+}
+
+#[test]
 fn regression_ill_conditioned_p_is_not_called_indefinite() {
     // P = diag(1, 1e13) was "not positive definite" (pivot test relative to max P_ii).
     // min 1/2 (z_0^2 + 1e13 z_1^2) - z_0 - z_1 s.t. z_0 + z_1 <= 0.5:
