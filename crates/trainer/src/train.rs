@@ -517,7 +517,8 @@ impl RunFiles {
 
 /// Runs Algorithm 1 from `state` until `train.iterations` are done, calling `progress`
 /// after every iteration. With `out`, removes stale temporary files of an interrupted
-/// write, writes the resolved config, appends to the log, checkpoints every
+/// write, writes the resolved config (a resumed state: with its first checkpoint, so a
+/// resume that fails before it leaves the config unchanged), appends to the log, checkpoints every
 /// `train.checkpoint_every` iterations and at the end, and writes the model (all
 /// atomically but the append-only log, which is trimmed to the state's iteration). A
 /// resumed state with nothing left to train (`state.iteration >= train.iterations`)
@@ -573,7 +574,12 @@ pub fn train(
                 }
             }
         }
-        write_atomic(&f.config, cfg.to_toml().as_bytes())?;
+        // A resumed run (which may change `train.iterations`) writes its config with its
+        // first checkpoint: a resume that fails before then leaves `config.toml` the
+        // configuration of the checkpoint it resumed.
+        if state.iteration == 0 {
+            write_atomic(&f.config, cfg.to_toml().as_bytes())?;
+        }
         check_log(&f.log, state.iteration)?;
         trim_log(&f.log, state.iteration)?;
         log = Some(
@@ -584,6 +590,14 @@ pub fn train(
                 .map_err(|e| io_err(&f.log, e))?,
         );
     }
+    let mut config_pending = state.iteration > 0;
+    let mut checkpoint = |state: &TrainState, f: &RunFiles| -> Result<()> {
+        if config_pending {
+            write_atomic(&f.config, cfg.to_toml().as_bytes())?;
+            config_pending = false;
+        }
+        Checkpoint::save(state, cfg, &f.checkpoint)
+    };
     let mut reports = Vec::new();
     while state.iteration < cfg.train().iterations {
         let rep = train_iteration(&*problem, &mut state)?;
@@ -592,14 +606,14 @@ pub fn train(
             writeln!(file, "{line}").map_err(|e| io_err(&f.log, e))?;
             if state.iteration.is_multiple_of(cfg.train().checkpoint_every) {
                 file.flush().map_err(|e| io_err(&f.log, e))?;
-                Checkpoint::save(&state, cfg, &f.checkpoint)?;
+                checkpoint(&state, f)?;
             }
         }
         progress(&rep);
         reports.push(rep);
     }
     if let Some(f) = &files {
-        Checkpoint::save(&state, cfg, &f.checkpoint)?;
+        checkpoint(&state, f)?;
         state.net.save_json(&f.model)?;
     }
     Ok((state, reports))

@@ -109,6 +109,42 @@ fn resume_from_a_checkpoint_is_bit_identical() {
     );
 }
 
+#[test]
+fn a_resume_that_fails_before_its_first_checkpoint_leaves_the_config_unchanged() {
+    let dir = TempDir::new("resume-fails");
+    let files = RunFiles::in_dir(dir.path());
+    train(
+        &small(3),
+        TrainState::new(&small(3)).unwrap(),
+        Some(dir.path()),
+        |_| {},
+    )
+    .unwrap();
+    let config_before = std::fs::read(&files.config).unwrap();
+    let checkpoint_before = std::fs::read(&files.checkpoint).unwrap();
+    // A net whose forward overflows: the first resumed iteration fails.
+    let (mut loaded, _) = Checkpoint::load(&files.checkpoint).unwrap();
+    loaded.net.params_mut().fill(1e300);
+    let err = train(&small(9), loaded, Some(dir.path()), |_| {}).unwrap_err();
+    assert!(
+        matches!(err, Error::Iteration { iteration: 3, .. }),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(&files.config).unwrap(),
+        config_before,
+        "config.toml still says the checkpoint's train.iterations = 3"
+    );
+    assert_eq!(std::fs::read(&files.checkpoint).unwrap(), checkpoint_before);
+    // A resume that reaches its first checkpoint writes the new config with it.
+    let (loaded, _) = Checkpoint::load(&files.checkpoint).unwrap();
+    train(&small(6), loaded, Some(dir.path()), |_| {}).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(&files.config).unwrap(),
+        small(6).to_toml()
+    );
+}
+
 /// A run killed after iteration 5 leaves the log two lines ahead of the checkpoint of
 /// iteration 3; resuming from that checkpoint rewrites those lines instead of duplicating
 /// them.
