@@ -147,6 +147,10 @@ pub fn run(args: &TrainArgs) -> ExitCode {
     };
     let total = cfg.train().iterations;
     let had_model = RunFiles::in_dir(&out).model.exists();
+    // A resumed run whose first iteration fails has made no progress of its own: what failed
+    // is its input, the checkpoint's state and the run's config (exit 2, the run's files
+    // unchanged).
+    let resumed_at = args.resume.is_some().then_some(state.iteration);
     let bar = progress_bar(total as u64, "train");
     bar.set_position(state.iteration as u64);
     let start = std::time::Instant::now();
@@ -194,6 +198,13 @@ pub fn run(args: &TrainArgs) -> ExitCode {
             if matches!(*source, trainer::Error::Config { .. }) =>
         {
             fail(source)
+        }
+        Err(e @ trainer::Error::Iteration { iteration, .. }) if resumed_at == Some(iteration) => {
+            fail(format!(
+                "--resume {}: the first resumed iteration fails on the checkpoint's state and \
+                 the run's config; the run's files are unchanged: {e}",
+                out.display()
+            ))
         }
         Err(e) => {
             eprintln!("error: {e}");

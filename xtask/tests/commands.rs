@@ -322,6 +322,38 @@ fn train_resume_refuses_other_configs_and_flags_and_leaves_the_run_untouched() {
     );
 }
 
+/// A checkpoint whose net overflows in the first resumed iteration is the user's input:
+/// exit 2, a message that says so, and the run's files unchanged (it was exit 1).
+#[test]
+fn a_resume_whose_checkpoint_fails_at_once_exits_2_and_leaves_the_run_untouched() {
+    let run = tmp("train-resume-bad-net");
+    assert_ok(&train(&config("double_integrator.toml"), 2, &run, &[]));
+    let ck = run.join("checkpoint.json");
+    let (mut state, cfg) = Checkpoint::load(&ck).expect("checkpoint");
+    state.net.params_mut().fill(1e300);
+    Checkpoint::save(&state, &cfg, &ck).expect("saved");
+    let before = snapshot(&run);
+    let o = xtask(&["train", "--resume", s(&run), "--iterations", "3"]);
+    assert_bad(
+        &o,
+        &[
+            &format!(
+                "error: --resume {}: the first resumed iteration fails on the checkpoint's state \
+                 and the run's config; the run's files are unchanged: iteration 2: ",
+                run.display()
+            ),
+            "after 2 Adam steps",
+        ],
+    );
+    let after = snapshot(&run);
+    let changed: Vec<&String> = after
+        .keys()
+        .chain(before.keys())
+        .filter(|k| before.get(*k) != after.get(*k))
+        .collect();
+    assert!(changed.is_empty(), "the failed resume rewrote {changed:?}");
+}
+
 #[test]
 fn train_resume_refuses_a_corrupted_checkpoint() {
     let run = tmp("train-corrupted");
@@ -458,11 +490,20 @@ fn train_refuses_a_diverging_step_and_writes_no_null() {
     let (state, _) = Checkpoint::load(&run.join("checkpoint.json")).expect("loadable");
     assert_eq!(state.iteration, 1);
     assert!(state.net.params().iter().all(|v| v.is_finite()));
-    // Resuming meets the same step and keeps the last good checkpoint.
+    // Resuming meets the same step and keeps the last good checkpoint; with no progress of
+    // its own, the failure is the input's (exit 2).
     let checkpoint = snapshot(&run).remove("checkpoint.json");
     let o = xtask(&["train", "--resume", s(&run)]);
-    assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(&o));
-    assert_eq!(stderr(&o), message);
+    assert_eq!(o.status.code(), Some(2), "stderr: {}", stderr(&o));
+    assert_eq!(
+        stderr(&o),
+        format!(
+            "error: --resume {}: the first resumed iteration fails on the checkpoint's state \
+             and the run's config; the run's files are unchanged: {}",
+            run.display(),
+            message.trim_start_matches("error: ")
+        )
+    );
     assert!(checkpoint == snapshot(&run).remove("checkpoint.json"));
     assert_eq!(names(&run), ["checkpoint.json", "config.toml", "log.jsonl"]);
     assert_eq!(logged_iterations(&run), [0]);

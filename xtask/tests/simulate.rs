@@ -276,13 +276,17 @@ fn simulate_issue8_reproducers_are_safe() {
         };
         run_safe(&case, &tmp(&format!("simulate-issue8-{k}.csv")));
     }
-    // A coarse grid: dt = 10 s over the 8 s horizon is one step.
+    // A coarse grid: dt = 10 s over a 10 s horizon is one step (8 s is refused: not a
+    // whole number of steps).
     let coarse = tmp("simulate-issue8-dt10");
     let cfg = coarse.join("dt10.toml");
     edited_config(
         "double_integrator.toml",
         &cfg,
-        &[("dt = 0.02", "dt = 10.0")],
+        &[
+            ("dt = 0.02", "dt = 10.0"),
+            ("horizon = 8.0", "horizon = 10.0"),
+        ],
     );
     let case = Safe {
         config: &cfg,

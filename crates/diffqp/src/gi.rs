@@ -447,6 +447,16 @@ fn solve_impl(
                 f64::INFINITY
             } else {
                 let resid = dot(&pb.g[p * n..(p + 1) * n], &w.z[..n]) - pb.h[p];
+                if !resid.is_finite() {
+                    // The violation itself overflows (a feasible problem whose iterate is
+                    // near 1e308): no step length can be computed, and calling the problem
+                    // infeasible would be wrong.
+                    return Err(QpError::Range {
+                        name: "G z - h of the violated row",
+                        index: p,
+                        value: resid,
+                    });
+                }
                 (resid / dot(&w.step[..n], &w.np[..n])).max(0.0)
             };
             if t1 == f64::INFINITY && t2 == f64::INFINITY {

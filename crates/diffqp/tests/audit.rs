@@ -164,6 +164,41 @@ fn regression_rows_whose_magnitude_overflows_are_tested_on_scaled_terms() {
 }
 
 #[test]
+fn regression_a_violation_that_overflows_is_a_range_error_not_infeasibility() {
+    // min 1/2 |z|^2 - 1e308 (z_0 + z_1) s.t. z_0 + z_1 <= 1 is feasible (z = (1/2, 1/2),
+    // lambda = 1e308 - 1/2), but the violation of the unconstrained minimiser, 2e308,
+    // overflows: no step length exists in f64. It was called infeasible.
+    let qp = Qp::new(
+        &[1.0, 0.0, 0.0, 1.0],
+        &[-1e308, -1e308],
+        &[1.0, 1.0],
+        &[1.0],
+    );
+    match solve(&qp) {
+        Err(QpError::Range { name, index, value }) => {
+            assert_eq!(
+                (name, index, value),
+                ("G z - h of the violated row", 0, f64::INFINITY)
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    // A tenth of it is solved.
+    let qp = Qp::new(
+        &[1.0, 0.0, 0.0, 1.0],
+        &[-1e307, -1e307],
+        &[1.0, 1.0],
+        &[1.0],
+    );
+    let sol = solve(&qp).unwrap();
+    assert!(
+        sol.z().iter().all(|z| (z - 0.5).abs() < 1e-15),
+        "{:?}",
+        sol.z()
+    );
+}
+
+#[test]
 fn regression_ill_conditioned_p_is_not_called_indefinite() {
     // P = diag(1, 1e13) was "not positive definite" (pivot test relative to max P_ii).
     // min 1/2 (z_0^2 + 1e13 z_1^2) - z_0 - z_1 s.t. z_0 + z_1 <= 0.5:

@@ -24,15 +24,38 @@ pub const MAX_PARAMS: usize = 32;
 pub const MAX_POS_DIM: usize = 3;
 
 /// A barrier quadratic in the position `y` (the first `dim` state entries):
-/// `h(y) = (y - c)^T Q (y - c) + g^T (y - c) + k`, `Q` symmetric positive semidefinite
-/// (so `h` is convex). Ellipses, ellipsoids, circles and spheres have `g = 0`, `k = -1`
-/// (or `-r^2` scaled), half-planes `Q = 0`.
+/// `h(y) = (y - c)^T Q (y - c) + g^T (y - c) + k`, `Q` symmetric (positive semidefinite for
+/// the shipped shapes, so `h` is convex). Ellipses, ellipsoids, circles and spheres have
+/// `g = 0`, `k = -1`, half-planes `Q = 0`.
+///
+/// **Factored form.** Besides `Q` it holds the factor `S` and signs `sigma` of
+/// `Q = S^T diag(sigma) S` (the rows of `S` are the principal axes of `Q`, each scaled by
+/// the square root of the magnitude of its eigenvalue). The value and the Lie derivatives
+/// evaluate the quadratic part as `sum_a sigma_a (S w)_a^2`, not as `w^T (Q w)`: for a thin
+/// rotated ellipse (weights `l_min << l_max`) near a tip the terms of `w^T Q w` are of order
+/// `l_max / l_min` while their sum is of order one, so the rounding of `h` grows like
+/// `1e-16 l_max / l_min` (`1e-4` at an aspect ratio `1e12`); the factored form loses only
+/// about `1e-16 sqrt(l_max / l_min)`. Build it with [`Quadric::new`] (from `Q`) or
+/// [`Quadric::from_axes`] (from the axes and weights), which keep the two forms consistent.
+///
+/// # Example
+/// ```
+/// use ecbf::Quadric;
+/// // h = 4 y_0^2 + y_1^2 - 1 (an ellipse with semi-axes 0.5 and 1).
+/// let q = Quadric::new([[4.0, 0.0], [0.0, 1.0]], [0.0, 0.0], [0.0, 0.0], -1.0);
+/// assert_eq!(q.h(&[0.5, 0.0]), 0.0);
+/// assert_eq!(q.h(&[0.0, 2.0]), 3.0);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Quadric {
     /// Position dimension (`<= MAX_POS_DIM`).
     pub dim: usize,
     /// `Q`, row-major in the leading `dim x dim` block.
     pub q: [[f64; MAX_POS_DIM]; MAX_POS_DIM],
+    /// The factor `S` of `Q = S^T diag(sigma) S`, row-major in the leading block.
+    pub s: [[f64; MAX_POS_DIM]; MAX_POS_DIM],
+    /// The signs `sigma` (`1`, `-1` or `0`) of that factorisation.
+    pub sigma: [f64; MAX_POS_DIM],
     /// The centre `c`.
     pub c: [f64; MAX_POS_DIM],
     /// The linear term `g`.
@@ -42,7 +65,87 @@ pub struct Quadric {
 }
 
 impl Quadric {
-    /// `h(y)` (only the first `dim` entries of `y` are read).
+    /// The quadric with the symmetric `Q` (its upper triangle is read), centre `c`, linear
+    /// term `g` and constant `k` in `D <= MAX_POS_DIM` dimensions; the factor `S` comes from the
+    /// eigenvectors of `Q` (cyclic Jacobi rotations, accurate to rounding for these sizes).
+    pub fn new<const D: usize>(q: [[f64; D]; D], c: [f64; D], g: [f64; D], k: f64) -> Self {
+        const { assert!(D <= MAX_POS_DIM) };
+        let d = D;
+        let mut a = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        for i in 0..d {
+            for j in 0..d {
+                a[i][j] = if j >= i { q[i][j] } else { q[j][i] };
+            }
+        }
+        let (values, vectors) = jacobi_eigen(a, d);
+        let mut out = Self::from_axes(
+            d,
+            vectors,
+            values,
+            [0.0; MAX_POS_DIM],
+            [0.0; MAX_POS_DIM],
+            k,
+        );
+        for i in 0..d {
+            out.c[i] = c[i];
+            out.g[i] = g[i];
+            for j in 0..d {
+                out.q[i][j] = a[i][j];
+            }
+        }
+        out
+    }
+
+    /// The quadric `h(y) = sum_a weights_a (axes_a . (y - c))^2 + g^T (y - c) + k` with
+    /// the rows `axes_a` orthonormal (the principal axes, `a < dim`): `S` has the rows
+    /// `sqrt(|weights_a|) axes_a`, `sigma_a = sign(weights_a)` and
+    /// `Q = sum_a weights_a axes_a axes_a^T`.
+    pub fn from_axes(
+        dim: usize,
+        axes: [[f64; MAX_POS_DIM]; MAX_POS_DIM],
+        weights: [f64; MAX_POS_DIM],
+        c: [f64; MAX_POS_DIM],
+        g: [f64; MAX_POS_DIM],
+        k: f64,
+    ) -> Self {
+        let d = dim.min(MAX_POS_DIM);
+        let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        let mut s = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        let mut sigma = [0.0; MAX_POS_DIM];
+        for a in 0..d {
+            let root = weights[a].abs().sqrt();
+            sigma[a] = if weights[a] > 0.0 {
+                1.0
+            } else if weights[a] < 0.0 {
+                -1.0
+            } else {
+                0.0
+            };
+            for i in 0..d {
+                s[a][i] = root * axes[a][i];
+            }
+        }
+        for i in 0..d {
+            for j in 0..d {
+                let mut acc = 0.0;
+                for a in 0..d {
+                    acc += weights[a] * axes[a][i] * axes[a][j];
+                }
+                q[i][j] = acc;
+            }
+        }
+        Self {
+            dim: d,
+            q,
+            s,
+            sigma,
+            c,
+            g,
+            k,
+        }
+    }
+
+    /// `h(y)` (only the first `dim` entries of `y` are read), in the factored form.
     pub fn h(&self, y: &[f64]) -> f64 {
         let d = self.dim;
         let mut w = [0.0; MAX_POS_DIM];
@@ -50,15 +153,74 @@ impl Quadric {
             w[i] = y[i] - self.c[i];
         }
         let mut acc = self.k;
-        for i in 0..d {
-            let mut qw = 0.0;
+        for a in 0..d {
+            let mut z = 0.0;
             for j in 0..d {
-                qw += self.q[i][j] * w[j];
+                z += self.s[a][j] * w[j];
             }
-            acc += w[i] * qw + self.g[i] * w[i];
+            acc += self.sigma[a] * z * z + self.g[a] * w[a];
         }
         acc
     }
+}
+
+/// Eigenvalues and orthonormal eigenvectors (rows) of the symmetric leading `d x d` block
+/// of `a`, by cyclic Jacobi rotations until the off-diagonal part is below rounding.
+fn jacobi_eigen(
+    mut a: [[f64; MAX_POS_DIM]; MAX_POS_DIM],
+    d: usize,
+) -> ([f64; MAX_POS_DIM], [[f64; MAX_POS_DIM]; MAX_POS_DIM]) {
+    let mut v = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+    for (i, row) in v.iter_mut().enumerate() {
+        row[i] = 1.0;
+    }
+    for _sweep in 0..32 {
+        let mut off = 0.0;
+        let mut diag = 0.0;
+        for i in 0..d {
+            diag += a[i][i] * a[i][i];
+            for j in i + 1..d {
+                off += a[i][j] * a[i][j];
+            }
+        }
+        if !(off > f64::EPSILON * f64::EPSILON * diag * 1e-4) {
+            break;
+        }
+        for p in 0..d {
+            for r in p + 1..d {
+                let apr = a[p][r];
+                if apr == 0.0 {
+                    continue;
+                }
+                // The rotation that zeroes a[p][r] (Golub and Van Loan, Algorithm 8.5.1).
+                let tau = (a[r][r] - a[p][p]) / (2.0 * apr);
+                let t = tau.signum() / (tau.abs() + (1.0 + tau * tau).sqrt());
+                let t = if tau.is_infinite() { 0.0 } else { t };
+                let cs = 1.0 / (1.0 + t * t).sqrt();
+                let sn = t * cs;
+                for kk in 0..d {
+                    let (akp, akr) = (a[kk][p], a[kk][r]);
+                    a[kk][p] = cs * akp - sn * akr;
+                    a[kk][r] = sn * akp + cs * akr;
+                }
+                for kk in 0..d {
+                    let (apk, ark) = (a[p][kk], a[r][kk]);
+                    a[p][kk] = cs * apk - sn * ark;
+                    a[r][kk] = sn * apk + cs * ark;
+                }
+                for kk in 0..d {
+                    let (vp, vr) = (v[p][kk], v[r][kk]);
+                    v[p][kk] = cs * vp - sn * vr;
+                    v[r][kk] = sn * vp + cs * vr;
+                }
+            }
+        }
+    }
+    let mut values = [0.0; MAX_POS_DIM];
+    for i in 0..d {
+        values[i] = a[i][i];
+    }
+    (values, v)
 }
 
 /// A barrier `h(x; theta)` on states of length `N` (module docs for the conventions).
@@ -116,6 +278,16 @@ pub trait Barrier<const N: usize>: Send + Sync {
     /// The quadratic form of `h` in the position, if it has one.
     fn quadric(&self) -> Option<Quadric> {
         None
+    }
+
+    /// The size of `h`'s rounding near its boundary, in units of `f64::EPSILON`: about the
+    /// magnitude of the terms `h` is computed from where `h` is near zero. The rows never use
+    /// a margin below [`crate::MARGIN_FLOOR`] times it. The default `1` suits a barrier
+    /// normalised to order one on its boundary (`|y - c|^2 / r^2 - 1`); override it when the
+    /// terms are larger (a wall far from the origin: `1 + |offset|`; a thin ellipse:
+    /// `1 + sqrt(l_max / l_min)`).
+    fn rounding_scale(&self) -> f64 {
+        1.0
     }
 
     /// A short name for messages (`"ellipse"`, ...).

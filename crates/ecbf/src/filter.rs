@@ -384,7 +384,8 @@ where
     pub fn check_start(&self, x0: &[f64; N]) -> Result<()> {
         let r = self.r;
         for (j, b) in self.barriers.iter().enumerate() {
-            let lie = crate::lie(&self.system, b, x0, r, self.config.rows.margin)?;
+            let margin = self.config.rows.margin_for(&self.system, b);
+            let lie = crate::lie(&self.system, b, x0, r, margin)?;
             let p = &self.poles[j * r..(j + 1) * r];
             for i in 1..=r {
                 let bound = validity_bound(i, lie.eta(), &p[..i - 1], self.config.eps)?;

@@ -417,7 +417,8 @@ where
         && q.dim == M
     {
         // z(s) = y(s) - c = sum_j z_j s^j, then
-        // h(s) = sum_{j,l} z_j^T Q z_l s^(j+l) + sum_j g^T z_j s^j + k.
+        // h(s) = sum_{j,l} z_j^T Q z_l s^(j+l) + sum_j g^T z_j s^j + k, with
+        // z_j^T Q z_l = (S z_j) . (sigma S z_l) (the factored form of the `Quadric` docs).
         let mut z = [[0.0; M]; MAX_ORDER + 1];
         let mut inv_fact = 1.0;
         for (j, zj) in z.iter_mut().enumerate().take(r + 1) {
@@ -430,18 +431,20 @@ where
         for a in 0..M {
             z[0][a] -= q.c[a];
         }
-        let mut hc = [0.0; MAX_POLY_DEGREE + 1];
+        let mut sz = [[0.0; M]; MAX_ORDER + 1];
         for j in 0..=r {
-            let mut qz = [0.0; M];
-            for (a, qa) in qz.iter_mut().enumerate() {
+            for a in 0..M {
                 for b in 0..M {
-                    *qa += q.q[a][b] * z[j][b];
+                    sz[j][a] += q.s[a][b] * z[j][b];
                 }
             }
+        }
+        let mut hc = [0.0; MAX_POLY_DEGREE + 1];
+        for j in 0..=r {
             for l in 0..=r {
                 let mut acc = 0.0;
                 for a in 0..M {
-                    acc += z[l][a] * qz[a];
+                    acc += sz[l][a] * q.sigma[a] * sz[j][a];
                 }
                 hc[j + l] += acc;
             }

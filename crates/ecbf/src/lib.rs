@@ -56,8 +56,8 @@ pub use lie::{
     Lie, MAX_GENERIC_ORDER, lie, lie_generic, lie_vjp_theta, lie_vjp_x, lie_vjp_x_generic,
 };
 pub use row::{
-    ConstraintRow, RowOptions, RowTape, constraint_row, constraint_row_vjp, row_vjp_theta,
-    row_vjp_x, row_with_gains,
+    ConstraintRow, MARGIN_FLOOR, RowOptions, RowTape, constraint_row, constraint_row_vjp,
+    row_vjp_theta, row_vjp_x, row_with_gains,
 };
 pub use shapes::{
     Ball, Circle, ConvexPolygon, DEFAULT_KAPPA, Ellipse, Ellipsoid, HalfPlane, HalfSpace,

@@ -268,10 +268,36 @@ fn chain_qw<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N]) -> [[f64;
     qw
 }
 
+/// `z_m = S w_m` and `sigma z_m` for `m < r` (the factored form `Q = S^T diag(sigma) S`
+/// of the [`Quadric`] docs), so that `w_j^T Q w_l = z_j . (sigma z_l)` without the
+/// cancellation of `w_j^T (Q w_l)` on thin rotated ellipses.
+#[inline(always)]
+fn chain_sw<const N: usize, const M: usize>(
+    q: &Quadric,
+    x: &[f64; N],
+) -> ([[f64; M]; MAX_ORDER], [[f64; M]; MAX_ORDER]) {
+    let r = N / M;
+    let mut z = [[0.0; M]; MAX_ORDER];
+    let mut zs = [[0.0; M]; MAX_ORDER];
+    for m in 0..r {
+        let w: [f64; M] = block(q, x, m);
+        for a in 0..M {
+            let mut acc = -0.0;
+            for b in 0..M {
+                acc += q.s[a][b] * w[b];
+            }
+            z[m][a] = acc;
+            zs[m][a] = q.sigma[a] * acc;
+        }
+    }
+    (z, zs)
+}
+
 #[inline(always)]
 fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: f64) -> Lie<M> {
     let r = N / M;
-    let qw = chain_qw::<N, M>(q, x);
+    let (z, zs) = chain_sw::<N, M>(q, x);
+    let qw0 = qv::<M>(q, &block(q, x, 0));
     let mut g = [0.0; M];
     g.copy_from_slice(&q.g[..M]);
     let mut lie = Lie {
@@ -284,18 +310,18 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
     for k in 0..r {
         let mut acc = -0.0;
         for j in 0..=k {
-            acc += BINOM[k][j] * dot(&block(q, x, j), &qw[k - j]);
+            acc += BINOM[k][j] * dot(&z[j], &zs[k - j]);
         }
         lie.eta[k] = acc + dot(&g, &block(q, x, k));
     }
     lie.eta[0] += q.k - margin;
     let mut lf = -0.0;
     for j in 1..r {
-        lf += BINOM[r][j] * dot(&block(q, x, j), &qw[r - j]);
+        lf += BINOM[r][j] * dot(&z[j], &zs[r - j]);
     }
     lie.lf_r = lf;
     for a in 0..M {
-        lie.lg[a] = 2.0 * qw[0][a] + g[a];
+        lie.lg[a] = 2.0 * qw0[a] + g[a];
     }
     lie
 }

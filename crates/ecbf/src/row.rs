@@ -36,10 +36,23 @@ pub struct ConstraintRow<const M: usize> {
     pub b: f64,
 }
 
+/// The smallest margin the rows use with the sampled-data row, in units of the barrier's
+/// [`Barrier::rounding_scale`]: the filter enforces the ECBF condition on `h - margin_eff`
+/// with `margin_eff = max(margin, MARGIN_FLOOR * rounding_scale)` ([`RowOptions::margin_for`]).
+///
+/// Why: the sampled-data row keeps `h >= KAPPA h(y_0) > 0` between samples for the `h` it
+/// computes, and with `margin = 0` the robot may settle ever closer to the boundary, until
+/// `h` is as small as its own rounding (about `1e-16` times the scale) and the computed sign
+/// is no longer the true one. With the floor, `h` settles at least `1e-10` times the scale
+/// away, and the reserve `KAPPA h` (`1e-12` of the scale) is some thousand times the
+/// rounding. It is far below any margin a user would choose (`2e-10` for a circle).
+pub const MARGIN_FLOOR: f64 = 1e-10;
+
 /// How rows are built.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RowOptions {
-    /// The filter enforces the ECBF condition on `h - margin` (`margin >= 0`).
+    /// The filter enforces the ECBF condition on `h - margin` (`margin >= 0`), or on
+    /// `h - MARGIN_FLOOR * rounding_scale` where that is larger ([`MARGIN_FLOOR`]).
     pub margin: f64,
     /// Merge the sampled-data row where it applies (integrator chains, barriers convex in
     /// the position); default `true`.
@@ -56,6 +69,37 @@ impl Default for RowOptions {
 }
 
 impl RowOptions {
+    /// The margin the rows of `bar` on `sys` use: `max(margin, MARGIN_FLOOR *
+    /// bar.rounding_scale())` where the sampled-data row is on and applies (it is what the
+    /// floor protects, [`MARGIN_FLOOR`]), `margin` otherwise.
+    ///
+    /// # Example
+    /// ```
+    /// use dynamics::DoubleIntegrator2D;
+    /// use ecbf::{Circle, Ellipse, MARGIN_FLOOR, RowOptions};
+    /// let zero = RowOptions { margin: 0.0, ..RowOptions::default() };
+    /// let circle = Circle::new(&[0.0, 0.0, 1.0])?;
+    /// let di = DoubleIntegrator2D::new(0.02)?;
+    /// assert_eq!(zero.margin_for(&di, &circle), 2.0 * MARGIN_FLOOR);
+    /// // A needle with semi-axes 1 and 1e-6 (aspect ratio of the weights 1e12).
+    /// let needle = Ellipse::new([0.0, 0.0, 1.0, 1e12, 0.3])?;
+    /// assert_eq!(zero.margin_for(&di, &needle), (1.0 + 1e6) * MARGIN_FLOOR);
+    /// let set = RowOptions { margin: 1e-3, ..RowOptions::default() };
+    /// assert_eq!(set.margin_for(&di, &circle), 1e-3);
+    /// // Without the sampled-data row (or off integrator chains) there is no floor.
+    /// let off = RowOptions { margin: 0.0, sampled_data: false };
+    /// assert_eq!(off.margin_for(&di, &circle), 0.0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn margin_for<Sys, B, const N: usize, const M: usize>(&self, sys: &Sys, bar: &B) -> f64
+    where
+        Sys: System<N, M> + ?Sized,
+        B: Barrier<N> + ?Sized,
+    {
+        let floored = self.sampled_data && applies(sys, bar);
+        floored_margin(self.margin, floored.then(|| bar.rounding_scale()))
+    }
+
     /// Checks the margin.
     ///
     /// # Errors
@@ -74,7 +118,8 @@ impl RowOptions {
 /// What the backward of one row needs: the Lie derivatives and the sampled-data branch.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RowTape<const M: usize> {
-    /// The Lie derivatives of `h - margin` at the state.
+    /// The Lie derivatives of `h - margin` at the state (the margin of
+    /// [`RowOptions::margin_for`]).
     pub lie: Lie<M>,
     /// The sampled-data row where it was computed.
     pub sampled: Option<SampledRow>,
@@ -121,13 +166,23 @@ where
     Ok((row, tape))
 }
 
+/// `max(margin, MARGIN_FLOOR * scale)` where the floor applies (`Some(scale)`).
+#[inline(always)]
+fn floored_margin(margin: f64, scale: Option<f64>) -> f64 {
+    match scale {
+        Some(scale) => margin.max(MARGIN_FLOOR * scale),
+        None => margin,
+    }
+}
+
 /// What a caller holding a barrier fixed (the safety filter) checks once instead of per
-/// step: the chain closed form ([`crate::lie::closed_form`]) and whether the sampled-data
-/// row applies ([`applies`]).
+/// step: the chain closed form ([`crate::lie::closed_form`]), whether the sampled-data
+/// row applies ([`applies`]), and the barrier's [`Barrier::rounding_scale`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Prepared {
     pub(crate) closed: Option<Quadric>,
     pub(crate) sampled: bool,
+    pub(crate) rounding: f64,
 }
 
 impl Prepared {
@@ -147,6 +202,7 @@ impl Prepared {
         Ok(Self {
             closed: crate::lie::closed_form(sys, bar, r)?,
             sampled: applies(sys, bar),
+            rounding: bar.rounding_scale(),
         })
     }
 }
@@ -166,9 +222,13 @@ where
     Sys: System<N, M> + ?Sized,
     B: Barrier<N> + ?Sized,
 {
+    let margin = floored_margin(
+        opts.margin,
+        (opts.sampled_data && prep.sampled).then_some(prep.rounding),
+    );
     tape.lie = match &prep.closed {
-        Some(q) => closed_lie(q, x, opts.margin)?,
-        None => prepared_lie(sys, bar, x, k.len(), opts.margin)?,
+        Some(q) => closed_lie(q, x, margin)?,
+        None => prepared_lie(sys, bar, x, k.len(), margin)?,
     };
     let mut kb = -0.0;
     if prep.closed.is_some() && k.len() == N / M {

@@ -40,7 +40,12 @@
 //! hide a double root: `psi` anywhere in the step is at least its minimum, so more points
 //! only bring `b_s` closer to the exact minimum from above. What rounding leaves (relative
 //! `1e-16` of the terms of `psi`) is absorbed by the reserve `KAPPA (s / dt) h(y_0)` unless
-//! the terms of `P` exceed `h(y_0)` some `1e13` times. For `r = 1` it is
+//! the terms of `P` exceed `h(y_0)` some `1e13` times. `h(y_0)` itself is computed to
+//! about `1e-16` times the barrier's [`crate::Barrier::rounding_scale`] (quadrics in their
+//! factored form, [`crate::Quadric`]), so the ECBF row's margin is floored at
+//! [`crate::MARGIN_FLOOR`] times that scale: with a margin of 0 the robot would otherwise
+//! settle ever closer to the boundary until `h` is as small as its own rounding, and the
+//! reserve could no longer absorb it. For `r = 1` it is
 //! `(1 - KAPPA) h / dt`: at most a step `h -> KAPPA h`; for
 //! `r = 2` with an approach `g_1 < 0` that would reach the tangent plane inside the step it
 //! is about `-g_1^2 / (2 h)`: brake at least `v^2 / (2 d)`.

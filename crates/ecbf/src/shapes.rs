@@ -75,6 +75,8 @@ pub struct Ellipse {
     e: [f64; 5],
     /// `Q` row-major.
     q: [[f64; 2]; 2],
+    /// The factor `S = diag(sqrt(l1), sqrt(l2)) R(theta)` of `Q = S^T S`, row-major.
+    s: [[f64; 2]; 2],
     quad: Quadric,
 }
 
@@ -102,22 +104,20 @@ impl Ellipse {
         positive("ellipse", "l2", e[3])?;
         let (s, c) = e[4].sin_cos();
         let (l1, l2) = (e[2], e[3]);
-        let q12 = (l2 - l1) * s * c;
-        let q = [
-            [l1 * c * c + l2 * s * s, q12],
-            [q12, l1 * s * s + l2 * c * c],
-        ];
-        let mut qq = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
-        qq[0][..2].copy_from_slice(&q[0]);
-        qq[1][..2].copy_from_slice(&q[1]);
-        let quad = Quadric {
-            dim: 2,
-            q: qq,
-            c: [e[0], e[1], 0.0],
-            g: [0.0; MAX_POS_DIM],
-            k: -1.0,
-        };
-        Ok(Self { e, q, quad })
+        let mut axes = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        axes[0][..2].copy_from_slice(&[c, -s]);
+        axes[1][..2].copy_from_slice(&[s, c]);
+        let quad = Quadric::from_axes(
+            2,
+            axes,
+            [l1, l2, 0.0],
+            [e[0], e[1], 0.0],
+            [0.0; MAX_POS_DIM],
+            -1.0,
+        );
+        let q = [[quad.q[0][0], quad.q[0][1]], [quad.q[1][0], quad.q[1][1]]];
+        let sf = [[quad.s[0][0], quad.s[0][1]], [quad.s[1][0], quad.s[1][1]]];
+        Ok(Self { e, q, s: sf, quad })
     }
 
     /// [`Ellipse::new`] from a slice.
@@ -145,24 +145,26 @@ impl<const N: usize> Barrier<N> for Ellipse {
         &self.e
     }
 
+    // Both rotate into the ellipse's axes first, then weigh: `l1 z_0^2 + l2 z_1^2 - 1` with
+    // `z = R w` has no cancellation, where the terms of `w^T Q w` for a thin rotated ellipse
+    // reach `l_max / l_min` (the `Quadric` docs).
     fn h_param<S: Scalar>(&self, x: &[S; N], th: &[S]) -> S {
         let (s, c) = th[4].sin_cos();
         let (l1, l2) = (th[2], th[3]);
-        let q00 = l1 * c * c + l2 * s * s;
-        let q11 = l1 * s * s + l2 * c * c;
-        let q01 = (l2 - l1) * s * c;
         let w0 = at(x, 0) - th[0];
         let w1 = at(x, 1) - th[1];
-        w0 * w0 * q00 + w0 * w1 * q01 * 2.0 + w1 * w1 * q11 - 1.0
+        let z0 = w0 * c - w1 * s;
+        let z1 = w0 * s + w1 * c;
+        z0 * z0 * l1 + z1 * z1 * l2 - 1.0
     }
 
     #[inline]
     fn h<S: Scalar>(&self, x: &[S; N]) -> S {
         let w0 = at(x, 0) - self.e[0];
         let w1 = at(x, 1) - self.e[1];
-        let qw0 = w0 * self.q[0][0] + w1 * self.q[0][1];
-        let qw1 = w0 * self.q[1][0] + w1 * self.q[1][1];
-        w0 * qw0 + w1 * qw1 - 1.0
+        let z0 = w0 * self.s[0][0] + w1 * self.s[0][1];
+        let z1 = w0 * self.s[1][0] + w1 * self.s[1][1];
+        z0 * z0 + z1 * z1 - 1.0
     }
 
     fn position_dim(&self) -> Option<usize> {
@@ -176,6 +178,13 @@ impl<const N: usize> Barrier<N> for Ellipse {
     #[inline]
     fn quadric(&self) -> Option<Quadric> {
         Some(self.quad)
+    }
+
+    /// `1 + sqrt(l_max / l_min)`: next to a tip of a thin ellipse the rotation of `y - c`
+    /// into the axes cancels terms that large.
+    fn rounding_scale(&self) -> f64 {
+        let (l1, l2) = (self.e[2], self.e[3]);
+        1.0 + (l1.max(l2) / l1.min(l2)).sqrt()
     }
 
     fn name(&self) -> &'static str {
@@ -209,19 +218,20 @@ impl Ellipsoid {
         for (name, v) in [("l1", e[3]), ("l2", e[4]), ("l3", e[5])] {
             positive("ellipsoid", name, v)?;
         }
-        let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
-        for (i, row) in q.iter_mut().enumerate() {
-            row[i] = e[3 + i];
+        let mut axes = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        for (i, row) in axes.iter_mut().enumerate() {
+            row[i] = 1.0;
         }
         Ok(Self {
             e: [e[0], e[1], e[2], e[3], e[4], e[5]],
-            quad: Quadric {
-                dim: 3,
-                q,
-                c: [e[0], e[1], e[2]],
-                g: [0.0; MAX_POS_DIM],
-                k: -1.0,
-            },
+            quad: Quadric::from_axes(
+                3,
+                axes,
+                [e[3], e[4], e[5]],
+                [e[0], e[1], e[2]],
+                [0.0; MAX_POS_DIM],
+                -1.0,
+            ),
         })
     }
 }
@@ -261,6 +271,16 @@ impl<const N: usize> Barrier<N> for Ellipsoid {
     #[inline]
     fn quadric(&self) -> Option<Quadric> {
         Some(self.quad)
+    }
+
+    /// `1 + sqrt(l_max / l_min)`, as for [`Ellipse`] (the axes are not rotated, so this is
+    /// cautious).
+    fn rounding_scale(&self) -> f64 {
+        let l = &self.e[3..6];
+        let (lo, hi) = l.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+        1.0 + (hi / lo).sqrt()
     }
 
     fn name(&self) -> &'static str {
@@ -303,22 +323,18 @@ impl<const D: usize> Ball<D> {
         let mut t = [0.0; MAX_POS_DIM + 1];
         t[..=D].copy_from_slice(theta);
         let inv_r2 = 1.0 / (theta[D] * theta[D]);
-        let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        let mut axes = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
+        let mut weights = [0.0; MAX_POS_DIM];
         let mut c = [0.0; MAX_POS_DIM];
         for i in 0..D {
-            q[i][i] = inv_r2;
+            axes[i][i] = 1.0;
+            weights[i] = inv_r2;
             c[i] = theta[i];
         }
         Ok(Self {
             theta: t,
             inv_r2,
-            quad: Quadric {
-                dim: D,
-                q,
-                c,
-                g: [0.0; MAX_POS_DIM],
-                k: -1.0,
-            },
+            quad: Quadric::from_axes(D, axes, weights, c, [0.0; MAX_POS_DIM], -1.0),
         })
     }
 }
@@ -358,6 +374,11 @@ impl<const D: usize, const N: usize> Barrier<N> for Ball<D> {
     #[inline]
     fn quadric(&self) -> Option<Quadric> {
         Some(self.quad)
+    }
+
+    /// `2`, that of an [`Ellipse`] of aspect ratio one.
+    fn rounding_scale(&self) -> f64 {
+        2.0
     }
 
     fn name(&self) -> &'static str {
@@ -406,13 +427,14 @@ impl<const D: usize> HalfSpace<D> {
         Ok(Self {
             theta: t,
             unit,
-            quad: Quadric {
-                dim: D,
-                q: [[0.0; MAX_POS_DIM]; MAX_POS_DIM],
-                c: [0.0; MAX_POS_DIM],
-                g: unit,
-                k: -theta[D],
-            },
+            quad: Quadric::from_axes(
+                D,
+                [[0.0; MAX_POS_DIM]; MAX_POS_DIM],
+                [0.0; MAX_POS_DIM],
+                [0.0; MAX_POS_DIM],
+                unit,
+                -theta[D],
+            ),
         })
     }
 }
@@ -452,6 +474,11 @@ impl<const D: usize, const N: usize> Barrier<N> for HalfSpace<D> {
     #[inline]
     fn quadric(&self) -> Option<Quadric> {
         Some(self.quad)
+    }
+
+    /// `1 + |offset|`: `h = n . y / |n| - offset` is a difference of terms that large.
+    fn rounding_scale(&self) -> f64 {
+        1.0 + self.theta[D].abs()
     }
 
     fn name(&self) -> &'static str {
@@ -579,6 +606,16 @@ impl<const N: usize> Barrier<N> for ConvexPolygon {
 
     fn convex_in_position(&self) -> bool {
         true
+    }
+
+    /// `1 + max_i |v_i|`: the sides `s_i = n_i . (y - v_i)` are differences of terms that
+    /// large near the polygon.
+    fn rounding_scale(&self) -> f64 {
+        let v = &self.vertices[..2 * self.count];
+        1.0 + v
+            .chunks_exact(2)
+            .map(|p| p[0].hypot(p[1]))
+            .fold(0.0_f64, f64::max)
     }
 
     fn name(&self) -> &'static str {
@@ -753,6 +790,10 @@ impl<const N: usize> Barrier<N> for Shape {
     #[inline]
     fn quadric(&self) -> Option<Quadric> {
         delegate!(self, b => Barrier::<N>::quadric(b))
+    }
+
+    fn rounding_scale(&self) -> f64 {
+        delegate!(self, b => Barrier::<N>::rounding_scale(b))
     }
 
     fn name(&self) -> &'static str {

@@ -14,7 +14,8 @@ use dynamics::{DoubleIntegrator2D, DoubleIntegrator3D, System, Unicycle};
 use ecbf::diffqp::{EcbfQp, Mode, QpError};
 use ecbf::{
     Barrier, Circle, ConstraintRow, Ellipse, Error, FilterConfig, FilterMode, HalfPlane, Lie,
-    MAX_ORDER, RowOptions, RowTape, SafetyFilter, Shape, Sphere, k_alpha_vjp, row_with_gains,
+    MARGIN_FLOOR, MAX_ORDER, RowOptions, RowTape, SafetyFilter, Shape, Sphere, k_alpha_vjp,
+    row_with_gains,
 };
 use proptest::prelude::*;
 
@@ -253,6 +254,15 @@ fn degenerate_row_with_no_input_dependence() {
 #[test]
 fn check_start_errors_with_values() {
     let di = DoubleIntegrator2D::new(0.02).unwrap();
+    // The default config has the sampled-data row and margin 0, so the margin is the floor
+    // of a circle (rounding scale 2).
+    let floor = 2.0 * MARGIN_FLOOR;
+    let inside = |r: Result<(), Error>, want: f64| match r {
+        Err(Error::StartInsideObstacle { h }) => {
+            assert!((h - want).abs() <= 1e-16, "{h} vs {want}")
+        }
+        other => panic!("{other:?}"),
+    };
     // y = (0.25, 0) inside the circle of radius 0.5: h = 4 / 16 - 1 = -0.75.
     let f = SafetyFilter::new(
         di.clone(),
@@ -262,14 +272,9 @@ fn check_start_errors_with_values() {
         FilterConfig::default(),
     )
     .unwrap();
-    assert_eq!(
-        f.check_start(&[0.25, 0.0, 0.0, 0.0]),
-        Err(Error::StartInsideObstacle { h: -0.75 })
-    );
-    assert_eq!(
-        f.check_start(&[0.5, 0.0, 1.0, 0.0]),
-        Err(Error::StartInsideObstacle { h: 0.0 })
-    );
+    inside(f.check_start(&[0.25, 0.0, 0.0, 0.0]), -0.75 - floor);
+    // On the boundary: inside the floor band.
+    inside(f.check_start(&[0.5, 0.0, 1.0, 0.0]), -floor);
     // Outside h but inside the margin band: h - margin = 1.25 - 2 (unit circle at 1.5).
     let unit = Shape::Circle(Circle::new(&[0.0, 0.0, 1.0]).unwrap());
     let cfg = FilterConfig {
@@ -284,7 +289,7 @@ fn check_start_errors_with_values() {
         fm.check_start(&[1.5, 0.0, 0.0, 0.0]),
         Err(Error::StartInsideObstacle { h: -0.75 })
     );
-    // y = (-1, 0) at 2 m/s towards the circle: h = 3, h' = -16, b_1 = 16 / 3 + eps.
+    // y = (-1, 0) at 2 m/s towards the circle: h = 3, h' = -16, b_1 = 16 / (3 - floor) + eps.
     let x = [-1.0, 0.0, 2.0, 0.0];
     let f = SafetyFilter::new(
         di.clone(),
@@ -294,21 +299,25 @@ fn check_start_errors_with_values() {
         FilterConfig::default(),
     )
     .unwrap();
-    assert_eq!(
-        f.check_start(&x),
+    let b1 = match f.check_start(&x) {
         Err(Error::PoleBelowBound {
             barrier: 0,
             index: 1,
             pole: 5.0,
-            bound: 16.0 / 3.0 + 0.1
-        })
+            bound,
+        }) => bound,
+        other => panic!("{other:?}"),
+    };
+    assert!((b1 - (16.0 / (3.0 - floor) + 0.1)).abs() < 1e-14, "{b1}");
+    assert!(
+        b1 - (16.0 / 3.0 + 0.1) > 3e-10,
+        "the floor is in the bound: {b1}"
     );
     assert_eq!(
         f.check_start(&x).unwrap_err().to_string(),
         format!(
-            "barrier 0: pole p1 = 5 is below its validity bound b1 = {} at the start state \
-             (forward invariance needs p_i >= b_i)",
-            16.0 / 3.0 + 0.1
+            "barrier 0: pole p1 = 5 is below its validity bound b1 = {b1} at the start state \
+             (forward invariance needs p_i >= b_i)"
         )
     );
     // The second barrier's second pole below b_2 = eps.

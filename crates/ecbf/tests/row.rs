@@ -14,8 +14,8 @@ use common::{Rebuild, arr, close, fd, planar_shape};
 use dynamics::{DoubleIntegrator2D, IntegratorChain, System, Unicycle};
 use ecbf::sampled::{KAPPA, SampledRow};
 use ecbf::{
-    Barrier, Circle, ConstraintRow, Ellipse, RowOptions, Shape, constraint_row, constraint_row_vjp,
-    k_alpha, lie, row_with_gains, v,
+    Barrier, Circle, ConstraintRow, Ellipse, MARGIN_FLOOR, RowOptions, Shape, constraint_row,
+    constraint_row_vjp, k_alpha, lie, row_with_gains, v,
 };
 use proptest::prelude::*;
 
@@ -27,6 +27,10 @@ const ON: RowOptions = RowOptions {
     margin: 0.0,
     sampled_data: true,
 };
+
+/// The margin of `ON` rows of a circle on a chain: the floor, `MARGIN_FLOOR` times the
+/// circle's rounding scale 2.
+const FLOOR2: f64 = 2.0 * MARGIN_FLOOR;
 
 fn circle() -> Circle {
     // Radius 0.5 at the origin: Q = 4 I.
@@ -50,8 +54,10 @@ fn ecbf_row_hand_values() {
     // With the sampled-data row on and dt = 0.02 the ECBF row is the smaller one:
     // b_s = psi(dt) = 2 (h (1 - KAPPA) + g1 dt) / dt^2 with g1 = a . y' = -8.
     let k = k_alpha(&[1.0, 2.0]).unwrap();
+    // (Its margin is the floor: b less k0 FLOOR2.)
     let (row_on, tape) = row_with_gains(&di, &circle(), &x, &k[..2], &ON).unwrap();
-    assert_eq!(row_on, row);
+    assert_eq!(row_on.a, row.a);
+    assert!(close(row_on.b, row.b - 2.0 * FLOOR2, 1e-15), "{row_on:?}");
     assert!(!tape.sampled_active);
     let s = tape.sampled.unwrap();
     let expected = 2.0 * (3.0 * (1.0 - KAPPA) - 8.0 * 0.02) / (0.02 * 0.02);
@@ -155,13 +161,8 @@ fn sampled_data_row_hand_values() {
     assert!((row.b - 3.0 * (1.0 - KAPPA)).abs() < 1e-15, "{row:?}");
     let c1 = IntegratorChain::<2, 2>::new(0.1).unwrap();
     let row = constraint_row(&c1, &circle(), &[1.0, 0.0], &[2.0], &ON).unwrap();
-    assert_eq!(
-        row,
-        ConstraintRow {
-            a: [8.0, 0.0],
-            b: 6.0
-        }
-    );
+    assert_eq!(row.a, [8.0, 0.0]);
+    assert!(close(row.b, 6.0 - 2.0 * FLOOR2, 1e-15), "{row:?}");
     let (_, tape) = row_with_gains(&c1, &circle(), &[1.0, 0.0], &[2.0], &ON).unwrap();
     let expected = SampledRow {
         b: 3.0 * (1.0 - KAPPA) / 0.1,
@@ -520,5 +521,9 @@ fn vjp_hand_values_on_the_sampled_branch() {
         None,
     )
     .unwrap();
-    assert_eq!(p_bar, [-2.0, -5.0]);
+    // (h less the floor margin.)
+    assert!(
+        close(p_bar[0], -2.0 - 2.0 * FLOOR2, 1e-15) && close(p_bar[1], -5.0 - FLOOR2, 1e-15),
+        "{p_bar:?}"
+    );
 }

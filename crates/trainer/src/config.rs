@@ -192,7 +192,8 @@ pub struct TaskConfig {
     pub start_high: Vec<f64>,
     /// Control period `dt` in seconds.
     pub dt: f64,
-    /// Episode length in seconds; the episode has `round(horizon / dt)` steps.
+    /// Episode length in seconds, a whole number of steps of `dt` (to a relative `1e-9`);
+    /// the episode has `round(horizon / dt)` steps.
     pub horizon: f64,
     /// Reference step of the loss normalisation `dt / dt_ref`.
     pub dt_ref: f64,
@@ -1015,6 +1016,20 @@ impl Config {
                 &format!(
                     "gives {steps_f} steps of dt = {}; need 1..={MAX_STEPS}",
                     t.dt
+                ),
+            ));
+        }
+        // A horizon that is not a whole number of steps would be silently rounded
+        // (`dt = 10` over 8 s ran one 10 s step).
+        if (steps_f * t.dt - t.horizon).abs() > 1e-9 * t.horizon {
+            return Err(invalid(
+                "task.horizon",
+                t.horizon,
+                &format!(
+                    "is not a whole number of steps of dt = {}: horizon / dt = {}; make it a \
+                     multiple of dt",
+                    t.dt,
+                    t.horizon / t.dt
                 ),
             ));
         }

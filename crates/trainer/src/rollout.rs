@@ -178,14 +178,16 @@ where
         Ok(Shape::new(kind, env)?)
     }
 
-    /// `eta0 = [h, ..., h^(r-1)]` of the filter barrier `h - h_margin` of obstacle `j` at
+    /// `eta0 = [h, ..., h^(r-1)]` of the filter barrier `h - h_margin` (floored as in
+    /// [`ecbf::RowOptions::margin_for`]) of obstacle `j` at
     /// `x0` (what the validity bounds and the alpha-net head see).
     ///
     /// # Errors
     /// The barrier's and the Lie derivatives' errors.
     pub fn eta0(&self, j: usize, env: &[f64], x0: &[f64; N]) -> Result<Lie<M>> {
         let b = self.barrier(j, env)?;
-        Ok(ecbf::lie(&self.system, &b, x0, self.r, self.rows.margin)?)
+        let margin = self.rows.margin_for(&self.system, &b);
+        Ok(ecbf::lie(&self.system, &b, x0, self.r, margin)?)
     }
 }
 

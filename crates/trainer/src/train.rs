@@ -520,7 +520,9 @@ impl RunFiles {
 /// write, writes the resolved config (a resumed state: with its first checkpoint, so a
 /// resume that fails before it leaves the config unchanged), appends to the log, checkpoints every
 /// `train.checkpoint_every` iterations and at the end, and writes the model (all
-/// atomically but the append-only log, which is trimmed to the state's iteration). A
+/// atomically but the append-only log, which is trimmed to the state's iteration; a resumed
+/// state trims it with its first line, so a resume that fails in its first iteration
+/// leaves every file as it was). A
 /// resumed state with nothing left to train (`state.iteration >= train.iterations`)
 /// changes no file: only a missing `model.json` is written. A fresh state (iteration 0)
 /// replaces the run in `out`: its `model.json` and `checkpoint.json` are removed before the
@@ -581,14 +583,9 @@ pub fn train(
             write_atomic(&f.config, cfg.to_toml().as_bytes())?;
         }
         check_log(&f.log, state.iteration)?;
-        trim_log(&f.log, state.iteration)?;
-        log = Some(
-            OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(&f.log)
-                .map_err(|e| io_err(&f.log, e))?,
-        );
+        if state.iteration == 0 {
+            log = Some(open_log(&f.log, 0)?);
+        }
     }
     let mut config_pending = state.iteration > 0;
     let mut checkpoint = |state: &TrainState, f: &RunFiles| -> Result<()> {
@@ -601,7 +598,13 @@ pub fn train(
     let mut reports = Vec::new();
     while state.iteration < cfg.train().iterations {
         let rep = train_iteration(&*problem, &mut state)?;
-        if let (Some(file), Some(f)) = (log.as_mut(), &files) {
+        if let Some(f) = &files {
+            // A resumed run trims and opens its log with its first line: a resume whose
+            // first iteration fails leaves the log as it was.
+            let file = match &mut log {
+                Some(file) => file,
+                None => log.insert(open_log(&f.log, rep.iteration)?),
+            };
             let line = serde_json::to_string(&rep).map_err(|e| io_err(&f.log, e))?;
             writeln!(file, "{line}").map_err(|e| io_err(&f.log, e))?;
             if state.iteration.is_multiple_of(cfg.train().checkpoint_every) {
@@ -693,6 +696,17 @@ pub fn check_log(path: &Path, iteration: usize) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// The log, trimmed to the lines of iterations before `iteration` ([`trim_log`]), opened
+/// for appending.
+fn open_log(path: &Path, iteration: usize) -> Result<std::fs::File> {
+    trim_log(path, iteration)?;
+    OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| io_err(path, e))
 }
 
 /// Keeps only the log lines of iterations before `iteration` (a resumed run rewrites the

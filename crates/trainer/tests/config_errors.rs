@@ -932,6 +932,20 @@ fn training_and_eval_sizes() {
         "0.001",
         "gives 0 steps of dt = 0.02; need 1..=1000000",
     );
+    // Not a whole number of steps: refused, not rounded (dt = 10 over 8 s was one 10 s
+    // step, an issue-8 reproducer).
+    refuses(
+        &format!("{BASE}[task]\ndt = 10.0\nhorizon = 8.0\n"),
+        "task.horizon",
+        "8",
+        "is not a whole number of steps of dt = 10: horizon / dt = 0.8; make it a multiple of dt",
+    );
+    refuses_starting(
+        &format!("{BASE}[task]\nhorizon = 8.01\n"),
+        "task.horizon",
+        "8.01",
+        "is not a whole number of steps of dt = 0.02: horizon / dt = 400.5",
+    );
 }
 
 /// Every documented size limit: the limit itself is accepted, one more is refused (so no
@@ -1294,7 +1308,7 @@ fn an_lqr_too_fast_for_dt_is_refused_when_the_problem_is_built() {
     // is; so is a one-step horizon at dt = 10 (radius 64.8), an issue-8 reproducer.
     for ok in [
         format!("{BASE}[task]\nq_lqr = [1.2e4]\n"),
-        format!("{BASE}[task]\ndt = 10.0\nhorizon = 8.0\n"),
+        format!("{BASE}[task]\ndt = 10.0\nhorizon = 10.0\n"),
     ] {
         assert!(
             trainer::problem::problem(&common::toml(&ok)).is_ok(),

@@ -122,6 +122,16 @@ fn a_resume_that_fails_before_its_first_checkpoint_leaves_the_config_unchanged()
     .unwrap();
     let config_before = std::fs::read(&files.config).unwrap();
     let checkpoint_before = std::fs::read(&files.checkpoint).unwrap();
+    // A log two lines ahead of the checkpoint (a kill after iteration 5): the failed resume
+    // must not trim it either.
+    let mut log_before = std::fs::read_to_string(&files.log).unwrap();
+    let last = log_before
+        .lines()
+        .last()
+        .unwrap()
+        .replace("\"iteration\":2", "\"iteration\":3");
+    log_before.push_str(&format!("{last}\n"));
+    std::fs::write(&files.log, &log_before).unwrap();
     // A net whose forward overflows: the first resumed iteration fails.
     let (mut loaded, _) = Checkpoint::load(&files.checkpoint).unwrap();
     loaded.net.params_mut().fill(1e300);
@@ -136,6 +146,7 @@ fn a_resume_that_fails_before_its_first_checkpoint_leaves_the_config_unchanged()
         "config.toml still says the checkpoint's train.iterations = 3"
     );
     assert_eq!(std::fs::read(&files.checkpoint).unwrap(), checkpoint_before);
+    assert_eq!(std::fs::read_to_string(&files.log).unwrap(), log_before);
     // A resume that reaches its first checkpoint writes the new config with it.
     let (loaded, _) = Checkpoint::load(&files.checkpoint).unwrap();
     train(&small(6), loaded, Some(dir.path()), |_| {}).unwrap();

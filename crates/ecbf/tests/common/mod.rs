@@ -5,8 +5,8 @@
 
 use dynamics::Scalar;
 use ecbf::{
-    Ball, Barrier, Circle, ConvexPolygon, Ellipse, Ellipsoid, HalfPlane, HalfSpace, MAX_POS_DIM,
-    Quadric, Shape, ShapeKind, Sphere,
+    Ball, Barrier, Circle, ConvexPolygon, Ellipse, Ellipsoid, HalfPlane, HalfSpace, Quadric, Shape,
+    ShapeKind, Sphere,
 };
 use proptest::prelude::*;
 
@@ -170,23 +170,10 @@ impl<const N: usize, const D: usize> Barrier<N> for GeneralQuadric<D> {
     }
 
     fn quadric(&self) -> Option<Quadric> {
-        let qd = self.q();
-        let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
-        let mut c = [0.0; MAX_POS_DIM];
-        let mut g = [0.0; MAX_POS_DIM];
         let gk = D + D * (D + 1) / 2;
-        for i in 0..D {
-            q[i][..D].copy_from_slice(&qd[i]);
-            c[i] = self.theta[i];
-            g[i] = self.theta[gk + i];
-        }
-        Some(Quadric {
-            dim: D,
-            q,
-            c,
-            g,
-            k: self.theta[gk + D],
-        })
+        let c = std::array::from_fn(|i| self.theta[i]);
+        let g = std::array::from_fn(|i| self.theta[gk + i]);
+        Some(Quadric::new(self.q(), c, g, self.theta[gk + D]))
     }
 
     fn name(&self) -> &'static str {
