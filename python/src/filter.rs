@@ -161,7 +161,8 @@ macro_rules! chains {
 /// and barriers `h_j` of relative degree `r`, barrier `j`'s row at a state `x` is
 /// `a_j = L_g L_f^(r-1) h_j`, `b_j = L_f^r h_j + K_alpha(p_j) eta_j` (`eta_j` the
 /// derivatives of `h_j - h_margin`, `K_alpha(p_j)` placing the poles `-p_j1..-p_jr`), with
-/// the sampled-data condition merged in on integrator chains (`sampled_data=True`).
+/// the sampled-data condition merged in on integrator chains (`sampled_data=True`; there
+/// the margin is at least `1e-10` times the barrier's rounding scale, `2e-10` for a circle).
 /// `filter(x, u_perf)` solves the hard ECBF-QP `min |u - u_perf|^2` s.t. `a_j u + b_j >= 0`
 /// within the limits (the slack QP for a positive `zeta`).
 ///

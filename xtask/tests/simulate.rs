@@ -117,8 +117,9 @@ struct Safe<'a> {
 }
 
 /// Runs `simulate` on a safe episode: exit 0, the one-line summary with `min h > 0` and no
-/// infeasible step, and the CSV of [`check_csv`].
-fn run_safe(case: &Safe<'_>, out: &Path) {
+/// infeasible step, and the CSV of [`check_csv`]. Returns the printed continuous-time
+/// minimum of `h`.
+fn run_safe(case: &Safe<'_>, out: &Path) -> f64 {
     let p = format!("--p={}", case.p);
     let x0: Vec<String> = case.x0.iter().map(f64::to_string).collect();
     let x0 = format!("--x0={}", x0.join(","));
@@ -159,6 +160,7 @@ fn run_safe(case: &Safe<'_>, out: &Path) {
         sampled >= h * (1.0 - 1e-4),
         "sampled {sampled} < audited {h}"
     );
+    h
 }
 
 const PLANAR: &str = "t,x0,x1,x2,x3,u_perf0,u_perf1,u0,u1,delta0,h0";
@@ -300,6 +302,43 @@ fn simulate_issue8_reproducers_are_safe() {
         method: "exact",
     };
     run_safe(&case, &coarse.join("sim.csv"));
+}
+
+/// `h_margin = 0` with the sampled-data row: the rows use the margin floor (`1e-10` times
+/// the barrier's rounding scale) and the sampled-data row keeps `h` above half of it. A
+/// huge thin ellipse (weights 1e-9 and 1e-3, rounding scale `1 + 1e3`) approached with
+/// poles of 316 (`dt p = 6.3`): each step could lose 99 % of `h`, and `h` went down to
+/// 1.75e-13, about its own rounding (a helper's sweep). Now it stays above the reserve
+/// `5.005e-8`.
+#[test]
+fn simulate_with_h_margin_zero_keeps_h_above_the_floor_reserve() {
+    let dir = tmp("simulate-margin-floor");
+    let cfg = dir.join("m0.toml");
+    edited_config(
+        "double_integrator.toml",
+        &cfg,
+        &[("h_margin = 1e-3", "h_margin = 0.0")],
+    );
+    let x0 = [
+        -45.48230011326792,
+        -83.25479191257779,
+        0.14943813247359916,
+        0.9887710779360422,
+    ];
+    let case = Safe {
+        config: &cfg,
+        p: "316.22776601683796,316.22776601683796",
+        envs: &["0,0,1e-9,1e-3,0.5"],
+        x0: &x0,
+        header: PLANAR,
+        dims: PLANAR_DIMS,
+        samples: 401,
+        dt: 0.02,
+        method: "exact",
+    };
+    let h = run_safe(&case, &dir.join("sim.csv"));
+    let reserve = 0.5 * 1e-10 * (1.0 + 1e3);
+    assert!(h >= reserve, "min h {h} below the reserve {reserve}");
 }
 
 #[test]

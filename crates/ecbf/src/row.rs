@@ -41,11 +41,14 @@ pub struct ConstraintRow<const M: usize> {
 /// with `margin_eff = max(margin, MARGIN_FLOOR * rounding_scale)` ([`RowOptions::margin_for`]).
 ///
 /// Why: the sampled-data row keeps `h >= KAPPA h(y_0) > 0` between samples for the `h` it
-/// computes, and with `margin = 0` the robot may settle ever closer to the boundary, until
-/// `h` is as small as its own rounding (about `1e-16` times the scale) and the computed sign
-/// is no longer the true one. With the floor, `h` settles at least `1e-10` times the scale
-/// away, and the reserve `KAPPA h` (`1e-12` of the scale) is some thousand times the
-/// rounding. It is far below any margin a user would choose (`2e-10` for a circle).
+/// computes, and with `margin = 0` the robot may settle ever closer to the boundary (or,
+/// with poles far above `1 / dt`, lose 99 % of `h` in each of several steps) until `h` is
+/// as small as its own rounding (about `1e-16` times the scale) and the computed sign is no
+/// longer the true one. With the floor, the ECBF row settles `h` at least `1e-10` times the
+/// scale away, and the sampled-data row is built on `h - MARGIN_FLOOR * scale / 2` (where
+/// `h` exceeds that), so that `h` stays above half the floor between samples: some `1e5`
+/// times its rounding. It is far below any margin a user would choose (`2e-10` for a
+/// circle).
 pub const MARGIN_FLOOR: f64 = 1e-10;
 
 /// How rows are built.
@@ -248,9 +251,14 @@ where
     tape.sampled = None;
     tape.sampled_active = false;
     if opts.sampled_data && prep.sampled {
-        // The true h, not (h - margin) + margin, which loses h next to the boundary.
+        // The true h, not (h - margin) + margin, which loses h next to the boundary, less
+        // half the margin floor: the row then keeps h above that reserve between samples
+        // (not only above KAPPA times the last sample's h, which a run of steps that each
+        // lose 99 % takes down to the rounding of h), while h is above it.
         let h0 = bar.h(x);
-        if let Some(s) = sampled_row(sys, x, h0, &lie.lg) {
+        let reserve = 0.5 * MARGIN_FLOOR * prep.rounding;
+        let h_row = if h0 > reserve { h0 - reserve } else { h0 };
+        if let Some(s) = sampled_row(sys, x, h_row, &lie.lg) {
             tape.sampled = Some(s);
             if s.b < *b {
                 *b = s.b;

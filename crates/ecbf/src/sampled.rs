@@ -43,9 +43,11 @@
 //! the terms of `P` exceed `h(y_0)` some `1e13` times. `h(y_0)` itself is computed to
 //! about `1e-16` times the barrier's [`crate::Barrier::rounding_scale`] (quadrics in their
 //! factored form, [`crate::Quadric`]), so the ECBF row's margin is floored at
-//! [`crate::MARGIN_FLOOR`] times that scale: with a margin of 0 the robot would otherwise
-//! settle ever closer to the boundary until `h` is as small as its own rounding, and the
-//! reserve could no longer absorb it. For `r = 1` it is
+//! [`crate::MARGIN_FLOOR`] times that scale, and the filter builds this row on `h` less
+//! half that floor (where `h` exceeds it), so that `h` stays above half the floor between
+//! samples: with a margin of 0 the robot would otherwise settle ever closer to the
+//! boundary, or with poles far above `1 / dt` lose 99 % of `h` in each of several steps,
+//! until `h` is as small as its own rounding. For `r = 1` it is
 //! `(1 - KAPPA) h / dt`: at most a step `h -> KAPPA h`; for
 //! `r = 2` with an approach `g_1 < 0` that would reach the tangent plane inside the step it
 //! is about `-g_1^2 / (2 h)`: brake at least `v^2 / (2 d)`.
@@ -59,7 +61,8 @@
 //!
 //! On a chain `L_g L_f^(r-1) h = grad h(y_0)`, the ECBF row's own `a`, so the two rows
 //! merge into `a . u + min(b, b_s) >= 0`: the QP keeps one row per obstacle. The row uses
-//! the true barrier `h` (not the filter's `h - margin`): the margin band then absorbs the
+//! the true barrier `h` (not the filter's `h - margin`; only the floor's reserve above is
+//! taken off): the margin band then absorbs the
 //! tangent plane's conservatism when the robot slides along a curved boundary (there the
 //! ECBF row allows the centripetal `grad h . u = -2 y'^T Q y'` while `b_s ~ 2 margin / dt^2`
 //! at the margin), so with the paper's settings the row never binds in Table I.

@@ -32,6 +32,10 @@ const ON: RowOptions = RowOptions {
 /// circle's rounding scale 2.
 const FLOOR2: f64 = 2.0 * MARGIN_FLOOR;
 
+/// The sampled-data row is built on `h` less half the floor (so that `h` stays above it
+/// between samples): at the hand-checked state `h = 3`, the row sees `H3`.
+const H3: f64 = 3.0 - FLOOR2 / 2.0;
+
 fn circle() -> Circle {
     // Radius 0.5 at the origin: Q = 4 I.
     Circle::new(&[0.0, 0.0, 0.5]).unwrap()
@@ -60,7 +64,7 @@ fn ecbf_row_hand_values() {
     assert!(close(row_on.b, row.b - 2.0 * FLOOR2, 1e-15), "{row_on:?}");
     assert!(!tape.sampled_active);
     let s = tape.sampled.unwrap();
-    let expected = 2.0 * (3.0 * (1.0 - KAPPA) - 8.0 * 0.02) / (0.02 * 0.02);
+    let expected = 2.0 * (H3 * (1.0 - KAPPA) - 8.0 * 0.02) / (0.02 * 0.02);
     assert!((s.b - expected).abs() < 1e-9, "{s:?} vs {expected}");
     assert_eq!((s.s_min, s.dt), (0.02, 0.02));
     // The margin lowers h only: eta0 = 3 - 0.5, b = 8 + 2 * 2.5 + 3 * (-8) = -11.
@@ -123,7 +127,9 @@ fn sampled_data_row_hand_values() {
     assert_eq!(row.a, [8.0, 0.0]);
     let (b_s, s_min) = b_s_order_two(3.0, -8.0, 0.1);
     assert!((b_s - 434.0).abs() < 1e-10 && s_min == 0.1);
+    let (b_s, _) = b_s_order_two(H3, -8.0, 0.1);
     assert!((row.b - b_s).abs() < 1e-10, "{row:?}");
+    assert!(434.0 - row.b > 1e-8, "the reserve is in the row: {row:?}");
     let k = k_alpha(&[50.0, 50.0]).unwrap();
     let (_, tape) = row_with_gains(&di, &circle(), &x, &k[..2], &ON).unwrap();
     assert!(tape.sampled_active);
@@ -133,6 +139,7 @@ fn sampled_data_row_hand_values() {
     let di = DoubleIntegrator2D::new(1.0).unwrap();
     let (b_s, s_min) = b_s_order_two(3.0, -8.0, 1.0);
     assert!((b_s + 8.03 * 8.03 / 6.0).abs() < 1e-12 && (s_min - 6.0 / 8.03).abs() < 1e-15);
+    let (b_s, s_min) = b_s_order_two(H3, -8.0, 1.0);
     let row = constraint_row(&di, &circle(), &x, &[1.0, 2.0], &ON).unwrap();
     assert!((row.b - b_s).abs() < 1e-13, "{row:?} vs {b_s}");
     let k = k_alpha(&[1.0, 2.0]).unwrap();
@@ -140,7 +147,8 @@ fn sampled_data_row_hand_values() {
     assert!(tape.sampled_active);
     let s = tape.sampled.unwrap();
     assert!((s.s_min - s_min).abs() < 1e-14 && s.dt == 1.0, "{s:?}");
-    // The sampled row is built on the true h, whatever the margin: with margin 0.5 the
+    // The sampled row is built on the true h (less the reserve), whatever the margin: with
+    // margin 0.5 the
     // ECBF row (on h - 0.5: b = 8 + 2 * 2.5 + 3 * (-8) = -11) is the smaller one, and inside
     // the margin band (margin 3.5 > h) too (b = 8 + 2 * (-0.5) - 24 = -17).
     for (margin, b_ecbf) in [(0.5, -11.0), (3.5, -17.0)] {
@@ -158,14 +166,14 @@ fn sampled_data_row_hand_values() {
     let c1 = IntegratorChain::<2, 2>::new(1.0).unwrap();
     let row = constraint_row(&c1, &circle(), &[1.0, 0.0], &[2.0], &ON).unwrap();
     assert_eq!(row.a, [8.0, 0.0]);
-    assert!((row.b - 3.0 * (1.0 - KAPPA)).abs() < 1e-15, "{row:?}");
+    assert!((row.b - H3 * (1.0 - KAPPA)).abs() < 1e-15, "{row:?}");
     let c1 = IntegratorChain::<2, 2>::new(0.1).unwrap();
     let row = constraint_row(&c1, &circle(), &[1.0, 0.0], &[2.0], &ON).unwrap();
     assert_eq!(row.a, [8.0, 0.0]);
     assert!(close(row.b, 6.0 - 2.0 * FLOOR2, 1e-15), "{row:?}");
     let (_, tape) = row_with_gains(&c1, &circle(), &[1.0, 0.0], &[2.0], &ON).unwrap();
     let expected = SampledRow {
-        b: 3.0 * (1.0 - KAPPA) / 0.1,
+        b: H3 * (1.0 - KAPPA) / 0.1,
         s_min: 0.1,
         dt: 0.1,
     };
@@ -454,7 +462,7 @@ fn vjp_hand_values_on_the_sampled_branch() {
     // dg1/dy' = 8 y.
     let di = DoubleIntegrator2D::new(1.0).unwrap();
     let x = [1.0, 0.0, -1.0, 0.0];
-    let (h, g1, c) = (3.0, -8.0, KAPPA);
+    let (h, g1, c) = (H3, -8.0, KAPPA);
     let g = g1 - c * h;
     let (db_dh, db_dg1) = (c * g / h + g * g / (2.0 * h * h), -g / h);
     let expected = [db_dh * 8.0 + db_dg1 * -8.0, 0.0, db_dg1 * 8.0, 0.0];
