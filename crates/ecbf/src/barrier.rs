@@ -24,27 +24,29 @@ pub const MAX_PARAMS: usize = 32;
 pub const MAX_POS_DIM: usize = 3;
 
 /// A barrier quadratic in the position `y` (the first `dim` state entries):
-/// `h(y) = (y - c)^T Q (y - c) + g^T (y - c) + k`, `Q` symmetric (positive semidefinite for
-/// the shipped shapes, so `h` is convex). Ellipses, ellipsoids, circles and spheres have
-/// `g = 0`, `k = -1`, half-planes `Q = 0`.
+/// `h(y) = (y - c)^T Q (y - c) + g^T (y - c) + k` with `Q` symmetric positive semidefinite
+/// (so `h` is convex). Ellipses, ellipsoids, circles and spheres have `g = 0`, `k = -1`,
+/// half-planes `Q = 0`.
 ///
-/// **Factored form.** Besides `Q` it holds the factor `S` and signs `sigma` of
-/// `Q = S^T diag(sigma) S` (the rows of `S` are the principal axes of `Q`, each scaled by
-/// the square root of the magnitude of its eigenvalue). The value and the Lie derivatives
-/// evaluate the quadratic part as `sum_a sigma_a (S w)_a^2`, not as `w^T (Q w)`: for a thin
-/// rotated ellipse (weights `l_min << l_max`) near a tip the terms of `w^T Q w` are of order
-/// `l_max / l_min` while their sum is of order one, so the rounding of `h` grows like
-/// `1e-16 l_max / l_min` (`1e-4` at an aspect ratio `1e12`); the factored form loses only
-/// about `1e-16 sqrt(l_max / l_min)`. Build it with [`Quadric::new`] (from `Q`) or
+/// **Factored form.** Besides `Q` it holds a factor `S` with `Q = S^T S` (the rows of `S`
+/// are the principal axes of `Q`, each scaled by the square root of its eigenvalue). The
+/// value `h` (in [`Quadric::h`], the chain Lie derivatives' `eta_0` and the exact audit) is
+/// evaluated as `|S w|^2`, not as `w^T (Q w)`: for a thin rotated ellipse (weights
+/// `l_min << l_max`) near a tip the terms of `w^T Q w` are of order `l_max / l_min` while
+/// their sum is of order one, so the rounding of `h` grows like `1e-16 l_max / l_min`
+/// (`1e-4` at an aspect ratio `1e12`); the factored form loses only about
+/// `1e-16 sqrt(l_max / l_min)`. Build it with [`Quadric::new`] (from `Q`) or
 /// [`Quadric::from_axes`] (from the axes and weights), which keep the two forms consistent.
 ///
 /// # Example
 /// ```
 /// use ecbf::Quadric;
 /// // h = 4 y_0^2 + y_1^2 - 1 (an ellipse with semi-axes 0.5 and 1).
-/// let q = Quadric::new([[4.0, 0.0], [0.0, 1.0]], [0.0, 0.0], [0.0, 0.0], -1.0);
+/// let q = Quadric::new([[4.0, 0.0], [0.0, 1.0]], [0.0, 0.0], [0.0, 0.0], -1.0).unwrap();
 /// assert_eq!(q.h(&[0.5, 0.0]), 0.0);
 /// assert_eq!(q.h(&[0.0, 2.0]), 3.0);
+/// // Not positive semidefinite: not a quadric barrier (use the generic path).
+/// assert!(Quadric::new([[1.0, 0.0], [0.0, -1.0]], [0.0; 2], [0.0; 2], -1.0).is_none());
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Quadric {
@@ -52,10 +54,8 @@ pub struct Quadric {
     pub dim: usize,
     /// `Q`, row-major in the leading `dim x dim` block.
     pub q: [[f64; MAX_POS_DIM]; MAX_POS_DIM],
-    /// The factor `S` of `Q = S^T diag(sigma) S`, row-major in the leading block.
+    /// The factor `S` of `Q = S^T S`, row-major in the leading block.
     pub s: [[f64; MAX_POS_DIM]; MAX_POS_DIM],
-    /// The signs `sigma` (`1`, `-1` or `0`) of that factorisation.
-    pub sigma: [f64; MAX_POS_DIM],
     /// The centre `c`.
     pub c: [f64; MAX_POS_DIM],
     /// The linear term `g`.
@@ -66,39 +66,42 @@ pub struct Quadric {
 
 impl Quadric {
     /// The quadric with the symmetric `Q` (its upper triangle is read), centre `c`, linear
-    /// term `g` and constant `k` in `D <= MAX_POS_DIM` dimensions; the factor `S` comes from the
-    /// eigenvectors of `Q` (cyclic Jacobi rotations, accurate to rounding for these sizes).
-    pub fn new<const D: usize>(q: [[f64; D]; D], c: [f64; D], g: [f64; D], k: f64) -> Self {
+    /// term `g` and constant `k` in `D <= MAX_POS_DIM` dimensions; the factor `S` comes from
+    /// the eigenvectors of `Q` (cyclic Jacobi rotations, accurate to rounding for these
+    /// sizes). `None` unless `Q` is positive semidefinite (eigenvalues below
+    /// `-1e-12 max |lambda|`; smaller negative ones are rounding and count as 0) and finite.
+    pub fn new<const D: usize>(q: [[f64; D]; D], c: [f64; D], g: [f64; D], k: f64) -> Option<Self> {
         const { assert!(D <= MAX_POS_DIM) };
-        let d = D;
         let mut a = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
-        for i in 0..d {
-            for j in 0..d {
+        for i in 0..D {
+            for j in 0..D {
                 a[i][j] = if j >= i { q[i][j] } else { q[j][i] };
             }
         }
-        let (values, vectors) = jacobi_eigen(a, d);
-        let mut out = Self::from_axes(
-            d,
-            vectors,
-            values,
-            [0.0; MAX_POS_DIM],
-            [0.0; MAX_POS_DIM],
-            k,
-        );
-        for i in 0..d {
-            out.c[i] = c[i];
-            out.g[i] = g[i];
-            for j in 0..d {
-                out.q[i][j] = a[i][j];
-            }
+        if a.iter().flatten().any(|v| !v.is_finite()) {
+            return None;
         }
-        out
+        let (mut values, vectors) = jacobi_eigen(a, D);
+        let top = values.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        for v in values.iter_mut().take(D) {
+            if *v < -1e-12 * top {
+                return None;
+            }
+            *v = v.max(0.0);
+        }
+        let mut cc = [0.0; MAX_POS_DIM];
+        let mut gg = [0.0; MAX_POS_DIM];
+        cc[..D].copy_from_slice(&c);
+        gg[..D].copy_from_slice(&g);
+        let mut out = Self::from_axes(D, vectors, values, cc, gg, k);
+        // Keep `Q` exactly as given.
+        out.q = a;
+        Some(out)
     }
 
     /// The quadric `h(y) = sum_a weights_a (axes_a . (y - c))^2 + g^T (y - c) + k` with
-    /// the rows `axes_a` orthonormal (the principal axes, `a < dim`): `S` has the rows
-    /// `sqrt(|weights_a|) axes_a`, `sigma_a = sign(weights_a)` and
+    /// the rows `axes_a` orthonormal (the principal axes, `a < dim`) and `weights_a >= 0`
+    /// (a negative weight is taken as 0): `S` has the rows `sqrt(weights_a) axes_a` and
     /// `Q = sum_a weights_a axes_a axes_a^T`.
     pub fn from_axes(
         dim: usize,
@@ -109,18 +112,11 @@ impl Quadric {
         k: f64,
     ) -> Self {
         let d = dim.min(MAX_POS_DIM);
+        let weights = weights.map(|w| w.max(0.0));
         let mut q = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
         let mut s = [[0.0; MAX_POS_DIM]; MAX_POS_DIM];
-        let mut sigma = [0.0; MAX_POS_DIM];
         for a in 0..d {
-            let root = weights[a].abs().sqrt();
-            sigma[a] = if weights[a] > 0.0 {
-                1.0
-            } else if weights[a] < 0.0 {
-                -1.0
-            } else {
-                0.0
-            };
+            let root = weights[a].sqrt();
             for i in 0..d {
                 s[a][i] = root * axes[a][i];
             }
@@ -138,7 +134,6 @@ impl Quadric {
             dim: d,
             q,
             s,
-            sigma,
             c,
             g,
             k,
@@ -158,7 +153,7 @@ impl Quadric {
             for j in 0..d {
                 z += self.s[a][j] * w[j];
             }
-            acc += self.sigma[a] * z * z + self.g[a] * w[a];
+            acc += z * z + self.g[a] * w[a];
         }
         acc
     }
@@ -183,7 +178,7 @@ fn jacobi_eigen(
                 off += a[i][j] * a[i][j];
             }
         }
-        if !(off > f64::EPSILON * f64::EPSILON * diag * 1e-4) {
+        if off <= f64::EPSILON * f64::EPSILON * diag * 1e-4 {
             break;
         }
         for p in 0..d {

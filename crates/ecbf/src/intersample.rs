@@ -418,7 +418,7 @@ where
     {
         // z(s) = y(s) - c = sum_j z_j s^j, then
         // h(s) = sum_{j,l} z_j^T Q z_l s^(j+l) + sum_j g^T z_j s^j + k, with
-        // z_j^T Q z_l = (S z_j) . (sigma S z_l) (the factored form of the `Quadric` docs).
+        // z_j^T Q z_l = (S z_j) . (S z_l) (the factored form of the `Quadric` docs).
         let mut z = [[0.0; M]; MAX_ORDER + 1];
         let mut inv_fact = 1.0;
         for (j, zj) in z.iter_mut().enumerate().take(r + 1) {
@@ -444,7 +444,7 @@ where
             for l in 0..=r {
                 let mut acc = 0.0;
                 for a in 0..M {
-                    acc += sz[l][a] * q.sigma[a] * sz[j][a];
+                    acc += sz[l][a] * sz[j][a];
                 }
                 hc[j + l] += acc;
             }

@@ -268,36 +268,28 @@ fn chain_qw<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N]) -> [[f64;
     qw
 }
 
-/// `z_m = S w_m` and `sigma z_m` for `m < r` (the factored form `Q = S^T diag(sigma) S`
-/// of the [`Quadric`] docs), so that `w_j^T Q w_l = z_j . (sigma z_l)` without the
-/// cancellation of `w_j^T (Q w_l)` on thin rotated ellipses.
+/// The quadratic part `w^T Q w` of `h` in the factored form `|S w|^2` of the [`Quadric`]
+/// docs: next to a tip of a thin rotated
+/// ellipse `w^T (Q w)` cancels terms of order `l_max / l_min`. (The derivatives `eta_k`,
+/// `k >= 1`, have no such cancellation beyond what the rounding of `w` itself brings, and
+/// keep `Q w_m`, which `L_g` needs anyway.)
 #[inline(always)]
-fn chain_sw<const N: usize, const M: usize>(
-    q: &Quadric,
-    x: &[f64; N],
-) -> ([[f64; M]; MAX_ORDER], [[f64; M]; MAX_ORDER]) {
-    let r = N / M;
-    let mut z = [[0.0; M]; MAX_ORDER];
-    let mut zs = [[0.0; M]; MAX_ORDER];
-    for m in 0..r {
-        let w: [f64; M] = block(q, x, m);
-        for a in 0..M {
-            let mut acc = -0.0;
-            for b in 0..M {
-                acc += q.s[a][b] * w[b];
-            }
-            z[m][a] = acc;
-            zs[m][a] = q.sigma[a] * acc;
+fn factored_value<const M: usize>(q: &Quadric, w: &[f64; M]) -> f64 {
+    let mut acc = -0.0;
+    for a in 0..M {
+        let mut z = -0.0;
+        for b in 0..M {
+            z += q.s[a][b] * w[b];
         }
+        acc += z * z;
     }
-    (z, zs)
+    acc
 }
 
 #[inline(always)]
 fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: f64) -> Lie<M> {
     let r = N / M;
-    let (z, zs) = chain_sw::<N, M>(q, x);
-    let qw0 = qv::<M>(q, &block(q, x, 0));
+    let qw = chain_qw::<N, M>(q, x);
     let mut g = [0.0; M];
     g.copy_from_slice(&q.g[..M]);
     let mut lie = Lie {
@@ -306,22 +298,24 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
         lf_r: 0.0,
         lg: [0.0; M],
     };
+    let w0: [f64; M] = block(q, x, 0);
+    lie.eta[0] = factored_value(q, &w0) + dot(&g, &w0);
     // Plain loops, not iterator sums: the sums' folds were left out of line.
-    for k in 0..r {
+    for k in 1..r {
         let mut acc = -0.0;
         for j in 0..=k {
-            acc += BINOM[k][j] * dot(&z[j], &zs[k - j]);
+            acc += BINOM[k][j] * dot(&block(q, x, j), &qw[k - j]);
         }
         lie.eta[k] = acc + dot(&g, &block(q, x, k));
     }
     lie.eta[0] += q.k - margin;
     let mut lf = -0.0;
     for j in 1..r {
-        lf += BINOM[r][j] * dot(&z[j], &zs[r - j]);
+        lf += BINOM[r][j] * dot(&block(q, x, j), &qw[r - j]);
     }
     lie.lf_r = lf;
     for a in 0..M {
-        lie.lg[a] = 2.0 * qw0[a] + g[a];
+        lie.lg[a] = 2.0 * qw[0][a] + g[a];
     }
     lie
 }

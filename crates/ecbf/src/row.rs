@@ -99,8 +99,11 @@ impl RowOptions {
         Sys: System<N, M> + ?Sized,
         B: Barrier<N> + ?Sized,
     {
-        let floored = self.sampled_data && applies(sys, bar);
-        floored_margin(self.margin, floored.then(|| bar.rounding_scale()))
+        if self.sampled_data && applies(sys, bar) {
+            self.margin.max(MARGIN_FLOOR * bar.rounding_scale())
+        } else {
+            self.margin
+        }
     }
 
     /// Checks the margin.
@@ -169,15 +172,6 @@ where
     Ok((row, tape))
 }
 
-/// `max(margin, MARGIN_FLOOR * scale)` where the floor applies (`Some(scale)`).
-#[inline(always)]
-fn floored_margin(margin: f64, scale: Option<f64>) -> f64 {
-    match scale {
-        Some(scale) => margin.max(MARGIN_FLOOR * scale),
-        None => margin,
-    }
-}
-
 /// What a caller holding a barrier fixed (the safety filter) checks once instead of per
 /// step: the chain closed form ([`crate::lie::closed_form`]), whether the sampled-data
 /// row applies ([`applies`]), and the barrier's [`Barrier::rounding_scale`].
@@ -185,7 +179,8 @@ fn floored_margin(margin: f64, scale: Option<f64>) -> f64 {
 pub(crate) struct Prepared {
     pub(crate) closed: Option<Quadric>,
     pub(crate) sampled: bool,
-    pub(crate) rounding: f64,
+    /// `MARGIN_FLOOR * rounding_scale` where the sampled-data row applies, else 0.
+    pub(crate) floor: f64,
 }
 
 impl Prepared {
@@ -202,10 +197,15 @@ impl Prepared {
         Sys: System<N, M> + ?Sized,
         B: Barrier<N> + ?Sized,
     {
+        let sampled = applies(sys, bar);
         Ok(Self {
             closed: crate::lie::closed_form(sys, bar, r)?,
-            sampled: applies(sys, bar),
-            rounding: bar.rounding_scale(),
+            sampled,
+            floor: if sampled {
+                MARGIN_FLOOR * bar.rounding_scale()
+            } else {
+                0.0
+            },
         })
     }
 }
@@ -225,10 +225,13 @@ where
     Sys: System<N, M> + ?Sized,
     B: Barrier<N> + ?Sized,
 {
-    let margin = floored_margin(
-        opts.margin,
-        (opts.sampled_data && prep.sampled).then_some(prep.rounding),
-    );
+    // The floor only with the sampled-data row on (`prep.floor` is 0 where it does not
+    // apply).
+    let margin = if opts.sampled_data && prep.floor > opts.margin {
+        prep.floor
+    } else {
+        opts.margin
+    };
     tape.lie = match &prep.closed {
         Some(q) => closed_lie(q, x, margin)?,
         None => prepared_lie(sys, bar, x, k.len(), margin)?,
@@ -256,7 +259,7 @@ where
         // (not only above KAPPA times the last sample's h, which a run of steps that each
         // lose 99 % takes down to the rounding of h), while h is above it.
         let h0 = bar.h(x);
-        let reserve = 0.5 * MARGIN_FLOOR * prep.rounding;
+        let reserve = 0.5 * prep.floor;
         let h_row = if h0 > reserve { h0 - reserve } else { h0 };
         if let Some(s) = sampled_row(sys, x, h_row, &lie.lg) {
             tape.sampled = Some(s);

@@ -170,8 +170,12 @@ fn check(c: &Case) -> Coverage {
         } else {
             format!("x0[{}]", k - c.p.len())
         };
+        // The two estimates' difference is the finite differences' own error estimate:
+        // where the loss is large (poles near 500 here) its rounding, not the heuristic
+        // above, sets it.
+        let noise = 2.0 * (fd1 - fd2).abs();
         assert!(
-            (g - fd2).abs() <= 1e-6 * g.abs().max(fd2.abs()) + rounding,
+            (g - fd2).abs() <= 1e-6 * g.abs().max(fd2.abs()) + rounding + noise,
             "{what}: BPTT {g} vs FD {fd2} (h: {fd1}), {active_steps} active steps, {:?}, x0 {:?}, p {:?}",
             c.kind,
             c.episode.x0,

@@ -173,7 +173,7 @@ impl<const N: usize, const D: usize> Barrier<N> for GeneralQuadric<D> {
         let gk = D + D * (D + 1) / 2;
         let c = std::array::from_fn(|i| self.theta[i]);
         let g = std::array::from_fn(|i| self.theta[gk + i]);
-        Some(Quadric::new(self.q(), c, g, self.theta[gk + D]))
+        Quadric::new(self.q(), c, g, self.theta[gk + D])
     }
 
     fn name(&self) -> &'static str {
