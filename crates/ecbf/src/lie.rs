@@ -286,8 +286,14 @@ fn factored_value<const M: usize>(q: &Quadric, w: &[f64; M]) -> f64 {
     acc
 }
 
+/// The chain Lie derivatives of `q` at `x`, and `h(x)` itself (`eta_0 + margin`, summed
+/// without the margin, which `(h - margin) + margin` would lose next to the boundary).
 #[inline(always)]
-fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: f64) -> Lie<M> {
+fn chain_lie<const N: usize, const M: usize>(
+    q: &Quadric,
+    x: &[f64; N],
+    margin: f64,
+) -> (Lie<M>, f64) {
     let r = N / M;
     let qw = chain_qw::<N, M>(q, x);
     let mut g = [0.0; M];
@@ -299,7 +305,8 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
         lg: [0.0; M],
     };
     let w0: [f64; M] = block(q, x, 0);
-    lie.eta[0] = factored_value(q, &w0) + dot(&g, &w0);
+    let quad = factored_value(q, &w0) + dot(&g, &w0);
+    lie.eta[0] = quad;
     // Plain loops, not iterator sums: the sums' folds were left out of line.
     for k in 1..r {
         let mut acc = -0.0;
@@ -309,6 +316,7 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
         lie.eta[k] = acc + dot(&g, &block(q, x, k));
     }
     lie.eta[0] += q.k - margin;
+    let h = quad + q.k;
     let mut lf = -0.0;
     for j in 1..r {
         lf += BINOM[r][j] * dot(&block(q, x, j), &qw[r - j]);
@@ -317,7 +325,7 @@ fn chain_lie<const N: usize, const M: usize>(q: &Quadric, x: &[f64; N], margin: 
     for a in 0..M {
         lie.lg[a] = 2.0 * qw[0][a] + g[a];
     }
-    lie
+    (lie, h)
 }
 
 #[inline]
@@ -610,7 +618,7 @@ where
     B: Barrier<N> + ?Sized,
 {
     if let Some(q) = closed_form(sys, bar, r)? {
-        return closed_lie(&q, x, margin);
+        return closed_lie(&q, x, margin).map(|(lie, _)| lie);
     }
     crate::error::check_finite("x", x)?;
     if let Some(lie) = crate::kinematic::lie(sys, bar, x, r, margin) {
@@ -642,16 +650,18 @@ where
     chain_quadric(sys, bar, r)
 }
 
-/// [`lie()`] on the closed form `q` of [`closed_form`]: the same numbers and errors.
+/// [`lie()`] on the closed form `q` of [`closed_form`]: the same numbers and errors, and
+/// `h(x)` of the quadric (for the sampled-data row, which would otherwise evaluate it
+/// again).
 #[inline(always)]
 pub(crate) fn closed_lie<const N: usize, const M: usize>(
     q: &Quadric,
     x: &[f64; N],
     margin: f64,
-) -> Result<Lie<M>> {
-    let lie = chain_lie::<N, M>(q, x, margin);
+) -> Result<(Lie<M>, f64)> {
+    let (lie, h) = chain_lie::<N, M>(q, x, margin);
     if lie.eta.iter().all(|v| v.is_finite()) && lie.lf_r.is_finite() {
-        Ok(lie)
+        Ok((lie, h))
     } else {
         crate::error::check_finite("x", x).and(Err(Error::NonFinite {
             name: "Lie derivatives",

@@ -232,9 +232,18 @@ where
     } else {
         opts.margin
     };
-    tape.lie = match &prep.closed {
-        Some(q) => closed_lie(q, x, margin)?,
-        None => prepared_lie(sys, bar, x, k.len(), margin)?,
+    // The closed form also gives `h(x)` (the quadric's, in its factored form), which the
+    // sampled-data row needs: no second evaluation of `h` per step.
+    let h_closed = match &prep.closed {
+        Some(q) => {
+            let (lie, h) = closed_lie(q, x, margin)?;
+            tape.lie = lie;
+            Some(h)
+        }
+        None => {
+            tape.lie = prepared_lie(sys, bar, x, k.len(), margin)?;
+            None
+        }
     };
     let mut kb = -0.0;
     if prep.closed.is_some() && k.len() == N / M {
@@ -258,7 +267,10 @@ where
         // half the margin floor: the row then keeps h above that reserve between samples
         // (not only above KAPPA times the last sample's h, which a run of steps that each
         // lose 99 % takes down to the rounding of h), while h is above it.
-        let h0 = bar.h(x);
+        let h0 = match h_closed {
+            Some(h) => h,
+            None => bar.h(x),
+        };
         let reserve = 0.5 * prep.floor;
         let h_row = if h0 > reserve { h0 - reserve } else { h0 };
         if let Some(s) = sampled_row(sys, x, h_row, &lie.lg) {
