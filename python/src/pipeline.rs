@@ -204,16 +204,19 @@ fn _simulate<'py>(
             "x0: entries must be finite, got {v} in {x0:?}"
         )));
     }
-    let margin = cfg.ecbf().h_margin;
     for (j, e) in envs.iter().enumerate() {
         let eta0 = problem
             .eta0(j, e, &x0)
             .map_err(|err| bad(format!("x0 = {x0:?} with obstacle #{}: {err}", j + 1)))?;
         if eta0[0] <= 0.0 {
+            let (h, margin) = problem
+                .h_and_margin(j, e, &x0)
+                .map_err(|err| bad(format!("obstacle #{}: {err}", j + 1)))?;
             return Err(bad(format!(
-                "x0 starts inside or on obstacle #{} (h = {:.6} <= margin {margin})",
+                "x0 starts inside or on obstacle #{} (h = {} <= margin {})",
                 j + 1,
-                eta0[0] + margin
+                trainer::problem::h_text(h),
+                trainer::problem::margin_text(margin, cfg.ecbf().h_margin)
             )));
         }
     }

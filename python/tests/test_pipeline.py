@@ -142,6 +142,21 @@ def test_bad_simulate_arguments_are_value_errors_naming_them(kwargs, message):
         diffcbf.simulate(SMALL, **args)
 
 
+def test_a_start_inside_the_margin_floor_names_the_floor():
+    # h_margin = 0 with the sampled-data row: the rows use the floor 1e-10 times the unit
+    # circle's rounding scale 2; a start at h = 2e-11 is inside it.
+    floored = SMALL.replace("sampled_data = false", "sampled_data = true")
+    message = (
+        "x0 starts inside or on obstacle #1 (h = 2.000000e-11 <= margin 2e-10 "
+        "(ecbf.h_margin = 0, raised to the rounding floor of this obstacle))"
+    )
+    with pytest.raises(ValueError, match=re.escape(message)):
+        diffcbf.simulate(floored, [[0.0, 0.0, 1.0, 1.0, 0.0]], [-1.00000000001, 0.0, 0.0, 0.0], poles=[6.0, 6.0])
+    # Without the sampled-data row there is no floor: the same start is accepted.
+    run = diffcbf.simulate(SMALL, [[0.0, 0.0, 1.0, 1.0, 0.0]], [-1.00000000001, 0.0, 0.0, 0.0], poles=[6.0, 6.0])
+    assert run["h"][0, 0] > 0.0
+
+
 def test_slack_takes_numpy_bools():
     hard = diffcbf.simulate(SMALL, env=ENV, x0=X0, poles=[6.0, 6.0], slack=np.bool_(False))
     assert hard["loss"] == diffcbf.simulate(SMALL, env=ENV, x0=X0, poles=[6.0, 6.0])["loss"]

@@ -186,14 +186,15 @@ fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
         )
         .into());
     }
-    let margin = cfg.ecbf().h_margin;
     for (j, e) in envs.iter().enumerate() {
         let eta0 = problem.eta0(j, e, &x0).map_err(|e| e.to_string())?;
         if eta0[0] <= 0.0 {
+            let (h, margin) = problem.h_and_margin(j, e, &x0).map_err(|e| e.to_string())?;
             return Err(format!(
-                "--x0 starts inside or on obstacle #{} (h = {:.6} <= margin {margin})",
+                "--x0 starts inside or on obstacle #{} (h = {} <= margin {})",
                 j + 1,
-                eta0[0] + margin
+                trainer::problem::h_text(h),
+                trainer::problem::margin_text(margin, cfg.ecbf().h_margin)
             )
             .into());
         }

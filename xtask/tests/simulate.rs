@@ -341,6 +341,45 @@ fn simulate_with_h_margin_zero_keeps_h_above_the_floor_reserve() {
     assert!(h >= reserve, "min h {h} below the reserve {reserve}");
 }
 
+/// A start between 0 and the margin floor is refused, and the message gives `h` with its
+/// digits and the floored margin, not the configured `h_margin = 0` (which the start
+/// exceeds). A unit circle has rounding scale 2: the floor is 2e-10.
+#[test]
+fn simulate_refuses_a_start_inside_the_margin_floor_and_names_it() {
+    let dir = tmp("simulate-floor-start");
+    let cfg = dir.join("m0.toml");
+    edited_config(
+        "double_integrator.toml",
+        &cfg,
+        &[("h_margin = 1e-3", "h_margin = 0.0")],
+    );
+    let out = dir.join("sim.csv");
+    let args = [
+        "simulate",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&out),
+        "--p=6,6",
+        "--env=0,0,1,1,0",
+        "--x0=-1.00000000001,0,0,0",
+    ];
+    let o = xtask(&args);
+    assert_bad(
+        &o,
+        &[
+            "--x0 starts inside or on obstacle #1 (h = 2.000000e-11 <= margin 2e-10 \
+           (ecbf.h_margin = 0, raised to the rounding floor of this obstacle))",
+        ],
+    );
+    assert!(!out.exists());
+    // Above the floor the same start is accepted.
+    let mut args = args;
+    args[7] = "--x0=-1.000000001,0,0,0";
+    let o = xtask(&args);
+    assert_ok(&o);
+}
+
 #[test]
 fn simulate_rejects_bad_input_and_writes_nothing() {
     let di = config("double_integrator.toml");

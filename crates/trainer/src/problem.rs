@@ -76,12 +76,19 @@ pub trait Problem: Send + Sync {
     /// # Errors
     /// Those of [`Rollout::new`].
     fn rollout(&self) -> Result<Box<dyn DynRollout>>;
-    /// `eta0 = [h, ..., h^(r-1)]` of the filter barrier of obstacle `j` (parameters `env`)
-    /// at `x0`.
+    /// `eta0 = [h - margin, h', ..., h^(r-1)]` of the filter barrier of obstacle `j`
+    /// (parameters `env`) at `x0`, with the margin of [`Problem::h_and_margin`].
     ///
     /// # Errors
     /// The barrier's and the Lie derivatives' errors, [`Error::Shape`].
     fn eta0(&self, j: usize, env: &[f64], x0: &[f64]) -> Result<Vec<f64>>;
+    /// `h` of obstacle `j` at `x0`, and the margin its rows subtract from `h`:
+    /// `ecbf.h_margin`, or the rounding floor (`ecbf::RowOptions::margin_for`) where that
+    /// is larger.
+    ///
+    /// # Errors
+    /// The barrier's validation error, [`Error::Shape`].
+    fn h_and_margin(&self, j: usize, env: &[f64], x0: &[f64]) -> Result<(f64, f64)>;
     /// Mean loss and mean gradient of `net` over `episodes` (parallel, reduced in episode
     /// order: bit-identical for any thread count).
     ///
@@ -272,6 +279,11 @@ where
     fn eta0(&self, j: usize, env: &[f64], x0: &[f64]) -> Result<Vec<f64>> {
         let x0 = dynamics::check_state::<N>("x0", x0)?;
         Ok(self.plant.eta0(j, env, &x0)?.eta().to_vec())
+    }
+
+    fn h_and_margin(&self, j: usize, env: &[f64], x0: &[f64]) -> Result<(f64, f64)> {
+        let x0 = dynamics::check_state::<N>("x0", x0)?;
+        self.plant.h_and_margin(j, env, &x0)
     }
 
     fn batch_loss_grad(&self, net: &AlphaNet, episodes: &[Episode], kind: QpKind) -> Result<Batch> {
@@ -529,6 +541,53 @@ pub fn problem(cfg: &Config) -> Result<Arc<dyn Problem>> {
                 _ => lqr::<_, 6, 3>(cfg, PointMassDrag::<6, 3>::new(drag, cfg.dt(), substeps)?),
             }
         }
+    }
+}
+
+/// The margin `margin` of [`Problem::h_and_margin`] for a message: the number (in exponent form
+/// below `1e-4`), and where the rounding floor raised it above the configured `h_margin`,
+/// that too.
+///
+/// ```
+/// assert_eq!(trainer::problem::margin_text(0.001, 0.001), "0.001");
+/// assert_eq!(
+///     trainer::problem::margin_text(2e-10, 0.0),
+///     "2e-10 (ecbf.h_margin = 0, raised to the rounding floor of this obstacle)"
+/// );
+/// ```
+#[must_use]
+pub fn margin_text(margin: f64, h_margin: f64) -> String {
+    let num = |v: f64| {
+        if v != 0.0 && v.abs() < 1e-4 {
+            format!("{v:e}")
+        } else {
+            format!("{v}")
+        }
+    };
+    if margin > h_margin {
+        format!(
+            "{} (ecbf.h_margin = {}, raised to the rounding floor of this obstacle)",
+            num(margin),
+            num(h_margin)
+        )
+    } else {
+        num(margin)
+    }
+}
+
+/// `h` for a message: six decimals, or six significant digits in exponent form where
+/// six decimals would show no digit (`0 < |h| < 1e-4`).
+///
+/// ```
+/// assert_eq!(trainer::problem::h_text(-0.94), "-0.940000");
+/// assert_eq!(trainer::problem::h_text(1.25e-11), "1.250000e-11");
+/// ```
+#[must_use]
+pub fn h_text(h: f64) -> String {
+    if h != 0.0 && h.abs() < 1e-4 {
+        format!("{h:.6e}")
+    } else {
+        format!("{h:.6}")
     }
 }
 

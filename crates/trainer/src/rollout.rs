@@ -189,6 +189,19 @@ where
         let margin = self.rows.margin_for(&self.system, &b);
         Ok(ecbf::lie(&self.system, &b, x0, self.r, margin)?)
     }
+
+    /// `h` of obstacle `j` at `x0` and the margin its rows subtract from `h`: `h_margin`,
+    /// or the rounding floor of [`ecbf::RowOptions::margin_for`] where that is larger.
+    ///
+    /// # Errors
+    /// The barrier's validation error, [`Error::Shape`].
+    pub fn h_and_margin(&self, j: usize, env: &[f64], x0: &[f64; N]) -> Result<(f64, f64)> {
+        let b = self.barrier(j, env)?;
+        Ok((
+            ecbf::Barrier::<N>::h(&b, x0),
+            self.rows.margin_for(&self.system, &b),
+        ))
+    }
 }
 
 /// Buffers and tape of episodes with `m` obstacles; reuse it for many episodes.
