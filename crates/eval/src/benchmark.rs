@@ -432,6 +432,9 @@ impl Benchmark {
                 ));
             }
         }
+        out.push_str(&crate::report::headroom_markdown(
+            self.scenarios.iter().map(|s| &s.report),
+        ));
         out.push_str(&crate::report::selection_markdown(
             self.scenarios.iter().map(|s| &s.report),
         ));

@@ -16,7 +16,7 @@ use trainer::sampler::{Episode, Stream, episode_rng, sample_episodes};
 use crate::methods::{EpisodeEval, constant_poles, ours_poles, random_poles, run_episode};
 use crate::optimum::{Incumbent, OptimumConfig, global_optimum};
 use crate::progress::{Reporter, StageKind};
-use crate::report::{Paired, PerMethod, Safety, ScenarioReport, Stat};
+use crate::report::{Headroom, Paired, PerMethod, Safety, ScenarioReport, Stat};
 use crate::{Error, Result};
 
 /// Stream key of the random baseline's generators: `Stream::Other(RANDOM_STREAM)`.
@@ -304,5 +304,6 @@ pub fn summarise(
         ours_p_max,
         dt_p_max: cfg.dt() * ours_p_max,
         final_train_loss,
+        headroom: Headroom::of(records.iter().map(|r| (&r.constant, &r.optimal))),
     }
 }

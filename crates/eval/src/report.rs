@@ -137,6 +137,151 @@ pub struct PerMethod<T> {
     pub optimal: T,
 }
 
+/// One class of test episodes in a [`Headroom`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Share {
+    /// Test episodes in the class.
+    pub episodes: usize,
+    /// Their summed `L_constant - L_optimum` over the number of **all** test episodes, so
+    /// that the classes' gains add up to [`Headroom::gain`] (up to rounding).
+    pub gain: f64,
+}
+
+/// Where the global optimum's gain over the best constant comes from. Every test episode
+/// falls into the first of four classes that fits it:
+/// 1. `deadlock_escapes`: the constant deadlocks (final distance to the goal above 0.5)
+///    and the optimum does not;
+/// 2. `optimum_infeasible`: the optimum's poles make the hard QP infeasible at some step,
+///    so what the search found includes the fallback's slack steps;
+/// 3. `constant_infeasible`: the constant's poles make it infeasible, the optimum's do
+///    not;
+/// 4. `other`.
+///
+/// The first two are gains that no smooth function of the environment is likely to
+/// learn: which side of an obstacle to pass, or poles just past the edge of feasibility.
+///
+/// # Example
+/// ```
+/// use eval::methods::EpisodeEval;
+/// use eval::report::{Headroom, Share};
+/// let ep = |loss: f64, infeasible_steps: usize, final_distance: f64| EpisodeEval {
+///     loss,
+///     state_cost: loss,
+///     slack_cost: 0.0,
+///     infeasible_steps,
+///     min_h: 1.0,
+///     min_h_step: 0,
+///     min_h_time: 0.0,
+///     min_h_obstacle: 0,
+///     filter_effort: 0.0,
+///     final_distance,
+///     p: vec![1.0, 1.0],
+/// };
+/// // (constant, optimum): a deadlock escaped, an infeasible optimum, a plain gain.
+/// let c = [ep(9.0, 0, 0.8), ep(5.0, 0, 0.0), ep(3.0, 0, 0.0)];
+/// let o = [ep(1.0, 0, 0.1), ep(4.0, 2, 0.0), ep(2.0, 0, 0.0)];
+/// let h = Headroom::of(c.iter().zip(&o));
+/// assert_eq!(h.gain, 10.0 / 3.0);
+/// assert_eq!(h.deadlock_escapes, Share { episodes: 1, gain: 8.0 / 3.0 });
+/// assert_eq!(h.optimum_infeasible, Share { episodes: 1, gain: 1.0 / 3.0 });
+/// assert_eq!(h.other, Share { episodes: 1, gain: 1.0 / 3.0 });
+/// ```
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Headroom {
+    /// The mean of `L_constant - L_optimum` over the test episodes.
+    pub gain: f64,
+    /// The constant deadlocks, the optimum does not.
+    pub deadlock_escapes: Share,
+    /// The optimum's poles make the hard QP infeasible at some step.
+    pub optimum_infeasible: Share,
+    /// The constant's poles make the hard QP infeasible, the optimum's do not.
+    pub constant_infeasible: Share,
+    /// The remaining episodes.
+    pub other: Share,
+}
+
+impl Headroom {
+    /// The classes of `(constant, optimum)` results, one pair per test episode.
+    pub fn of<'a>(
+        pairs: impl IntoIterator<
+            Item = (
+                &'a crate::methods::EpisodeEval,
+                &'a crate::methods::EpisodeEval,
+            ),
+        >,
+    ) -> Self {
+        let mut h = Self::default();
+        let mut total = 0.0;
+        let mut n = 0usize;
+        for (c, o) in pairs {
+            let d = c.loss - o.loss;
+            total += d;
+            n += 1;
+            let class = if c.deadlocked() && !o.deadlocked() {
+                &mut h.deadlock_escapes
+            } else if o.infeasible_steps > 0 {
+                &mut h.optimum_infeasible
+            } else if c.infeasible_steps > 0 {
+                &mut h.constant_infeasible
+            } else {
+                &mut h.other
+            };
+            class.episodes += 1;
+            class.gain += d;
+        }
+        if n > 0 {
+            let n = n as f64;
+            h.gain = total / n;
+            for s in [
+                &mut h.deadlock_escapes,
+                &mut h.optimum_infeasible,
+                &mut h.constant_infeasible,
+                &mut h.other,
+            ] {
+                s.gain /= n;
+            }
+        }
+        h
+    }
+}
+
+/// The [`Headroom`] of each scenario as a Markdown table (after a blank line).
+pub fn headroom_markdown<'a>(scenarios: impl IntoIterator<Item = &'a ScenarioReport>) -> String {
+    let mut out = String::from(
+        "\nWhere the optimum's gain over the best constant comes from (mean per test episode, \
+         split by class of episode; an episode counts in the first class that fits it; \
+         episodes and share of the gain in brackets):\n\n\
+         | Scenario | optimum's gain | deadlocks the optimum escapes | the optimum's poles make the hard QP infeasible | the constant's make it infeasible | other episodes |\n\
+         |---|---|---|---|---|---|\n",
+    );
+    for s in scenarios {
+        let h = &s.headroom;
+        let cell = |c: &Share| {
+            let share = if h.gain == 0.0 {
+                0.0
+            } else {
+                100.0 * c.gain / h.gain
+            };
+            format!("{:.3} ({}, {share:.0} %)", c.gain, c.episodes)
+        };
+        out.push_str(&format!(
+            "| {} | {:.3} ({:.2} % of the constant) | {} | {} | {} | {} |\n",
+            title(&s.name),
+            h.gain,
+            if s.constant.mean == 0.0 {
+                0.0
+            } else {
+                100.0 * h.gain / s.constant.mean
+            },
+            cell(&h.deadlock_escapes),
+            cell(&h.optimum_infeasible),
+            cell(&h.constant_infeasible),
+            cell(&h.other),
+        ));
+    }
+    out
+}
+
 /// One scenario of Table I or of the benchmark.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioReport {
@@ -178,6 +323,9 @@ pub struct ScenarioReport {
     /// Mean training loss of the last training iteration of the net used (`None` if the
     /// net was not trained in this run).
     pub final_train_loss: Option<f64>,
+    /// Where the optimum's gain over the constant comes from.
+    #[serde(default)]
+    pub headroom: Headroom,
 }
 
 impl ScenarioReport {
@@ -531,9 +679,157 @@ impl Table1 {
                 sc.dt_p_max,
             ));
         }
+        out.push_str(&headroom_markdown(&self.scenarios));
         out.push_str(&selection_markdown(&self.scenarios));
         out.push_str("\nChecks:\n\n");
         out.push_str(&checks_markdown(&self.checks()));
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::methods::EpisodeEval;
+
+    fn ep(loss: f64, infeasible_steps: usize, final_distance: f64) -> EpisodeEval {
+        EpisodeEval {
+            loss,
+            state_cost: loss,
+            slack_cost: 0.0,
+            infeasible_steps,
+            min_h: 1.0,
+            min_h_step: 0,
+            min_h_time: 0.0,
+            min_h_obstacle: 0,
+            filter_effort: 0.0,
+            final_distance,
+            p: vec![1.0, 1.0],
+        }
+    }
+
+    /// Every class, the precedence between them, and the edges of each test (a deadlock
+    /// is a final distance strictly above 0.5; one infeasible step counts).
+    #[test]
+    fn headroom_classes_take_the_first_that_fits() {
+        let pairs = [
+            // Deadlock escaped, although the optimum is also infeasible.
+            (ep(40.0, 0, 0.9), ep(8.0, 3, 0.2)),
+            // Both deadlock: not an escape; the optimum is infeasible.
+            (ep(30.0, 0, 0.9), ep(28.0, 1, 0.7)),
+            // The constant is infeasible, the optimum not.
+            (ep(20.0, 2, 0.0), ep(4.0, 0, 0.0)),
+            // Final distance exactly 0.5 is no deadlock: other.
+            (ep(6.0, 0, 0.5), ep(5.0, 0, 0.0)),
+            // The optimum worse on an episode (a negative gain) stays in its class.
+            (ep(3.0, 0, 0.0), ep(3.5, 0, 0.0)),
+        ];
+        let h = Headroom::of(pairs.iter().map(|(c, o)| (c, o)));
+        let n = 5.0;
+        assert_eq!(h.gain, (32.0 + 2.0 + 16.0 + 1.0 - 0.5) / n);
+        assert_eq!(
+            h.deadlock_escapes,
+            Share {
+                episodes: 1,
+                gain: 32.0 / n
+            }
+        );
+        assert_eq!(
+            h.optimum_infeasible,
+            Share {
+                episodes: 1,
+                gain: 2.0 / n
+            }
+        );
+        assert_eq!(
+            h.constant_infeasible,
+            Share {
+                episodes: 1,
+                gain: 16.0 / n
+            }
+        );
+        assert_eq!(
+            h.other,
+            Share {
+                episodes: 2,
+                gain: 0.5 / n
+            }
+        );
+        assert_eq!(Headroom::of(std::iter::empty()), Headroom::default());
+    }
+
+    #[test]
+    fn headroom_markdown_gives_gain_percent_and_shares() {
+        let c = [ep(10.0, 0, 0.9), ep(10.0, 0, 0.0)];
+        let o = [ep(4.0, 0, 0.0), ep(8.0, 0, 0.0)];
+        let report = ScenarioReport {
+            name: "two_obstacles".to_owned(),
+            experiments: 2,
+            subtasks: 1,
+            ours: Stat {
+                mean: 9.0,
+                std: 0.0,
+            },
+            constant: Stat {
+                mean: 10.0,
+                std: 0.0,
+            },
+            random: Stat {
+                mean: 12.0,
+                std: 0.0,
+            },
+            optimal: Stat {
+                mean: 6.0,
+                std: 0.0,
+            },
+            safety: Safety {
+                min_h: 1.0,
+                violations: 0,
+                infeasible_steps: 0,
+            },
+            safety_by_method: PerMethod {
+                ours: Safety {
+                    min_h: 1.0,
+                    violations: 0,
+                    infeasible_steps: 0,
+                },
+                constant: Safety {
+                    min_h: 1.0,
+                    violations: 0,
+                    infeasible_steps: 0,
+                },
+                random: Safety {
+                    min_h: 1.0,
+                    violations: 0,
+                    infeasible_steps: 0,
+                },
+                optimal: Safety {
+                    min_h: 1.0,
+                    violations: 0,
+                    infeasible_steps: 0,
+                },
+            },
+            deadlocks: PerMethod {
+                ours: 0,
+                constant: 1,
+                random: 0,
+                optimal: 0,
+            },
+            paired: Vec::new(),
+            constant_poles: vec![1.0, 1.0],
+            constant_selection: None,
+            optimum_evaluations: 1.0,
+            ours_p_max: 1.0,
+            dt_p_max: 0.02,
+            final_train_loss: None,
+            headroom: Headroom::of(c.iter().zip(&o)),
+        };
+        let md = headroom_markdown([&report]);
+        assert!(
+            md.ends_with(
+                "| two obstacles | 4.000 (40.00 % of the constant) | 3.000 (1, 75 %) | 0.000 (0, 0 %) | 0.000 (0, 0 %) | 1.000 (1, 25 %) |\n"
+            ),
+            "{md}"
+        );
     }
 }

@@ -186,7 +186,27 @@ fn a_run_writes_the_schema_and_is_bit_identical_whatever_the_thread_count() {
         ) && line.ends_with(" (episodes/two.json says where)"),
         "{line}"
     );
+    // The headroom is the optimum's gain over the constant, split over the episodes.
+    for sc in &run.benchmark.scenarios {
+        let r = &sc.report;
+        let h = &r.headroom;
+        let want = r.constant.mean - r.optimal.mean;
+        assert!((h.gain - want).abs() <= 1e-9 * (1.0 + want.abs()), "{h:?}");
+        let parts = [
+            h.deadlock_escapes,
+            h.optimum_infeasible,
+            h.constant_infeasible,
+            h.other,
+        ];
+        assert_eq!(parts.iter().map(|p| p.episodes).sum::<usize>(), 4);
+        let sum: f64 = parts.iter().map(|p| p.gain).sum();
+        assert!((sum - h.gain).abs() <= 1e-9 * (1.0 + want.abs()), "{h:?}");
+    }
     let md = std::fs::read_to_string(out.join("benchmark.md")).unwrap();
+    assert!(
+        md.contains("\n| Scenario | optimum's gain | deadlocks the optimum escapes |"),
+        "{md}"
+    );
     assert!(
         md.starts_with("| Scenario | Random | Best constant | Ours |"),
         "{md}"
