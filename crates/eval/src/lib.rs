@@ -17,7 +17,10 @@
 //! - **Optimal**: `p` optimised directly for the episode by BPTT ([`optimum`]).
 //!
 //! Every test episode of every method also gets the continuous-time safety audit
-//! (`min_t h(y(t))` from the exact intersample minimum).
+//! (`min_t h(y(t))` from the exact intersample minimum). Each scenario's report also
+//! splits the optimum's gain over the best constant by class of episode
+//! ([`report::Headroom`]: deadlocks the optimum escapes, steps where its poles make the
+//! hard QP infeasible, and the rest).
 //!
 //! Entry points: [`reproduce_table1`], [`reproduce_paper`] (Table I, both ablations, every
 //! figure) and [`evaluate`] (one trained net on one config). They never print: progress
@@ -44,7 +47,9 @@ pub mod reproduce;
 pub use benchmark::{Benchmark, BenchmarkConfig, BenchmarkRun, run_benchmark};
 pub use config::{OptimumConfig, RawTable1Config, Scenario, Table1Config};
 pub use progress::{Progress, StageKind, StageTime, Timing};
-pub use report::{AblationReport, Check, Paired, PerMethod, Safety, ScenarioReport, Stat, Table1};
+pub use report::{
+    AblationReport, Check, Headroom, Paired, PerMethod, Safety, ScenarioReport, Share, Stat, Table1,
+};
 pub use reproduce::{Reproduction, evaluate, reproduce_paper, reproduce_table1};
 
 /// Errors of the eval crate. Every variant names what is wrong and the value.
