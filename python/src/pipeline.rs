@@ -104,7 +104,7 @@ fn episode_poles(
             check_bounded("poles", &p)?;
             if p.len() != r {
                 return Err(bad(format!(
-                    "poles: the system has relative degree r = {r}, got {} poles {p:?}",
+                    "poles: the system has relative degree r = {r}, got {} pole(s) {p:?}",
                     p.len()
                 )));
             }
@@ -204,21 +204,10 @@ fn _simulate<'py>(
             "x0: entries must be finite, got {v} in {x0:?}"
         )));
     }
-    for (j, e) in envs.iter().enumerate() {
-        let eta0 = problem
-            .eta0(j, e, &x0)
-            .map_err(|err| bad(format!("x0 = {x0:?} with obstacle #{}: {err}", j + 1)))?;
-        if eta0[0] <= 0.0 {
-            let (h, margin) = problem
-                .h_and_margin(j, e, &x0)
-                .map_err(|err| bad(format!("obstacle #{}: {err}", j + 1)))?;
-            return Err(bad(format!(
-                "x0 starts inside or on obstacle #{} (h = {} <= margin {})",
-                j + 1,
-                trainer::problem::h_text(h),
-                trainer::problem::margin_text(margin, cfg.ecbf().h_margin)
-            )));
-        }
+    if let Some(why) = trainer::problem::start_refusal(&*problem, &envs, &x0)
+        .map_err(|err| bad(format!("x0 = {x0:?}: {err}")))?
+    {
+        return Err(bad(format!("x0 {why}")));
     }
     let episode = Episode { envs, x0 };
     let p = episode_poles(&*problem, &episode, poles, model)?;

@@ -120,10 +120,10 @@ def test_a_violation_between_samples_raises_with_step_time_and_min_h():
     "kwargs, message",
     [
         ({"poles": [3.0, 3.0]}, "poles: p1 = 3 is below its validity bound b1 = 4.885643 for obstacle #1"),
-        ({"poles": [6.0]}, "poles: the system has relative degree r = 2, got 1 poles"),
+        ({"poles": [6.0]}, "poles: the system has relative degree r = 2, got 1 pole(s)"),
         ({"poles": [6.0, -1.0]}, "poles: poles must be finite and positive, got -1"),
         ({"poles": [6.0, 6.0], "x0": [0.0, 0.0, 0.0]}, "x0: the config's system has n = 4 states, got 3"),
-        ({"poles": [6.0, 6.0], "x0": [0.0, 0.0, 0.0, 0.0]}, "x0 starts inside or on obstacle #1"),
+        ({"poles": [6.0, 6.0], "x0": [0.0, 0.0, 0.0, 0.0]}, "x0 starts inside obstacle #1 (h = -1.000000 < 0)"),
         ({"poles": [6.0, 6.0], "env": [[0.0, 0.0, -6.0, 6.0, 0.3]]}, "env[0] = [0.0, 0.0, -6.0, 6.0, 0.3]: "),
         ({}, "give poles=[p1, .., pr] or model_path=FILE"),
         ({"poles": [6.0, 6.0], "model_path": "model.json"}, "give either poles or model_path, not both"),
@@ -147,7 +147,7 @@ def test_a_start_inside_the_margin_floor_names_the_floor():
     # circle's rounding scale 2; a start at h = 2e-11 is inside it.
     floored = SMALL.replace("sampled_data = false", "sampled_data = true")
     message = (
-        "x0 starts inside or on obstacle #1 (h = 2.000000e-11 <= margin 2e-10 "
+        "x0 starts within the margin of obstacle #1 (h = 2.000000e-11 <= margin 2e-10 "
         "(ecbf.h_margin = 0, raised to the rounding floor of this obstacle))"
     )
     with pytest.raises(ValueError, match=re.escape(message)):

@@ -126,14 +126,10 @@ fn optimize(args: &OptimizeArgs) -> Result<(String, bool), String> {
             x0.len()
         ));
     }
-    for (j, e) in envs.iter().enumerate() {
-        let eta0 = problem.eta0(j, e, &x0).map_err(|e| e.to_string())?;
-        if eta0[0] <= 0.0 {
-            return Err(format!(
-                "--x0 starts inside or on obstacle #{} (within the margin)",
-                j + 1
-            ));
-        }
+    if let Some(why) =
+        trainer::problem::start_refusal(&*problem, &envs, &x0).map_err(|e| e.to_string())?
+    {
+        return Err(format!("--x0 {why}"));
     }
     let episode = Episode { envs, x0 };
     let mut rollout = problem.rollout().map_err(|e| e.to_string())?;

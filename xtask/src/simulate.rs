@@ -115,7 +115,7 @@ fn poles(
             let p = parse_list("--p", text)?;
             if p.len() != r {
                 return Err(format!(
-                    "--p: the system has relative degree r = {r}, got {} poles in `{text}`",
+                    "--p: the system has relative degree r = {r}, got {} pole(s) in `{text}`",
                     p.len()
                 ));
             }
@@ -186,18 +186,10 @@ fn simulate(args: &SimulateArgs) -> Result<String, Failure> {
         )
         .into());
     }
-    for (j, e) in envs.iter().enumerate() {
-        let eta0 = problem.eta0(j, e, &x0).map_err(|e| e.to_string())?;
-        if eta0[0] <= 0.0 {
-            let (h, margin) = problem.h_and_margin(j, e, &x0).map_err(|e| e.to_string())?;
-            return Err(format!(
-                "--x0 starts inside or on obstacle #{} (h = {} <= margin {})",
-                j + 1,
-                trainer::problem::h_text(h),
-                trainer::problem::margin_text(margin, cfg.ecbf().h_margin)
-            )
-            .into());
-        }
+    if let Some(why) =
+        trainer::problem::start_refusal(&*problem, &envs, &x0).map_err(|e| e.to_string())?
+    {
+        return Err(format!("--x0 {why}").into());
     }
     let episode = Episode { envs, x0 };
     let poles = poles(args, &*problem, &episode)?;

@@ -123,16 +123,25 @@ fn optimize_poles_with_a_model_and_bad_input() {
     for (extra, needle) in [
         (&["--x0", "-1,0,0"][..], "--x0"),
         (&["--env", "0,0,-6,6,0.3"][..], "--env"),
+        // Inside the obstacle, and outside it but within the margin 1e-3 (theta = 0).
+        (
+            &["--x0", "0,0,0,0", "--env", "0,0,6,6,0"][..],
+            "--x0 starts inside obstacle #1 (h = -1.000000 < 0)",
+        ),
+        (
+            &["--x0=-0.40835,0,0,0", "--env", "0,0,6,6,0"][..],
+            "--x0 starts within the margin of obstacle #1 (h = 0.000498 <= margin 0.001)",
+        ),
         (
             &["--model", "/nonexistent/model.json"][..],
             "/nonexistent/model.json",
         ),
     ] {
         let mut a = vec!["optimize-poles", "--config", s(&di), "--out", s(&out)];
-        if extra[0] != "--x0" {
+        if !extra[0].starts_with("--x0") {
             a.extend(["--x0", "-1,0,0,0"]);
         }
-        if extra[0] != "--env" {
+        if !extra.contains(&"--env") {
             a.extend(["--env", "0,0,6,6,0.3"]);
         }
         a.extend_from_slice(extra);

@@ -368,7 +368,7 @@ fn simulate_refuses_a_start_inside_the_margin_floor_and_names_it() {
     assert_bad(
         &o,
         &[
-            "--x0 starts inside or on obstacle #1 (h = 2.000000e-11 <= margin 2e-10 \
+            "--x0 starts within the margin of obstacle #1 (h = 2.000000e-11 <= margin 2e-10 \
            (ecbf.h_margin = 0, raised to the rounding floor of this obstacle))",
         ],
     );
@@ -470,7 +470,7 @@ fn simulate_rejects_bad_input_and_writes_nothing() {
         (
             &di,
             &["--p=2,3", env, "--x0=0.1,0,0,0"],
-            &["--x0 starts inside or on obstacle #1", "h = -0.940000"],
+            &["--x0 starts inside obstacle #1 (h = -0.940000 < 0)"],
         ),
         (
             &two,
@@ -480,7 +480,7 @@ fn simulate_rejects_bad_input_and_writes_nothing() {
                 "--env=0.35,-0.25,6,6,0",
                 "--x0=0.35,-0.25,0,0",
             ],
-            &["--x0 starts inside or on obstacle #2", "h = -1.000000"],
+            &["--x0 starts inside obstacle #2 (h = -1.000000 < 0)"],
         ),
         // --p: non-finite, count, sign, validity bound at a moving start.
         (
@@ -501,7 +501,7 @@ fn simulate_rejects_bad_input_and_writes_nothing() {
         (
             &di,
             &["--p=1,2,3", env, x0],
-            &["--p", "relative degree r = 2, got 3 poles in `1,2,3`"],
+            &["--p", "relative degree r = 2, got 3 pole(s) in `1,2,3`"],
         ),
         (
             &di,
@@ -563,6 +563,9 @@ fn simulate_refuses_to_overwrite_its_inputs() {
     let model = train_small_model(&dir.join("run"));
     let cfg = dir.join("cfg").join("c.toml");
     edited_config("double_integrator.toml", &cfg, &[]);
+    // A hard link is the same file by another name.
+    let hard = dir.join("cfg").join("hard.toml");
+    std::fs::hard_link(&cfg, &hard).unwrap();
     let inputs = || (snapshot(&dir.join("run")), snapshot(&dir.join("cfg")));
     let before = inputs();
     let dotted = dir.join("cfg").join(".").join("c.toml");
@@ -573,7 +576,9 @@ fn simulate_refuses_to_overwrite_its_inputs() {
         (dotted.as_path(), by_p, "--config"),
         (cfg.as_path(), by_model, "--config"),
         (model.as_path(), by_model, "--model"),
+        (hard.as_path(), by_p, "--config"),
     ];
+    // Refused even with --force, which only allows replacing an earlier output.
     for (out, gains, input) in cases {
         let o = xtask(&[
             "simulate",
@@ -585,6 +590,7 @@ fn simulate_refuses_to_overwrite_its_inputs() {
             "--x0=-1,0,0,0",
             "--out",
             s(out),
+            "--force",
         ]);
         assert_bad(
             &o,

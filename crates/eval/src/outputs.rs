@@ -59,8 +59,24 @@ fn normalise(p: &Path) -> PathBuf {
     }
 }
 
-/// Refuses an output path (`flag` names it) that equals one of the `inputs` (as files) or,
-/// when `out_is_dir`, contains one of them: writing there could overwrite what was read.
+/// Whether `a` and `b` both exist and are one file (on Unix: the same device and inode,
+/// which also catches a hard link, whose path differs from the input's).
+fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+            return x.dev() == y.dev() && x.ino() == y.ino();
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = (a, b);
+    false
+}
+
+/// Refuses an output path (`flag` names it) that equals one of the `inputs` (as files: the
+/// same normalised path, or the same file by another name such as a hard link) or, when
+/// `out_is_dir`, contains one of them: writing there could overwrite what was read.
 pub fn check_out(
     flag: &str,
     out: &Path,
@@ -70,7 +86,7 @@ pub fn check_out(
     let o = normalise(out);
     for (name, input) in inputs {
         let i = normalise(input);
-        if i == o {
+        if i == o || same_file(out, input) {
             return Err(format!(
                 "{flag} {} would overwrite the input {name} {} (choose another output)",
                 out.display(),

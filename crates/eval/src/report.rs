@@ -248,9 +248,12 @@ impl Headroom {
 /// The [`Headroom`] of each scenario as a Markdown table (after a blank line).
 pub fn headroom_markdown<'a>(scenarios: impl IntoIterator<Item = &'a ScenarioReport>) -> String {
     let mut out = String::from(
-        "\nWhere the optimum's gain over the best constant comes from (mean per test episode, \
-         split by class of episode; an episode counts in the first class that fits it; \
-         episodes and share of the gain in brackets):\n\n\
+        "\nWhere the optimum's gain over the best constant comes from: each class's \
+         contribution to the mean gain over all test episodes (an episode counts in the \
+         first class that fits it; in brackets the class's episodes and its share of the \
+         gain, rounded). In the two infeasible classes the hard QP falls back to the slack \
+         QP at some step, with the optimum's poles (poles past the edge of feasibility) \
+         or with the constant's.\n\n\
          | Scenario | optimum's gain | deadlocks the optimum escapes | the optimum's poles make the hard QP infeasible | the constant's make it infeasible | other episodes |\n\
          |---|---|---|---|---|---|\n",
     );

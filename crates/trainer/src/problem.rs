@@ -544,6 +544,40 @@ pub fn problem(cfg: &Config) -> Result<Arc<dyn Problem>> {
     }
 }
 
+/// Why `x0` cannot start an episode among the obstacles `envs`, if it cannot: the filter
+/// and the validity bounds need `eta_0 = h - margin > 0` for every obstacle (the margin
+/// of [`Problem::h_and_margin`]). The reason reads after the name of the state's field
+/// (`--x0` on the command line): `starts inside obstacle #j (h = ... < 0)`, or, for a
+/// start outside the obstacle but not above its margin, `starts within the margin of
+/// obstacle #j (h = ... <= margin ...)`. Obstacles are numbered from 1.
+///
+/// # Errors
+/// Those of [`Problem::eta0`] and [`Problem::h_and_margin`] (a bad obstacle or state).
+pub fn start_refusal(
+    problem: &dyn Problem,
+    envs: &[Vec<f64>],
+    x0: &[f64],
+) -> Result<Option<String>> {
+    for (j, e) in envs.iter().enumerate() {
+        let eta0 = problem.eta0(j, e, x0)?;
+        if eta0[0] <= 0.0 {
+            let (h, margin) = problem.h_and_margin(j, e, x0)?;
+            let h_margin = problem.config().ecbf().h_margin;
+            return Ok(Some(if h < 0.0 {
+                format!("starts inside obstacle #{} (h = {} < 0)", j + 1, h_text(h))
+            } else {
+                format!(
+                    "starts within the margin of obstacle #{} (h = {} <= margin {})",
+                    j + 1,
+                    h_text(h),
+                    margin_text(margin, h_margin)
+                )
+            }));
+        }
+    }
+    Ok(None)
+}
+
 /// The margin `margin` of [`Problem::h_and_margin`] for a message: the number (in exponent form
 /// below `1e-4`), and where the rounding floor raised it above the configured `h_margin`,
 /// that too.
