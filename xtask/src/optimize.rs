@@ -40,7 +40,8 @@ pub struct OptimizeArgs {
     /// configs/table1.toml).
     #[arg(long)]
     protocol: Option<PathBuf>,
-    /// Output JSON file (one that exists needs `--force`).
+    /// Output JSON file (missing parent directories are created; one that exists needs
+    /// `--force`).
     #[arg(long)]
     out: PathBuf,
     /// Replace an existing `--out` file.

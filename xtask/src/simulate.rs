@@ -51,7 +51,8 @@ pub struct SimulateArgs {
     /// Use the training QP with slack instead of the hard test-time QP.
     #[arg(long)]
     slack: bool,
-    /// Output CSV file (one that exists needs `--force`).
+    /// Output CSV file (missing parent directories are created; one that exists needs
+    /// `--force`).
     #[arg(long)]
     out: PathBuf,
     /// Replace an existing `--out` file.
