@@ -1,5 +1,5 @@
 //! The argument handling of the eval examples (`convergence`, `stratified_constant`,
-//! `state_feedback`): every
+//! `state_feedback`, `side_choice`): every
 //! bad argument exits 2 with a message naming it, before any training or evaluation runs;
 //! `-h` prints the usage and exits 0.
 //!
@@ -223,11 +223,107 @@ fn state_feedback_reports_every_family_against_the_constant() {
 }
 
 #[test]
+fn side_choice_refuses_bad_arguments_by_name() {
+    let s = "side_choice";
+    refused(s, &[], "usage: side_choice CONFIG");
+    refused(s, &["/nonexistent/config.toml"], "/nonexistent/config.toml");
+    refused(
+        s,
+        &["CONFIG", "many"],
+        "TRAIN must be a non-negative integer, got \"many\"",
+    );
+    refused(
+        s,
+        &["CONFIG", "10", "-2"],
+        "GRID must be a non-negative integer, got \"-2\"",
+    );
+    refused(
+        s,
+        &["CONFIG", "1"],
+        "need 2 <= TRAIN <= 100000 and GRID >= 1 (got TRAIN = 1, GRID = 10)",
+    );
+    refused(s, &["CONFIG", "100001"], "(got TRAIN = 100001, GRID = 10)");
+    refused(s, &["CONFIG", "10", "0"], "(got TRAIN = 10, GRID = 0)");
+    refused(
+        s,
+        &["CONFIG", "10", "4097"],
+        "GRID^m must be at most 4096 (got GRID = 4097 and m = 1 obstacle(s))",
+    );
+    refused(
+        s,
+        &["CONFIG", "10", "2", "extra"],
+        "unexpected argument \"extra\"",
+    );
+    let two = two_obstacles();
+    refused(
+        s,
+        &[&two, "10", "65"],
+        "GRID^m must be at most 4096 (got GRID = 65 and m = 2 obstacle(s))",
+    );
+}
+
+fn two_obstacles() -> String {
+    format!(
+        "{}/../../configs/benchmark/two_obstacles.toml",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+/// The line of `stdout` that starts (after indentation) with `label`.
+fn line_of<'a>(stdout: &'a str, label: &str) -> &'a str {
+    stdout
+        .lines()
+        .find(|l| l.trim_start().starts_with(label))
+        .unwrap_or_else(|| panic!("no line {label:?} in {stdout}"))
+}
+
+#[test]
+fn side_choice_scores_the_constants_the_choice_and_the_oracle() {
+    let two = two_obstacles();
+    let out = run("side_choice", &[&two, "12", "3"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains(
+            "12 training episodes, 200 test episodes, 9 candidates (3 per obstacle, 2 obstacles)"
+        ),
+        "{stdout}"
+    );
+    // The grid of 3 values in [0.5, 200] is 0.5, 10 and 200; the equal constant is one
+    // of them on both obstacles, and it is its own reference.
+    let eq = line_of(&stdout, "equal constant [");
+    assert!(
+        ["[0.5, 0.5]", "[10.0, 10.0]", "[200.0, 200.0]"]
+            .iter()
+            .any(|c| eq.contains(c)),
+        "{eq}"
+    );
+    assert!(
+        eq.contains(
+            "+0.00 % vs equal constant, paired +0.000 +- 0.000, lower in   0, higher in   0"
+        ),
+        "{eq}"
+    );
+    // The hindsight oracle takes every episode's best candidate, so it is never above the
+    // equal constant and strictly below it somewhere.
+    let oracle = line_of(&stdout, "per-episode best candidate");
+    assert!(oracle.contains("higher in   0"), "{oracle}");
+    assert!(!oracle.contains("lower in   0,"), "{oracle}");
+    assert!(stdout.contains("leave-one-out on training"), "{stdout}");
+}
+
+#[test]
 fn help_prints_the_usage_and_exits_0() {
     for (name, usage) in [
         ("convergence", "CONFIG [ITERATIONS] [EVERY] [VAL]"),
         ("stratified_constant", "CONFIG [TRAIN] [BINS] [GRID]"),
         ("state_feedback", "CONFIG [TRAIN]"),
+        ("side_choice", "CONFIG [TRAIN] [GRID]"),
     ] {
         for flag in ["-h", "--help"] {
             // Help wins over every other argument, even a missing config.
