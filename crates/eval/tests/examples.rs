@@ -6,6 +6,11 @@
 //! `cargo test` builds the examples next to the test binaries (`target/<profile>/examples`),
 //! so these tests run the built programs.
 
+// The unit tests of the `side_choice` example's neighbour choice (an example's own tests
+// would need `test = true`, which stops `cargo test` from building it as a program).
+#[path = "../examples/common/neighbours.rs"]
+mod neighbours;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
