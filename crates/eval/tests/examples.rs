@@ -1,5 +1,5 @@
 //! The argument handling of the eval examples (`convergence`, `stratified_constant`,
-//! `state_feedback`, `side_choice`): every
+//! `state_feedback`, `side_choice`, `es_train`): every
 //! bad argument exits 2 with a message naming it, before any training or evaluation runs;
 //! `-h` prints the usage and exits 0.
 //!
@@ -323,12 +323,94 @@ fn side_choice_scores_the_constants_the_choice_and_the_oracle() {
 }
 
 #[test]
+fn es_train_refuses_bad_arguments_by_name() {
+    let s = "es_train";
+    refused(s, &[], "usage: es_train CONFIG");
+    refused(s, &["/nonexistent/config.toml"], "/nonexistent/config.toml");
+    refused(
+        s,
+        &["CONFIG", "x"],
+        "ITERATIONS must be a non-negative integer, got \"x\"",
+    );
+    refused(
+        s,
+        &["CONFIG", "5", "-1"],
+        "PAIRS must be a non-negative integer, got \"-1\"",
+    );
+    refused(
+        s,
+        &["CONFIG", "5", "0"],
+        "need ITERATIONS <= 100000 and 1 <= PAIRS <= 1000 (got ITERATIONS = 5, PAIRS = 0)",
+    );
+    refused(
+        s,
+        &["CONFIG", "100001"],
+        "(got ITERATIONS = 100001, PAIRS = 16)",
+    );
+    refused(
+        s,
+        &["CONFIG", "5", "1001"],
+        "(got ITERATIONS = 5, PAIRS = 1001)",
+    );
+    for bad in ["0", "-0.1", "nan", "inf", "big"] {
+        refused(
+            s,
+            &["CONFIG", "5", "2", bad],
+            &format!("SIGMA must be a finite number > 0, got \"{bad}\""),
+        );
+        refused(
+            s,
+            &["CONFIG", "5", "2", "0.1", bad],
+            &format!("LR must be a finite number > 0, got \"{bad}\""),
+        );
+    }
+    refused(
+        s,
+        &["CONFIG", "1", "1", "0.1", "0.1", "extra"],
+        "unexpected argument \"extra\"",
+    );
+}
+
+#[test]
+fn es_train_scores_the_net_against_the_constant_as_it_trains() {
+    let out = run("es_train", &["CONFIG", "2", "1"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("2 iterations of 30 episodes, 1 pairs, sigma 0.02, lr 0.01"),
+        "{stdout}"
+    );
+    // Scored before training and after each of the two iterations (every = 2 / 8 -> 1).
+    for k in ["iteration     0:", "iteration     1:", "iteration     2:"] {
+        assert_eq!(stdout.matches(k).count(), 1, "{k} in {stdout}");
+    }
+    assert_eq!(stdout.matches("lower in ").count(), 3, "{stdout}");
+    // The same numbers on one thread (the pairs are reduced in order).
+    let config = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../configs/benchmark/limits.toml"
+    );
+    let one = Command::new(example("es_train"))
+        .args([config, "2", "1"])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .expect("the example runs");
+    assert_eq!(String::from_utf8_lossy(&one.stdout), stdout);
+}
+
+#[test]
 fn help_prints_the_usage_and_exits_0() {
     for (name, usage) in [
         ("convergence", "CONFIG [ITERATIONS] [EVERY] [VAL]"),
         ("stratified_constant", "CONFIG [TRAIN] [BINS] [GRID]"),
         ("state_feedback", "CONFIG [TRAIN]"),
         ("side_choice", "CONFIG [TRAIN] [GRID]"),
+        ("es_train", "CONFIG [ITERATIONS] [PAIRS] [SIGMA] [LR]"),
     ] {
         for flag in ["-h", "--help"] {
             // Help wins over every other argument, even a missing config.
