@@ -22,12 +22,14 @@
 //!   hard QP) every `ITERATIONS / 8` iterations, against the best equal constant of a
 //!   10-value log grid in `[0.5, 200]` chosen on 600 training episodes (paired: mean +-
 //!   standard error, lower and higher). The test set only scores; nothing is selected on
-//!   it. Deadlocks (final distance to the goal above 0.5) and continuous-time violations
-//!   (`h < 0`, an error: exit 2) are counted.
+//!   it. Deadlocks (final distance to the goal above 0.5) are counted, and the constant's
+//!   continuous-time violations (`h < 0`). A test episode of the net that goes below
+//!   `h = 0` stops the run with an error (exit 2).
 //!
 //! `cargo run --release -p eval --example es_train -- CONFIG [ITERATIONS] [PAIRS] [SIGMA]
-//! [LR]` (defaults: `train.iterations`, 16, 0.02, 0.01). Deterministic, whatever the thread
-//! count. `-h` or `--help` prints the usage.
+//! [LR]` (defaults: `train.iterations`, 16, 0.02, 0.01; `ITERATIONS = 0` scores the initial
+//! net only; `SIGMA` in `[1e-8, 10]`, `LR` in `[1e-12, 1]`). Deterministic, whatever the
+//! thread count. `-h` or `--help` prints the usage.
 
 #[path = "common/cli.rs"]
 mod cli;
@@ -63,9 +65,16 @@ fn mean_loss(problem: &dyn Problem, net: &AlphaNet, episodes: &[Episode]) -> Res
     Ok(sum / episodes.len() as f64)
 }
 
+/// Key of this example's perturbations, so that no `eps_i` shares its generator with the
+/// net's initialisation (seeded by `train.seed` alone).
+const NOISE_STREAM: u64 = 0x6573_5f6e_6f69_7365;
+
 /// `eps_i` of iteration `k`.
 fn noise(seed: u64, k: usize, i: usize, n: usize) -> Vec<f64> {
-    let key = seed ^ ((k as u64) << 20) ^ (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    let key = (seed ^ NOISE_STREAM)
+        .wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        .wrapping_add((k as u64).wrapping_mul(0xbf58_476d_1ce4_e5b9))
+        .wrapping_add((i as u64 + 1).wrapping_mul(0x94d0_49bb_1331_11eb));
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(key);
     (0..n).map(|_| StandardNormal.sample(&mut rng)).collect()
 }
@@ -124,19 +133,21 @@ fn run() -> Result<(), BoxError> {
     if args.len() > 6 {
         return Err(format!("unexpected argument {:?}; {USAGE}", args[6]).into());
     }
-    let real = |k: usize, name: &str, default: f64| -> Result<f64, BoxError> {
+    let real = |k: usize, name: &str, default: f64, lo: f64, hi: f64| -> Result<f64, BoxError> {
         args.get(k).map_or(Ok(default), |s| {
             s.parse()
                 .ok()
-                .filter(|v: &f64| v.is_finite() && *v > 0.0)
-                .ok_or_else(|| format!("{name} must be a finite number > 0, got {s:?}").into())
+                .filter(|v: &f64| (lo..=hi).contains(v))
+                .ok_or_else(|| {
+                    format!("{name} must be a number in [{lo:e}, {hi}], got {s:?}").into()
+                })
         })
     };
     let cfg = trainer::Config::load(&path)?;
     let iterations = count(&args, 2, "ITERATIONS", cfg.train().iterations)?;
     let pairs = count(&args, 3, "PAIRS", 16)?;
-    let sigma = real(4, "SIGMA", 0.02)?;
-    let lr = real(5, "LR", 0.01)?;
+    let sigma = real(4, "SIGMA", 0.02, 1e-8, 10.0)?;
+    let lr = real(5, "LR", 0.01, 1e-12, 1.0)?;
     if iterations > 100_000 || !(1..=1000).contains(&pairs) {
         return Err(format!(
             "need ITERATIONS <= 100000 and 1 <= PAIRS <= 1000 (got ITERATIONS = {iterations}, PAIRS = {pairs})"
@@ -178,9 +189,10 @@ fn run() -> Result<(), BoxError> {
     let c_loss: Vec<f64> = constant.iter().map(|s| s.0).collect();
     let (c_mean, _) = mean_se(&c_loss);
     println!(
-        "{}: equal constant {v:.2} (on 600 training episodes): test {c_mean:.3}, deadlocks {}",
+        "{}: equal constant {v:.2} (on 600 training episodes): test {c_mean:.3}, deadlocks {}, violations {}",
         path.display(),
-        constant.iter().filter(|s| s.1).count()
+        constant.iter().filter(|s| s.1).count(),
+        constant.iter().filter(|s| s.2 < 0.0).count()
     );
 
     let mut net = TrainState::new(&cfg)?.net;

@@ -27,7 +27,11 @@
 //!   it can represent any side-choice rule that is smooth in the features at the scale of
 //!   the training set's spacing.
 //! * Also printed: the per-episode best candidate on the test set (a hindsight oracle, not
-//!   a method), and deadlocks (final distance to the goal above 0.5).
+//!   a method), deadlocks (final distance to the goal above 0.5), and continuous-time
+//!   violations (`h < 0`). With actuator limits a candidate whose hard QP is infeasible can
+//!   collide (the guarantee holds only on feasible steps); the header counts such scored
+//!   rollouts, and a printed choice (constant, learned or oracle) that collides in any test
+//!   episode makes the run fail (exit 2) after printing.
 //!
 //! The test set is the config's `eval.experiments` episodes of its evaluation seed (the
 //! set Table I and the benchmark score); it only scores. Paired differences are mean +-
@@ -36,8 +40,9 @@
 //! `cargo run --release -p eval --example side_choice -- CONFIG [TRAIN] [GRID]` (defaults
 //! 600 and 10). Deterministic (the seeds of the config). `-h` or `--help` prints the
 //! usage. For the two-obstacle benchmark scenario on two cores it takes about 10 s with the
-//! defaults, 45 s with 3000 training episodes and 5 minutes with 12000 (the episodes the
-//! benchmark's net trains on: 400 iterations of 30).
+//! defaults, 45 s with 3000 training episodes and 5 minutes with 12000 (as many as the
+//! benchmark's net trains on: 400 iterations of 30, of the same distribution).
+//! `TRAIN x GRID^m` is at most 5 million.
 
 #[path = "common/cli.rs"]
 mod cli;
@@ -65,6 +70,8 @@ const STREAM: u64 = 0x7374_7261;
 const MAX_FEATURES: usize = 6;
 /// Most candidates (`GRID^m`).
 const MAX_CANDIDATES: usize = 4096;
+/// Most training scores (`TRAIN x GRID^m`, 24 bytes each; 12000 x 100 takes 5 minutes).
+const MAX_SCORES: usize = 5_000_000;
 
 const USAGE: &str = "usage: side_choice CONFIG [TRAIN] [GRID]";
 
@@ -143,6 +150,12 @@ fn run() -> Result<(), BoxError> {
         .ok_or(format!(
             "GRID^m must be at most {MAX_CANDIDATES} (got GRID = {points} and m = {m} obstacle(s))"
         ))?;
+    if n_train.saturating_mul(n_cand) > MAX_SCORES {
+        return Err(format!(
+            "TRAIN x GRID^m must be at most {MAX_SCORES} (got TRAIN = {n_train}, {n_cand} candidates)"
+        )
+        .into());
+    }
     let grid = log_grid(0.5, 200.0, points);
     let candidates: Vec<Vec<f64>> = (0..n_cand)
         .map(|mut c| {
@@ -168,13 +181,9 @@ fn run() -> Result<(), BoxError> {
     let st = score(problem, &train, &candidates)?;
     let ss = score(problem, &test, &candidates)?;
     let rows: Vec<usize> = (0..train.len()).collect();
+    // With actuator limits a candidate whose hard QP is infeasible can collide; such
+    // rollouts are counted here, and a printed choice that collides fails the run (below).
     let unsafe_runs = st.iter().chain(&ss).flatten().filter(|s| s.2 < 0.0).count();
-    if unsafe_runs > 0 {
-        return Err(format!(
-            "{unsafe_runs} scored rollouts go below h = 0 in continuous time (a safety violation)"
-        )
-        .into());
-    }
     let fmt = |c: usize| {
         format!(
             "{:?}",
@@ -192,12 +201,13 @@ fn run() -> Result<(), BoxError> {
         (l, (dl, viol))
     };
     println!(
-        "{}: {} training episodes, {} test episodes, {} candidates ({} per obstacle, {m} obstacles)",
+        "{}: {} training episodes, {} test episodes, {} candidates ({} per obstacle, {m} obstacle(s)); {unsafe_runs} of the {} scored rollouts go below h = 0",
         path.display(),
         train.len(),
         test.len(),
         n_cand,
-        points
+        points,
+        n_cand * (train.len() + test.len())
     );
 
     let eq = best(&st, &rows, &diagonal);
@@ -207,7 +217,9 @@ fn run() -> Result<(), BoxError> {
     let oracle: Vec<usize> = (0..ss.len()).map(|i| best(&ss, &[i], &all)).collect();
     let (l_or, d_or) = test_of(&|i| oracle[i]);
     let (b, _) = mean_se(&l_eq);
+    let collided = std::cell::Cell::new(0);
     let line = |name: &str, l: &[f64], (dl, viol): (usize, usize)| {
+        collided.set(collided.get() + viol);
         let (mu, sd) = mean_se(l);
         let diffs: Vec<f64> = l.iter().zip(&l_eq).map(|(a, c)| a - c).collect();
         let (d, se) = mean_se(&diffs);
@@ -247,9 +259,11 @@ fn run() -> Result<(), BoxError> {
                 let mut s = subset.clone();
                 s.push(q);
                 let l = loo(&st, &ft, &s);
+                // Only neighbour counts that leave-one-out can fill.
                 let (k, v) = l
                     .iter()
                     .enumerate()
+                    .filter(|&(k, _)| KS[k] < ft.len())
                     .min_by(|a, b| a.1.total_cmp(b.1))
                     .map(|(k, v)| (k, *v))
                     .unwrap_or((0, f64::INFINITY));
@@ -294,5 +308,11 @@ fn run() -> Result<(), BoxError> {
         );
     }
     line("per-episode best candidate (hindsight oracle)", &l_or, d_or);
-    Ok(())
+    match collided.get() {
+        0 => Ok(()),
+        n => Err(format!(
+            "the printed choices go below h = 0 in continuous time in {n} test episode runs (a safety violation)"
+        )
+        .into()),
+    }
 }

@@ -262,6 +262,11 @@ fn side_choice_refuses_bad_arguments_by_name() {
     let two = two_obstacles();
     refused(
         s,
+        &[&two, "60000", "10"],
+        "TRAIN x GRID^m must be at most 5000000 (got TRAIN = 60000, 100 candidates)",
+    );
+    refused(
+        s,
         &[&two, "10", "65"],
         "GRID^m must be at most 4096 (got GRID = 65 and m = 2 obstacle(s))",
     );
@@ -295,7 +300,7 @@ fn side_choice_scores_the_constants_the_choice_and_the_oracle() {
     );
     assert!(
         stdout.contains(
-            "12 training episodes, 200 test episodes, 9 candidates (3 per obstacle, 2 obstacles)"
+            "12 training episodes, 200 test episodes, 9 candidates (3 per obstacle, 2 obstacle(s)); 0 of the 1908 scored rollouts go below h = 0"
         ),
         "{stdout}"
     );
@@ -320,6 +325,17 @@ fn side_choice_scores_the_constants_the_choice_and_the_oracle() {
     assert!(oracle.contains("higher in   0"), "{oracle}");
     assert!(!oracle.contains("lower in   0,"), "{oracle}");
     assert!(stdout.contains("leave-one-out on training"), "{stdout}");
+
+    // With actuator limits the largest grid value (200) makes the hard QP infeasible and
+    // collides in most episodes: counted, but not an error while no printed choice does.
+    let out = run("side_choice", &["CONFIG", "12", "3"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    assert!(
+        stdout.contains("3 candidates (3 per obstacle, 1 obstacle(s)); 211 of the 636 scored rollouts go below h = 0"),
+        "{stdout}"
+    );
+    assert_eq!(stdout.matches("violations 0").count(), 3, "{stdout}");
 }
 
 #[test]
@@ -352,16 +368,18 @@ fn es_train_refuses_bad_arguments_by_name() {
         &["CONFIG", "5", "1001"],
         "(got ITERATIONS = 5, PAIRS = 1001)",
     );
-    for bad in ["0", "-0.1", "nan", "inf", "big"] {
+    for bad in ["0", "-0.1", "nan", "inf", "big", "1e-9", "1e300"] {
         refused(
             s,
             &["CONFIG", "5", "2", bad],
-            &format!("SIGMA must be a finite number > 0, got \"{bad}\""),
+            &format!("SIGMA must be a number in [1e-8, 10], got \"{bad}\""),
         );
+    }
+    for bad in ["0", "-0.1", "nan", "inf", "big", "1e-13", "1.5"] {
         refused(
             s,
             &["CONFIG", "5", "2", "0.1", bad],
-            &format!("LR must be a finite number > 0, got \"{bad}\""),
+            &format!("LR must be a number in [1e-12, 1], got \"{bad}\""),
         );
     }
     refused(
