@@ -25,7 +25,6 @@
 mod cli;
 
 use cli::{BoxError, count};
-use std::path::PathBuf;
 
 use alphanet::AlphaNet;
 use eval::curve::validation_set;
@@ -58,14 +57,9 @@ fn mean_loss(problem: &dyn Problem, net: &AlphaNet, episodes: &[Episode]) -> Res
 }
 
 fn run() -> Result<(), BoxError> {
-    let args: Vec<String> = std::env::args().collect();
-    if cli::help(&args, USAGE) {
+    let Some((path, args)) = cli::config_args(std::env::args().collect(), USAGE, 4)? else {
         return Ok(());
-    }
-    let path = PathBuf::from(args.get(1).ok_or(USAGE)?);
-    if args.len() > 5 {
-        return Err(format!("unexpected argument {:?}; {USAGE}", args[5]).into());
-    }
+    };
     let base = trainer::Config::load(&path)?;
     let iterations = count(&args, 2, "ITERATIONS", base.train().iterations)?;
     let every = count(&args, 3, "EVERY", 25)?;

@@ -33,9 +33,11 @@
 
 #[path = "common/cli.rs"]
 mod cli;
+#[path = "common/stats.rs"]
+mod stats;
 
 use cli::{BoxError, count};
-use std::path::PathBuf;
+use stats::mean_se;
 
 use alphanet::{Adam, AdamConfig, AlphaNet, HeadTape};
 use eval::methods::{clamp_to_bounds, ours_poles, run_episode};
@@ -91,14 +93,6 @@ fn centred_ranks(xs: &[f64]) -> Vec<f64> {
     u
 }
 
-/// Mean and standard error of `xs`.
-fn mean_se(xs: &[f64]) -> (f64, f64) {
-    let n = xs.len() as f64;
-    let m = xs.iter().sum::<f64>() / n;
-    let var = xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    (m, (var / n).sqrt())
-}
-
 /// The poles of a method for one episode (a head tape to clamp with).
 type PolesOf<'a> = dyn Fn(&Episode, &mut HeadTape) -> Result<Vec<f64>, BoxError> + Sync + 'a;
 
@@ -125,14 +119,9 @@ fn main() {
 }
 
 fn run() -> Result<(), BoxError> {
-    let args: Vec<String> = std::env::args().collect();
-    if cli::help(&args, USAGE) {
+    let Some((path, args)) = cli::config_args(std::env::args().collect(), USAGE, 5)? else {
         return Ok(());
-    }
-    let path = PathBuf::from(args.get(1).ok_or(USAGE)?);
-    if args.len() > 6 {
-        return Err(format!("unexpected argument {:?}; {USAGE}", args[6]).into());
-    }
+    };
     let real = |k: usize, name: &str, default: f64, lo: f64, hi: f64| -> Result<f64, BoxError> {
         args.get(k).map_or(Ok(default), |s| {
             s.parse()

@@ -50,11 +50,13 @@ mod cli;
 mod features;
 #[path = "common/neighbours.rs"]
 mod neighbours;
+#[path = "common/stats.rs"]
+mod stats;
 
 use cli::{BoxError, count};
 use features::features;
 use neighbours::{KS, Scores, choices, loo, neighbours, standardise};
-use std::path::PathBuf;
+use stats::mean_se;
 
 use alphanet::HeadTape;
 use eval::methods::{clamp_to_bounds, run_episode};
@@ -110,27 +112,14 @@ fn best(scores: &Scores, rows: &[usize], among: &[usize]) -> usize {
         .unwrap_or(0)
 }
 
-/// Mean and standard error of `xs`.
-fn mean_se(xs: &[f64]) -> (f64, f64) {
-    let n = xs.len() as f64;
-    let m = xs.iter().sum::<f64>() / n;
-    let var = xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    (m, (var / n).sqrt())
-}
-
 fn main() {
     cli::exit_on_error(run);
 }
 
 fn run() -> Result<(), BoxError> {
-    let args: Vec<String> = std::env::args().collect();
-    if cli::help(&args, USAGE) {
+    let Some((path, args)) = cli::config_args(std::env::args().collect(), USAGE, 3)? else {
         return Ok(());
-    }
-    let path = PathBuf::from(args.get(1).ok_or(USAGE)?);
-    if args.len() > 4 {
-        return Err(format!("unexpected argument {:?}; {USAGE}", args[4]).into());
-    }
+    };
     let n_train = count(&args, 2, "TRAIN", 600)?;
     let points = count(&args, 3, "GRID", 10)?;
     if !(2..=100_000).contains(&n_train) || points == 0 {

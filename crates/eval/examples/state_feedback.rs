@@ -44,7 +44,6 @@
 mod cli;
 
 use cli::{BoxError, count};
-use std::path::PathBuf;
 
 use alphanet::HeadTape;
 use ecbf::dynamics::{Controller, DoubleIntegrator2D, System, lqr_feedback};
@@ -193,14 +192,9 @@ fn main() {
 }
 
 fn run() -> Result<(), BoxError> {
-    let args: Vec<String> = std::env::args().collect();
-    if cli::help(&args, USAGE) {
+    let Some((path, args)) = cli::config_args(std::env::args().collect(), USAGE, 2)? else {
         return Ok(());
-    }
-    let path = PathBuf::from(args.get(1).ok_or(USAGE)?);
-    if args.len() > 3 {
-        return Err(format!("unexpected argument {:?}; {USAGE}", args[3]).into());
-    }
+    };
     let n_train = count(&args, 2, "TRAIN", 300)?;
     if !(1..=100_000).contains(&n_train) {
         return Err(format!("TRAIN must be in 1..=100000, got {n_train}").into());

@@ -50,10 +50,12 @@
 mod cli;
 #[path = "common/features.rs"]
 mod features;
+#[path = "common/stats.rs"]
+mod stats;
 
 use cli::{BoxError, count};
 use features::features;
-use std::path::PathBuf;
+use stats::mean_se;
 
 use alphanet::HeadTape;
 use eval::methods::{clamp_to_bounds, run_episode};
@@ -120,14 +122,6 @@ fn best(scores: &Scores, rows: &[usize]) -> usize {
         .unwrap_or(0)
 }
 
-/// Mean and standard error of `xs`.
-fn mean_se(xs: &[f64]) -> (f64, f64) {
-    let n = xs.len() as f64;
-    let m = xs.iter().sum::<f64>() / n;
-    let var = xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    (m, (var / n).sqrt())
-}
-
 const USAGE: &str =
     "usage: stratified_constant CONFIG [TRAIN] [BINS] [GRID] [--effort W | --total-effort W]";
 
@@ -161,12 +155,9 @@ fn run() -> Result<(), BoxError> {
             ))?;
         effort.total = flag == "--total-effort";
     }
-    let path = PathBuf::from(args.get(1).ok_or(
-        "usage: stratified_constant CONFIG [TRAIN] [BINS] [GRID] [--effort W | --total-effort W]",
-    )?);
-    if args.len() > 5 {
-        return Err(format!("unexpected argument {:?}; {USAGE}", args[5]).into());
-    }
+    let Some((path, args)) = cli::config_args(args, USAGE, 4)? else {
+        return Ok(());
+    };
     let n_train = count(&args, 2, "TRAIN", 600)?;
     let bins = count(&args, 3, "BINS", 4)?;
     let points = count(&args, 4, "GRID", 24)?;

@@ -28,3 +28,22 @@ pub fn count(args: &[String], k: usize, name: &str, default: usize) -> Result<us
             .map_err(|e| format!("{name} must be a non-negative integer, got {s:?} ({e})").into())
     })
 }
+
+/// The command line `args` (program name first) of an example whose first argument is a
+/// config: `None` if `-h` or `--help` was asked for (the usage is printed), else the
+/// config's path and the arguments. A missing config is the usage as an error, and more
+/// than `max` arguments after the program name name the first extra one.
+pub fn config_args(
+    args: Vec<String>,
+    usage: &str,
+    max: usize,
+) -> Result<Option<(std::path::PathBuf, Vec<String>)>, BoxError> {
+    if help(&args, usage) {
+        return Ok(None);
+    }
+    let path = std::path::PathBuf::from(args.get(1).ok_or(usage)?);
+    if let Some(extra) = args.get(max + 1) {
+        return Err(format!("unexpected argument {extra:?}; {usage}").into());
+    }
+    Ok(Some((path, args)))
+}
