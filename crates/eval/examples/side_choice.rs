@@ -26,6 +26,13 @@
 //!   episodes only. A nonparametric estimate of the best candidate given the features:
 //!   it can represent any side-choice rule that is smooth in the features at the scale of
 //!   the training set's spacing.
+//! * **Choice net**: a regression of the candidates' losses. An MLP (hidden 64 x 64) maps
+//!   every usable standardised feature to a predicted `ln (L_c / L_equal)` per candidate
+//!   `c` (the loss relative to the equal constant's), trained by Adam on the squared error
+//!   over the first four fifths of the training episodes; the epoch (of 200) is chosen by
+//!   the relative loss of its choice on the last fifth. At test time it takes the
+//!   candidate with the least prediction. The parametric counterpart of the neighbour
+//!   choice.
 //! * Also printed: the per-episode best candidate on the test set (a hindsight oracle, not
 //!   a method), deadlocks (final distance to the goal above 0.5), and continuous-time
 //!   violations (`h < 0`). With actuator limits a candidate whose hard QP is infeasible can
@@ -44,6 +51,8 @@
 //! benchmark's net trains on: 400 iterations of 30, of the same distribution).
 //! `TRAIN x GRID^m` is at most 5 million.
 
+#[path = "common/choice_net.rs"]
+mod choice_net;
 #[path = "common/cli.rs"]
 mod cli;
 #[path = "common/features.rs"]
@@ -296,6 +305,25 @@ fn run() -> Result<(), BoxError> {
             100.0 * d / mean_se(&l_slot).0
         );
     }
+    // The choice net: a classifier over the candidates, on every usable feature.
+    let xin = |f: &Vec<f64>| usable.iter().map(|&q| f[q]).collect::<Vec<f64>>();
+    let xt: Vec<Vec<f64>> = ft.iter().map(xin).collect();
+    let (net, epoch) = choice_net::train(&xt, &st, eq, cfg.train().seed)?;
+    let mut ws = net.workspace();
+    let picks = fs
+        .iter()
+        .map(|f| Ok(choice_net::argmin(net.forward(&xin(f), &mut ws)?)))
+        .collect::<Result<Vec<usize>, BoxError>>()?;
+    let (l_cn, d_cn) = test_of(&|i| picks[i]);
+    line(
+        &format!(
+            "choice net ({} features, epoch {epoch} of {})",
+            usable.len(),
+            choice_net::EPOCHS
+        ),
+        &l_cn,
+        d_cn,
+    );
     line("per-episode best candidate (hindsight oracle)", &l_or, d_or);
     match collided.get() {
         0 => Ok(()),

@@ -8,6 +8,8 @@
 
 // The unit tests of the `side_choice` example's neighbour choice (an example's own tests
 // would need `test = true`, which stops `cargo test` from building it as a program).
+#[path = "../examples/common/choice_net.rs"]
+mod choice_net;
 #[path = "../examples/common/neighbours.rs"]
 mod neighbours;
 
@@ -325,17 +327,32 @@ fn side_choice_scores_the_constants_the_choice_and_the_oracle() {
     assert!(oracle.contains("higher in   0"), "{oracle}");
     assert!(!oracle.contains("lower in   0,"), "{oracle}");
     assert!(stdout.contains("leave-one-out on training"), "{stdout}");
+    assert!(
+        stdout.contains("  choice net (18 features, epoch "),
+        "{stdout}"
+    );
 
     // With actuator limits the largest grid value (200) makes the hard QP infeasible and
-    // collides in most episodes: counted, but not an error while no printed choice does.
+    // collides in most episodes: counted in the header. The constants and the oracle
+    // avoid it, but the choice net fitted on 12 episodes picks it for two test episodes,
+    // which collide: the run prints everything and then fails by name.
     let out = run("side_choice", &["CONFIG", "12", "3"]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stdout}");
     assert!(
         stdout.contains("3 candidates (3 per obstacle, 1 obstacle(s)); 211 of the 636 scored rollouts go below h = 0"),
         "{stdout}"
     );
     assert_eq!(stdout.matches("violations 0").count(), 3, "{stdout}");
+    assert!(
+        line_of(&stdout, "choice net (").contains("violations 2"),
+        "{stdout}"
+    );
+    assert!(
+        stderr.contains("the printed choices go below h = 0 in continuous time in 2 test episode runs (a safety violation)"),
+        "{stderr}"
+    );
 }
 
 #[test]
