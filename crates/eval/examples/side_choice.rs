@@ -305,25 +305,29 @@ fn run() -> Result<(), BoxError> {
             100.0 * d / mean_se(&l_slot).0
         );
     }
-    // The choice net: a classifier over the candidates, on every usable feature.
-    let xin = |f: &Vec<f64>| usable.iter().map(|&q| f[q]).collect::<Vec<f64>>();
-    let xt: Vec<Vec<f64>> = ft.iter().map(xin).collect();
-    let (net, epoch) = choice_net::train(&xt, &st, eq, cfg.train().seed)?;
-    let mut ws = net.workspace();
-    let picks = fs
-        .iter()
-        .map(|f| Ok(choice_net::argmin(net.forward(&xin(f), &mut ws)?)))
-        .collect::<Result<Vec<usize>, BoxError>>()?;
-    let (l_cn, d_cn) = test_of(&|i| picks[i]);
-    line(
-        &format!(
-            "choice net ({} features, epoch {epoch} of {})",
-            usable.len(),
-            choice_net::EPOCHS
-        ),
-        &l_cn,
-        d_cn,
-    );
+    // The choice net: a regression of the candidates' losses, on every usable feature.
+    if usable.is_empty() {
+        println!("  choice net: no feature differs between the training episodes (skipped)");
+    } else {
+        let xin = |f: &Vec<f64>| usable.iter().map(|&q| f[q]).collect::<Vec<f64>>();
+        let xt: Vec<Vec<f64>> = ft.iter().map(xin).collect();
+        let (net, epoch) = choice_net::train(&xt, &st, eq, cfg.train().seed)?;
+        let mut ws = net.workspace();
+        let picks = fs
+            .iter()
+            .map(|f| Ok(choice_net::argmin(net.forward(&xin(f), &mut ws)?)))
+            .collect::<Result<Vec<usize>, BoxError>>()?;
+        let (l_cn, d_cn) = test_of(&|i| picks[i]);
+        line(
+            &format!(
+                "choice net ({} features, epoch {epoch} of {})",
+                usable.len(),
+                choice_net::EPOCHS
+            ),
+            &l_cn,
+            d_cn,
+        );
+    }
     line("per-episode best candidate (hindsight oracle)", &l_or, d_or);
     match collided.get() {
         0 => Ok(()),
