@@ -33,6 +33,8 @@
 
 #[path = "common/cli.rs"]
 mod cli;
+#[path = "common/es.rs"]
+mod es;
 #[path = "common/stats.rs"]
 mod stats;
 
@@ -79,18 +81,6 @@ fn noise(seed: u64, k: usize, i: usize, n: usize) -> Vec<f64> {
         .wrapping_add((i as u64 + 1).wrapping_mul(0x94d0_49bb_1331_11eb));
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(key);
     (0..n).map(|_| StandardNormal.sample(&mut rng)).collect()
-}
-
-/// Centred ranks of `xs` in `[-0.5, 0.5]` (ties broken by index).
-fn centred_ranks(xs: &[f64]) -> Vec<f64> {
-    let mut idx: Vec<usize> = (0..xs.len()).collect();
-    idx.sort_by(|&a, &b| xs[a].total_cmp(&xs[b]).then(a.cmp(&b)));
-    let mut u = vec![0.0; xs.len()];
-    let d = (xs.len().max(2) - 1) as f64;
-    for (rank, &i) in idx.iter().enumerate() {
-        u[i] = rank as f64 / d - 0.5;
-    }
-    u
 }
 
 /// The poles of a method for one episode (a head tape to clamp with).
@@ -242,15 +232,7 @@ fn run() -> Result<(), BoxError> {
                 Ok((side(1.0)?, side(-1.0)?))
             })
             .collect::<Result<_, _>>()?;
-        let flat: Vec<f64> = losses.iter().flat_map(|&(a, b)| [a, b]).collect();
-        let u = centred_ranks(&flat);
-        let mut g = vec![0.0; n];
-        for i in 0..pairs {
-            let w = (u[2 * i] - u[2 * i + 1]) / (2.0 * pairs as f64 * sigma);
-            for (gj, e) in g.iter_mut().zip(noise(seed, k, i, n)) {
-                *gj += w * e;
-            }
-        }
+        let g = es::direction(&losses, sigma, n, |i| noise(seed, k, i, n));
         adam.step(net.params_mut(), &g)?;
         if (k + 1) % every == 0 || k + 1 == iterations {
             report(k + 1, &net)?;

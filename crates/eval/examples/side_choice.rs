@@ -44,8 +44,9 @@
 //! set Table I and the benchmark score); it only scores. Paired differences are mean +-
 //! standard error over the test episodes, with how many are lower and higher.
 //!
-//! `cargo run --release -p eval --example side_choice -- CONFIG [TRAIN] [GRID]` (defaults
-//! 600 and 10). Deterministic (the seeds of the config). `-h` or `--help` prints the
+//! `cargo run --release -p eval --example side_choice -- CONFIG [TRAIN] [GRID] [CHOICES]`
+//! (defaults 600, 10 and `all`; `CHOICES` is `all`, `neighbours` or `net`: which learned
+//! choices to fit, since the neighbour choice's leave-one-out grows with `TRAIN^2`). Deterministic (the seeds of the config). `-h` or `--help` prints the
 //! usage. For the two-obstacle benchmark scenario on two cores it takes about 10 s with the
 //! defaults, 45 s with 3000 training episodes and 5 minutes with 12000 (as many as the
 //! benchmark's net trains on: 400 iterations of 30, of the same distribution).
@@ -84,7 +85,7 @@ const MAX_CANDIDATES: usize = 4096;
 /// Most training scores (`TRAIN x GRID^m`, 24 bytes each; 12000 x 100 takes 5 minutes).
 const MAX_SCORES: usize = 5_000_000;
 
-const USAGE: &str = "usage: side_choice CONFIG [TRAIN] [GRID]";
+const USAGE: &str = "usage: side_choice CONFIG [TRAIN] [GRID] [CHOICES]";
 
 fn score(
     problem: &dyn trainer::problem::Problem,
@@ -126,7 +127,7 @@ fn main() {
 }
 
 fn run() -> Result<(), BoxError> {
-    let Some((path, args)) = cli::config_args(std::env::args().collect(), USAGE, 3)? else {
+    let Some((path, args)) = cli::config_args(std::env::args().collect(), USAGE, 4)? else {
         return Ok(());
     };
     let n_train = count(&args, 2, "TRAIN", 600)?;
@@ -137,6 +138,14 @@ fn run() -> Result<(), BoxError> {
         )
         .into());
     }
+    let (fit_neighbours, fit_net) = match args.get(4).map_or("all", String::as_str) {
+        "all" => (true, true),
+        "neighbours" => (true, false),
+        "net" => (false, true),
+        other => {
+            return Err(format!("CHOICES must be all, neighbours or net, got {other:?}").into());
+        }
+    };
     let cfg = trainer::Config::load(&path)?;
     let problem = trainer::problem::problem(&cfg)?;
     let problem = &*problem;
@@ -176,6 +185,11 @@ fn run() -> Result<(), BoxError> {
     if train.iter().chain(&test).any(|ep| ep.envs.len() != m) {
         return Err("every episode must have the config's obstacle count".into());
     }
+    eprintln!(
+        "scoring {} training and {} test episodes at {n_cand} candidates",
+        train.len(),
+        test.len()
+    );
     let st = score(problem, &train, &candidates)?;
     let ss = score(problem, &test, &candidates)?;
     let rows: Vec<usize> = (0..train.len()).collect();
@@ -244,73 +258,76 @@ fn run() -> Result<(), BoxError> {
         .filter(|&q| ft.iter().any(|f| f[q] != ft[0][q]))
         .collect();
     let slot_train = st.iter().map(|row| row[slot].0).sum::<f64>() / st.len() as f64;
-    println!(
-        "  leave-one-out on training (per-slot constant {slot_train:.3} there): greedy feature selection"
-    );
-    let mut subset: Vec<usize> = Vec::new();
-    let (mut best_loo, mut best_k) = (slot_train, 0);
-    while subset.len() < MAX_FEATURES {
-        let trial = usable
-            .iter()
-            .filter(|q| !subset.contains(q))
-            .map(|&q| {
-                let mut s = subset.clone();
-                s.push(q);
-                let l = loo(&st, &ft, &s);
-                // Only neighbour counts that leave-one-out can fill.
-                let (k, v) = l
-                    .iter()
-                    .enumerate()
-                    .filter(|&(k, _)| KS[k] < ft.len())
-                    .min_by(|a, b| a.1.total_cmp(b.1))
-                    .map(|(k, v)| (k, *v))
-                    .unwrap_or((0, f64::INFINITY));
-                (v, q, k)
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0));
-        let Some((v, q, k)) = trial else { break };
-        if v >= best_loo {
-            break;
+    if fit_neighbours {
+        println!(
+            "  leave-one-out on training (per-slot constant {slot_train:.3} there): greedy feature selection"
+        );
+        let mut subset: Vec<usize> = Vec::new();
+        let (mut best_loo, mut best_k) = (slot_train, 0);
+        while subset.len() < MAX_FEATURES {
+            let trial = usable
+                .iter()
+                .filter(|q| !subset.contains(q))
+                .map(|&q| {
+                    let mut s = subset.clone();
+                    s.push(q);
+                    let l = loo(&st, &ft, &s);
+                    // Only neighbour counts that leave-one-out can fill.
+                    let (k, v) = l
+                        .iter()
+                        .enumerate()
+                        .filter(|&(k, _)| KS[k] < ft.len())
+                        .min_by(|a, b| a.1.total_cmp(b.1))
+                        .map(|(k, v)| (k, *v))
+                        .unwrap_or((0, f64::INFINITY));
+                    (v, q, k)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            let Some((v, q, k)) = trial else { break };
+            if v >= best_loo {
+                break;
+            }
+            subset.push(q);
+            best_loo = v;
+            best_k = k;
+            println!(
+                "    + {:<24} K = {:2}: leave-one-out {v:.3}",
+                names[q], KS[k]
+            );
         }
-        subset.push(q);
-        best_loo = v;
-        best_k = k;
-        println!(
-            "    + {:<24} K = {:2}: leave-one-out {v:.3}",
-            names[q], KS[k]
-        );
-    }
-    if subset.is_empty() {
-        println!("    no feature lowers the leave-one-out loss below the per-slot constant");
-    } else {
-        let k = KS[best_k];
-        let picks: Vec<usize> = fs
-            .par_iter()
-            .map(|f| {
-                let nb = neighbours(&ft, f, &subset, k, None);
-                choices(&st, &nb, &[k])[0]
-            })
-            .collect();
-        let (l_nn, d_nn) = test_of(&|i| picks[i]);
-        line(
-            &format!("learned choice ({} features, K = {k})", subset.len()),
-            &l_nn,
-            d_nn,
-        );
-        let diffs: Vec<f64> = l_nn.iter().zip(&l_slot).map(|(a, c)| a - c).collect();
-        let (d, se) = mean_se(&diffs);
-        println!(
-            "  {:<44} paired {d:+.3} +- {se:.3} ({:+.2} %)",
-            "learned choice against the per-slot constant:",
-            100.0 * d / mean_se(&l_slot).0
-        );
+        if subset.is_empty() {
+            println!("    no feature lowers the leave-one-out loss below the per-slot constant");
+        } else {
+            let k = KS[best_k];
+            let picks: Vec<usize> = fs
+                .par_iter()
+                .map(|f| {
+                    let nb = neighbours(&ft, f, &subset, k, None);
+                    choices(&st, &nb, &[k])[0]
+                })
+                .collect();
+            let (l_nn, d_nn) = test_of(&|i| picks[i]);
+            line(
+                &format!("learned choice ({} features, K = {k})", subset.len()),
+                &l_nn,
+                d_nn,
+            );
+            let diffs: Vec<f64> = l_nn.iter().zip(&l_slot).map(|(a, c)| a - c).collect();
+            let (d, se) = mean_se(&diffs);
+            println!(
+                "  {:<44} paired {d:+.3} +- {se:.3} ({:+.2} %)",
+                "learned choice against the per-slot constant:",
+                100.0 * d / mean_se(&l_slot).0
+            );
+        }
     }
     // The choice net: a regression of the candidates' losses, on every usable feature.
-    if usable.is_empty() {
+    if fit_net && usable.is_empty() {
         println!("  choice net: no feature differs between the training episodes (skipped)");
-    } else {
+    } else if fit_net {
         let xin = |f: &Vec<f64>| usable.iter().map(|&q| f[q]).collect::<Vec<f64>>();
         let xt: Vec<Vec<f64>> = ft.iter().map(xin).collect();
+        eprintln!("training the choice net on {} episodes", xt.len());
         let (net, epoch) = choice_net::train(&xt, &st, eq, cfg.train().seed)?;
         let mut ws = net.workspace();
         let picks = fs

@@ -6,10 +6,13 @@
 //! `cargo test` builds the examples next to the test binaries (`target/<profile>/examples`),
 //! so these tests run the built programs.
 
-// The unit tests of the `side_choice` example's neighbour choice (an example's own tests
-// would need `test = true`, which stops `cargo test` from building it as a program).
+// The unit tests of the examples' shared modules: `side_choice`'s choice net and
+// neighbour choice, `es_train`'s search direction (an example's own tests would need
+// `test = true`, which stops `cargo test` from building it as a program).
 #[path = "../examples/common/choice_net.rs"]
 mod choice_net;
+#[path = "../examples/common/es.rs"]
+mod es;
 #[path = "../examples/common/neighbours.rs"]
 mod neighbours;
 
@@ -258,7 +261,12 @@ fn side_choice_refuses_bad_arguments_by_name() {
     );
     refused(
         s,
-        &["CONFIG", "10", "2", "extra"],
+        &["CONFIG", "10", "2", "both"],
+        "CHOICES must be all, neighbours or net, got \"both\"",
+    );
+    refused(
+        s,
+        &["CONFIG", "10", "2", "net", "extra"],
         "unexpected argument \"extra\"",
     );
     let two = two_obstacles();
@@ -331,6 +339,37 @@ fn side_choice_scores_the_constants_the_choice_and_the_oracle() {
         stdout.contains("  choice net (18 features, epoch "),
         "{stdout}"
     );
+
+    // CHOICES fits one of the learned choices only; the rest is the same.
+    for (choices, has, lacks) in [
+        (
+            "net",
+            "  choice net (18 features",
+            "leave-one-out on training",
+        ),
+        ("neighbours", "leave-one-out on training", "choice net"),
+    ] {
+        let one = run("side_choice", &[&two, "12", "3", choices]);
+        let one = String::from_utf8_lossy(&one.stdout);
+        assert!(
+            one.contains(has) && !one.contains(lacks),
+            "{choices}: {one}"
+        );
+        for label in [
+            "equal constant [",
+            "per-slot constant [",
+            "per-episode best",
+        ] {
+            assert_eq!(line_of(&one, label), line_of(&stdout, label), "{choices}");
+        }
+        if choices == "net" {
+            assert_eq!(
+                line_of(&one, "choice net ("),
+                line_of(&stdout, "choice net ("),
+                "the choice net does not depend on the neighbour choice"
+            );
+        }
+    }
 
     // With actuator limits the largest grid value (200) makes the hard QP infeasible and
     // collides in most episodes: counted in the header. The constants and the oracle
@@ -444,7 +483,7 @@ fn help_prints_the_usage_and_exits_0() {
         ("convergence", "CONFIG [ITERATIONS] [EVERY] [VAL]"),
         ("stratified_constant", "CONFIG [TRAIN] [BINS] [GRID]"),
         ("state_feedback", "CONFIG [TRAIN]"),
-        ("side_choice", "CONFIG [TRAIN] [GRID]"),
+        ("side_choice", "CONFIG [TRAIN] [GRID] [CHOICES]"),
         ("es_train", "CONFIG [ITERATIONS] [PAIRS] [SIGMA] [LR]"),
     ] {
         for flag in ["-h", "--help"] {
