@@ -146,13 +146,13 @@ proptest! {
         prop_assert!(rel_close(s.s_min, s_min, 1e-12), "{s:?} vs {s_min}");
     }
 
-    /// `b_s` is the global minimum of `psi` over `(0, dt]` (dense grid, orders 1..4) and is
-    /// attained at `s_min`.
+    /// `b_s` is the global minimum of `psi` over `(0, dt]` (dense grid; orders 1..4 by the
+    /// closed forms, 5..8 = `MAX_ORDER` by root isolation) and is attained at `s_min`.
     #[test]
     fn b_s_is_the_minimum_of_psi(
-        r in 1usize..=4,
+        r in 1usize..=ecbf::MAX_ORDER,
         h in 1e-3f64..5.0,
-        g in prop::collection::vec(-20.0f64..20.0, 3),
+        g in prop::collection::vec(-20.0f64..20.0, ecbf::MAX_ORDER - 1),
         log_dt in -3.0f64..1.0,
     ) {
         let dt = 10f64.powf(log_dt);
@@ -160,7 +160,11 @@ proptest! {
             1 => row_r::<2>(h, &g, dt),
             2 => row_r::<4>(h, &g, dt),
             3 => row_r::<6>(h, &g, dt),
-            _ => row_r::<8>(h, &g, dt),
+            4 => row_r::<8>(h, &g, dt),
+            5 => row_r::<10>(h, &g, dt),
+            6 => row_r::<12>(h, &g, dt),
+            7 => row_r::<14>(h, &g, dt),
+            _ => row_r::<16>(h, &g, dt),
         };
         prop_assert!(s.s_min > 0.0 && s.s_min <= dt);
         let at = psi(r, h, &g, dt, s.s_min);
@@ -170,9 +174,10 @@ proptest! {
         for i in 1..=n {
             let t = dt * i as f64 / n as f64;
             let v = psi(r, h, &g, dt, t);
-            // Scale of the terms of psi at t.
+            // Scale of the terms of psi = r! P / s^r at t.
             let terms = (1..r).fold(h, |acc, j| acc + g[j - 1].abs() * t.powi(j as i32));
-            let scale = terms / t.powi(r as i32);
+            let fact = (1..=r).product::<usize>() as f64;
+            let scale = fact * terms / t.powi(r as i32);
             prop_assert!(v >= s.b - 1e-11 * (1.0 + scale), "psi({t}) = {v} < b_s {}", s.b);
             grid_min = grid_min.min(v);
         }
