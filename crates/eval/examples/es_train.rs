@@ -19,7 +19,8 @@
 //! * The net starts where the gradient-trained one does (`train.seed`, the config's init
 //!   and input normalisation).
 //! * Scored on the config's test set (`eval.experiments` episodes of its evaluation seed,
-//!   hard QP) every `ITERATIONS / 8` iterations, against the best equal constant of a
+//!   hard QP) before training, every `max(1, ITERATIONS / 8)` iterations and after the
+//!   last, against the best equal constant of a
 //!   10-value log grid in `[0.5, 200]` chosen on 600 training episodes (paired: mean +-
 //!   standard error, lower and higher). The test set only scores; nothing is selected on
 //!   it. Deadlocks (final distance to the goal above 0.5) are counted, and the constant's

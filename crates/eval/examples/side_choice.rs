@@ -45,8 +45,10 @@
 //! standard error over the test episodes, with how many are lower and higher.
 //!
 //! `cargo run --release -p eval --example side_choice -- CONFIG [TRAIN] [GRID] [CHOICES]`
-//! (defaults 600, 10 and `all`; `CHOICES` is `all`, `neighbours` or `net`: which learned
-//! choices to fit, since the neighbour choice's leave-one-out grows with `TRAIN^2`). Deterministic (the seeds of the config). `-h` or `--help` prints the
+//! (defaults 600, 10 and `all`). `CHOICES` is `all`, `neighbours` or `net`: which learned
+//! choices to fit (the neighbour choice's leave-one-out grows with `TRAIN^2`).
+//! `2 <= TRAIN <= 100000`, `GRID >= 1`, `GRID^m <= 4096`. Results go to stdout, progress
+//! to stderr. Deterministic (the seeds of the config). `-h` or `--help` prints the
 //! usage. For the two-obstacle benchmark scenario on two cores it takes about 10 s with the
 //! defaults, 45 s with 3000 training episodes and 5 minutes with 12000 (as many as the
 //! benchmark's net trains on: 400 iterations of 30, of the same distribution).
@@ -236,7 +238,7 @@ fn run() -> Result<(), BoxError> {
         let diffs: Vec<f64> = l.iter().zip(&l_eq).map(|(a, c)| a - c).collect();
         let (d, se) = mean_se(&diffs);
         println!(
-            "  {name:<44} test {mu:9.3} (sd {:8.3})  {:+6.2} % vs equal constant, paired {d:+.3} +- {se:.3}, lower in {:3}, higher in {:3}; deadlocks {dl}, violations {viol}",
+            "  {name:<46} test {mu:9.3} (sd {:8.3})  {:+6.2} % vs equal constant, paired {d:+.3} +- {se:.3}, lower in {:3}, higher in {:3}; deadlocks {dl}, violations {viol}",
             sd * (l.len() as f64).sqrt(),
             100.0 * d / b,
             diffs.iter().filter(|&&d| d < 0.0).count(),
@@ -308,14 +310,18 @@ fn run() -> Result<(), BoxError> {
                 .collect();
             let (l_nn, d_nn) = test_of(&|i| picks[i]);
             line(
-                &format!("learned choice ({} features, K = {k})", subset.len()),
+                &format!(
+                    "learned choice ({} feature{}, K = {k})",
+                    subset.len(),
+                    if subset.len() == 1 { "" } else { "s" }
+                ),
                 &l_nn,
                 d_nn,
             );
             let diffs: Vec<f64> = l_nn.iter().zip(&l_slot).map(|(a, c)| a - c).collect();
             let (d, se) = mean_se(&diffs);
             println!(
-                "  {:<44} paired {d:+.3} +- {se:.3} ({:+.2} %)",
+                "  {:<46} paired {d:+.3} +- {se:.3} ({:+.2} %)",
                 "learned choice against the per-slot constant:",
                 100.0 * d / mean_se(&l_slot).0
             );

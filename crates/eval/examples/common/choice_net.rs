@@ -49,7 +49,8 @@ pub fn log_loss_grad(z: &[f64], r: &[f64], z_bar: &mut [f64]) -> f64 {
 }
 
 /// The trained net and the epoch kept (by the mean relative loss of its argmin choice on
-/// the last fifth of the training episodes, which it does not fit; 0 is the initial net).
+/// the last fifth of the training episodes, at least one of them, which it does not fit;
+/// 0 is the initial net).
 ///
 /// `x[i]` are episode `i`'s inputs, `scores[i]` its losses, `reference` the candidate the
 /// losses are taken relative to.
@@ -69,7 +70,10 @@ pub fn train(
             row.iter().map(|s| s.0.max(1e-12) / base).collect()
         })
         .collect();
-    let n_fit = n - n / 5;
+    // At least one validation episode (with two or more), so the epoch is always chosen
+    // on episodes the net does not fit.
+    let n_val = if n >= 2 { (n / 5).max(1) } else { 0 };
+    let n_fit = n - n_val;
     let (fit, val): (Vec<usize>, Vec<usize>) = ((0..n_fit).collect(), (n_fit..n).collect());
     let config = MlpConfig {
         hidden: HIDDEN.to_vec(),
