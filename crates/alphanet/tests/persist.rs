@@ -435,7 +435,7 @@ fn unknown_versions_are_reported_with_the_version_found() {
 fn envelope_fields_are_checked() {
     let d = dir("fields");
     let path = d.join("model.json");
-    let cases: [(&str, Edit); 4] = [
+    let cases: [(&str, Edit); 7] = [
         ("missing field `checksum`", |v| {
             v.as_object_mut().unwrap().remove("checksum");
         }),
@@ -446,6 +446,23 @@ fn envelope_fields_are_checked() {
         ("is not of the form \"fnv1a64:\" and 16 hex digits", |v| {
             v["checksum"] = "crc32:1234".into();
         }),
+        // The right prefix with hex digits of the wrong length, and 16 characters that
+        // are not all hex digits: malformed, not a checksum mismatch.
+        (
+            "checksum \"fnv1a64:0123456789abcdef0\" is not of the form",
+            |v| {
+                v["checksum"] = "fnv1a64:0123456789abcdef0".into();
+            },
+        ),
+        ("checksum \"fnv1a64:0123\" is not of the form", |v| {
+            v["checksum"] = "fnv1a64:0123".into();
+        }),
+        (
+            "checksum \"fnv1a64:0123456789abcdeg\" is not of the form",
+            |v| {
+                v["checksum"] = "fnv1a64:0123456789abcdeg".into();
+            },
+        ),
     ];
     for (detail, edit) in cases {
         small_net().save_json(&path).unwrap();
