@@ -10,8 +10,8 @@ mod common;
 use common::{arr, close, fd_step};
 use dynamics::IntegratorChain;
 use ecbf::{
-    Ellipse, Lie, lie, lie_vjp_theta, lie_vjp_x, sequential_poles, v, v_dot, validity_bound,
-    validity_bound_vjp,
+    Ellipse, Lie, MAX_ORDER, lie, lie_vjp_theta, lie_vjp_x, sequential_poles, v, v_dot,
+    validity_bound, validity_bound_vjp,
 };
 use proptest::prelude::*;
 
@@ -239,4 +239,74 @@ fn bound_gradient<const N: usize>(
         }
     }
     Ok(())
+}
+
+/// Coefficients of `prod_{j <= i} (s + p_j)`, lowest power first: the expanded form of
+/// `v_i = sum_k c_k h^(k)` (an independent reference for the nested recursion).
+fn expanded(p: &[f64]) -> Vec<f64> {
+    let mut c = vec![1.0];
+    for &pj in p {
+        let mut next = vec![0.0; c.len() + 1];
+        for (k, ck) in c.iter().enumerate() {
+            next[k] += pj * ck;
+            next[k + 1] += ck;
+        }
+        c = next;
+    }
+    c
+}
+
+/// The recursion at the largest admitted order, where its levels fill the whole table:
+/// every `v_i`, `i = 0..=MAX_ORDER`, equals its expanded polynomial exactly (integer poles
+/// and dyadic derivatives keep every operation exact).
+#[test]
+fn v_at_max_order_matches_the_expanded_polynomial() {
+    let derivs: Vec<f64> = (0..=MAX_ORDER).map(|k| (-0.5f64).powi(k as i32)).collect();
+    let p: Vec<f64> = (1..=MAX_ORDER).map(|j| j as f64).collect();
+    for i in 0..=MAX_ORDER {
+        let c = expanded(&p[..i]);
+        let want: f64 = c.iter().zip(&derivs).map(|(ck, hk)| ck * hk).sum();
+        assert_eq!(v(i, &derivs, &p).unwrap(), want, "v_{i}");
+    }
+    // v_(r-1)' with the derivatives one further.
+    let c = expanded(&p[..MAX_ORDER - 1]);
+    let want: f64 = c.iter().zip(&derivs[1..]).map(|(ck, hk)| ck * hk).sum();
+    assert_eq!(v_dot(MAX_ORDER - 1, &derivs, &p).unwrap(), want);
+}
+
+/// Every bound of an order-`MAX_ORDER` start and its VJP against central finite
+/// differences: the backward recursion through all `MAX_ORDER - 1` levels.
+#[test]
+fn bounds_and_their_vjp_at_max_order() {
+    let r = MAX_ORDER;
+    // Approaching (h' < 0) at a moderate curvature: with offsets 2 above the bounds, every
+    // bound but the last binds and stays below 2.2 (larger higher derivatives or smaller
+    // offsets make the bounds grow factorially with the level).
+    let mut eta0 = vec![0.0; r];
+    eta0[..3].copy_from_slice(&[1.0, -0.5, 0.1]);
+    let (p, b) = sequential_poles(&eta0, EPS, |_, b| b + 2.0).unwrap();
+    let p = p[..r].to_vec();
+    for i in 1..r {
+        assert!(b[i - 1] > EPS, "b_{i} = {} should bind", b[i - 1]);
+    }
+    assert_eq!(b[r - 1], EPS);
+    for i in 1..=r {
+        let mut eta_bar = vec![0.0; r];
+        let mut p_bar = vec![0.0; r];
+        validity_bound_vjp(i, &eta0, &p, EPS, 1.0, &mut eta_bar, &mut p_bar).unwrap();
+        for k in 0..r {
+            let g = fd(|e| validity_bound(i, e, &p, EPS).unwrap(), &eta0, k);
+            assert!(
+                close(eta_bar[k], g, 1e-6),
+                "i {i} eta[{k}]: {} vs {g}",
+                eta_bar[k]
+            );
+            let g = fd(|q| validity_bound(i, &eta0, q, EPS).unwrap(), &p, k);
+            assert!(
+                close(p_bar[k], g, 1e-6),
+                "i {i} p[{k}]: {} vs {g}",
+                p_bar[k]
+            );
+        }
+    }
 }
