@@ -337,3 +337,63 @@ fn rank_deficient_order_is_by_force_not_by_multiplier() {
     assert_eq!(grads.dg(), &[0.0, 0.0, -0.5, -0.25]);
     assert_eq!(grads.dq(), &[0.0, -0.5]);
 }
+
+#[test]
+fn dependent_row_of_two_others_gets_the_reduced_qps_gradient() {
+    // n = 3: rows c0 = (1, 0, 0.5), c1 = (0, 1, 0.5) and c2 = 2 c0 + 1.5 c1 all hold at
+    // z* = 0 (h = 0), with q = -G^T (0.2, 0.3, 0.02) and a non-diagonal P. The active rows
+    // leave one free direction (d_z != 0). c2 has the least force and is dropped; its
+    // multiplier moves onto c0 and c1 with x = (2, 1.5), through a 2 x 2 triangular solve
+    // with a non-unit diagonal. The gradient is that of the QP without c2, whose
+    // multipliers are (0.2 + 2 * 0.02, 0.3 + 1.5 * 0.02) = (0.24, 0.33).
+    //
+    // That is a convention, not a one-sided derivative of this QP in every datum: moving
+    // c0 alone keeps z* = 0 (c1 and c2 then carry -q = 0.15 c1 + 0.12 c2), so the
+    // derivatives in c0 are 0, while the reduced QP's are not.
+    let p = [2.0, 0.5, 0.0, 0.5, 1.0, 0.2, 0.0, 0.2, 1.5];
+    let g = [1.0, 0.0, 0.5, 0.0, 1.0, 0.5, 2.0, 1.5, 1.75];
+    let q = [-0.24, -0.33, -0.285];
+    let qp = Qp::new(&p, &q, &g, &[0.0; 3]);
+    let split = DenseSolution::from_primal_dual(
+        &qp.view(),
+        &[0.0; 3],
+        &[0.2, 0.3, 0.02],
+        &[],
+        &Settings::default(),
+    )
+    .unwrap();
+    assert_eq!(split.active(), &[0, 1, 2]);
+    let reduced = Qp::new(&p, &q, &g[..6], &[0.0; 2]);
+    let rsol = solve(&reduced).unwrap();
+    assert_eq!(rsol.active(), &[0, 1]);
+    assert!((rsol.lambda()[0] - 0.24).abs() < 1e-12 && (rsol.lambda()[1] - 0.33).abs() < 1e-12);
+    let z_bar = [1.0, -0.5, 0.7];
+    let grads = backward(&qp, &split, &z_bar).unwrap();
+    let want = backward(&reduced, &rsol, &z_bar).unwrap();
+    assert!(
+        want.dg()[..3].iter().any(|v| v.abs() > 1e-2),
+        "{:?}",
+        want.dg()
+    );
+    let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
+    assert!(
+        close(grads.dq(), want.dq()),
+        "{:?} vs {:?}",
+        grads.dq(),
+        want.dq()
+    );
+    assert!(
+        close(&grads.dh()[..2], want.dh()),
+        "{:?} vs {:?}",
+        grads.dh(),
+        want.dh()
+    );
+    assert!(
+        close(&grads.dg()[..6], want.dg()),
+        "{:?} vs {:?}",
+        grads.dg(),
+        want.dg()
+    );
+    assert_eq!(grads.dh()[2], 0.0);
+    assert_eq!(&grads.dg()[6..], &[0.0; 3]);
+}
